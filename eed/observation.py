@@ -1,0 +1,78 @@
+"""The sensor frame: what the robot measures at one 40 Hz control step (Table I, Sec. IV-A).
+
+This is the boundary between a robot (the MuJoCo replica in ``eed.sim`` or real hardware behind
+``hardware``) and everything downstream (energy state, model, planner). Nothing downstream reads
+simulator internals: it reads a :class:`SensorFrame`.
+
+Joint 4-vectors are ordered ``(theta1 left, theta2 left, theta1 right, theta2 right)``; the legs are
+indexed ``LEFT = 0`` and ``RIGHT = 1``. Angles follow the conventions of :mod:`eed.params`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+LEFT, RIGHT = 0, 1
+LEG_NAMES = ("left", "right")
+
+
+def leg_slice(leg: int) -> slice:
+    """Indices of (theta1, theta2) of ``leg`` inside a joint 4-vector."""
+    if leg not in (LEFT, RIGHT):
+        raise ValueError(f"leg must be 0 (left) or 1 (right), got {leg!r}")
+    return slice(2 * leg, 2 * leg + 2)
+
+
+@dataclass(frozen=True)
+class SensorFrame:
+    """One timestamped reading of the robot's sensors (Table I).
+
+    Velocities are those the robot can measure or differentiate: on the replica they are exact,
+    on hardware the driver differentiates encoders.
+    """
+
+    t: float
+    """Time since the trial started, s."""
+    theta_act: np.ndarray
+    """Actuator encoder angles theta^act (4,), rad (Eq. 38)."""
+    theta_spr: np.ndarray
+    """Spring encoder deflections theta^spr (4,), rad (Eq. 38)."""
+    theta_act_dot: np.ndarray
+    """Actuator velocities (4,), rad/s."""
+    theta_spr_dot: np.ndarray
+    """Spring deflection rates (4,), rad/s."""
+    theta_T: float
+    """Torso pitch from the IMU, rad (sense of Eq. 33)."""
+    theta_T_dot: float
+    """Torso pitch rate from the IMU, rad/s."""
+    F_foot: np.ndarray
+    """Ground reaction force magnitude per foot (left, right), N."""
+    extras: dict = field(default_factory=dict)
+    """Source-specific ground truth for cross-checks only (e.g. MuJoCo energies, true hip position);
+    never read by the learning loop."""
+
+    def __post_init__(self) -> None:
+        for name, shape in (("theta_act", (4,)), ("theta_spr", (4,)), ("theta_act_dot", (4,)),
+                            ("theta_spr_dot", (4,)), ("F_foot", (2,))):
+            arr = np.asarray(getattr(self, name), dtype=float)
+            if arr.shape != shape:
+                raise ValueError(f"SensorFrame.{name} must have shape {shape}, got {arr.shape}")
+            object.__setattr__(self, name, arr)
+        values = [self.t, self.theta_T, self.theta_T_dot]
+        if not np.all(np.isfinite(values)) or not all(
+            np.all(np.isfinite(getattr(self, n)))
+            for n in ("theta_act", "theta_spr", "theta_act_dot", "theta_spr_dot", "F_foot")
+        ):
+            raise ValueError("SensorFrame holds a NaN or infinite reading")
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Joint angles theta = theta^act + theta^spr (Eq. 38), (4,)."""
+        return self.theta_act + self.theta_spr
+
+    @property
+    def theta_dot(self) -> np.ndarray:
+        """Joint rates, (4,)."""
+        return self.theta_act_dot + self.theta_spr_dot

@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# The test command (README): installs what it needs, then runs the default suite in the CI
+# Hypothesis profile. Extra arguments go to pytest (e.g. `scripts/test.sh -m slow`).
+source "$(dirname "$0")/_venv.sh" test
+export HYPOTHESIS_PROFILE="${HYPOTHESIS_PROFILE:-ci}"
+export EED_FAST=1
+export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
+python -m pytest "$@"
