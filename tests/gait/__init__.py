@@ -1,0 +1,1 @@
+"""Tests of eed.gait: walking trajectory, phases, controller, losses, control space."""
