@@ -1,0 +1,230 @@
+"""Trial logs written as the trial runs: append-only, length-prefixed, CRC-checked JSON records.
+
+A log file is::
+
+    b"EEDLOG\\x01\\n"                          (8 bytes: magic, format version 1, newline)
+    record*                                  record = length u32 LE | crc32 u32 LE | payload
+    payload = UTF-8 JSON object with a "kind" key (length bytes; crc32 = zlib.crc32(payload))
+
+Why this format: JSON keeps every record self-describing and readable by the viser replay, the
+tutorials and any other language without this package (msgpack is not installed, and a schema in
+struct+numpy bytes would have to be versioned by hand for every new planner output); the binary
+length + CRC framing is what makes a torn tail detectable, which plain JSON lines cannot promise.
+Each record is handed to the OS as soon as it is appended (a SIGKILL loses nothing already
+appended; at 40 Hz a record is ~1 kB, so ~100 write calls per second cost well under 1 ms), and
+``os.fsync`` runs at least every ``fsync_interval`` = 1 s, so a power cut loses at most ~1 s.
+
+Readers stop at the first incomplete or corrupt record and say so (``LogContents.truncated``).
+Arrays are stored as ``{"$nd": dtype, "shape": [...], "data": [...]}`` and come back as numpy
+arrays; non-finite floats as ``{"$f": "inf"}`` (JSON has no inf/nan). Record kinds and fields are documented in ``hardware/LOG_FORMAT.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import struct
+import time
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from eed.observation import SensorFrame
+from hardware.interface import HardwareFrame
+
+MAGIC = b"EEDLOG\x01\n"
+FRAMING = struct.Struct("<II")
+MAX_RECORD = 64 * 1024 * 1024
+"""Largest record a reader accepts, bytes (a larger length field means corruption)."""
+
+
+def _to_json(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        if obj.dtype.kind not in "biuf":
+            raise TypeError(f"only numeric arrays can be logged, got dtype {obj.dtype}")
+        return {"$nd": obj.dtype.str.lstrip("<>|="), "shape": list(obj.shape),
+                "data": [_float(x) for x in obj.ravel().tolist()]}
+    if isinstance(obj, (np.floating, float)):
+        return _float(float(obj))
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, dict):
+        return {str(k): _to_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_to_json(v) for v in obj]
+    return obj
+
+
+def _float(x):
+    """JSON has no inf/nan: store them as {"$f": "inf"|"-inf"|"nan"}, read back as floats."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return {"$f": repr(x)}
+    return x
+
+
+def _from_json(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        if "$nd" in obj:
+            data = [_from_json(v) for v in obj["data"]]
+            return np.array(data, dtype=obj["$nd"]).reshape(obj["shape"])
+        if set(obj) == {"$f"}:
+            return float(obj["$f"])
+        return {k: _from_json(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_from_json(v) for v in obj]
+    return obj
+
+
+def frame_record(frame: HardwareFrame) -> dict:
+    """The fields of a ``sensor`` record (kind added by :meth:`TrialLog.sensor`)."""
+    s = frame.sensor
+    return {"seq": frame.seq, "stamp": frame.stamp, "t": s.t, "theta_act": s.theta_act,
+            "theta_spr": s.theta_spr, "theta_act_dot": s.theta_act_dot, "theta_spr_dot": s.theta_spr_dot,
+            "theta_T": s.theta_T, "theta_T_dot": s.theta_T_dot, "F_foot": s.F_foot,
+            "imu_yaw": frame.imu_yaw, "boom_angle": frame.boom_angle, "u_applied": frame.u_applied,
+            "status": frame.status, "trial": frame.trial, "cmd_seq": frame.cmd_seq,
+            "cmd_age": frame.cmd_age}
+
+
+def frame_from_record(rec: dict) -> HardwareFrame:
+    """Inverse of :func:`frame_record` (extras are not logged)."""
+    sensor = SensorFrame(t=rec["t"], theta_act=rec["theta_act"], theta_spr=rec["theta_spr"],
+                         theta_act_dot=rec["theta_act_dot"], theta_spr_dot=rec["theta_spr_dot"],
+                         theta_T=rec["theta_T"], theta_T_dot=rec["theta_T_dot"], F_foot=rec["F_foot"])
+    return HardwareFrame(seq=rec["seq"], stamp=rec["stamp"], sensor=sensor, imu_yaw=rec["imu_yaw"],
+                         boom_angle=rec["boom_angle"], u_applied=rec["u_applied"], status=rec["status"],
+                         trial=rec["trial"], cmd_seq=rec["cmd_seq"], cmd_age=rec["cmd_age"])
+
+
+def encode_record(record: dict) -> bytes:
+    """One framed record: length | crc32 | JSON payload."""
+    if "kind" not in record:
+        raise ValueError("a log record needs a 'kind'")
+    payload = json.dumps(_to_json(record), separators=(",", ":"), allow_nan=False).encode("utf-8")
+    return FRAMING.pack(len(payload), zlib.crc32(payload)) + payload
+
+
+class TrialLog:
+    """Append-only writer. Use as a context manager; every append reaches the OS immediately."""
+
+    def __init__(self, path: str | os.PathLike, meta: dict | None = None, fsync_interval: float = 1.0,
+                 clock=time.monotonic) -> None:
+        self.path = Path(path)
+        self.fsync_interval = fsync_interval
+        self.clock = clock
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        if not new:
+            contents = read_log(self.path)  # appending to an existing log: cut a torn tail first
+            if contents.truncated:
+                with open(self.path, "r+b") as f:
+                    f.truncate(contents.valid_bytes)
+        self._f = open(self.path, "ab", buffering=0)
+        if new:
+            self._f.write(MAGIC)
+        self._last_sync = self.clock()
+        self.records = 0
+        if meta is not None:
+            self.append({"kind": "meta", **meta})
+
+    def append(self, record: dict) -> None:
+        self._f.write(encode_record(record))  # unbuffered: one write(2) per record
+        self.records += 1
+        now = self.clock()
+        if now - self._last_sync >= self.fsync_interval:
+            os.fsync(self._f.fileno())
+            self._last_sync = now
+
+    # convenience writers for the record kinds of LOG_FORMAT.md
+    def trial_start(self, trial: int, **info) -> None:
+        self.append({"kind": "trial_start", "trial": trial, "wall": time.time(), **info})
+
+    def sensor(self, frame: HardwareFrame) -> None:
+        self.append({"kind": "sensor", **frame_record(frame)})
+
+    def command(self, seq: int, u_requested, u_sent, **info) -> None:
+        self.append({"kind": "command", "seq": seq, "u_requested": np.asarray(u_requested, dtype=float),
+                     "u_sent": np.asarray(u_sent, dtype=float), **info})
+
+    def planner(self, seq: int, **outputs) -> None:
+        self.append({"kind": "planner", "seq": seq, **outputs})
+
+    def timing(self, seq: int, **durations_s) -> None:
+        self.append({"kind": "timing", "seq": seq, **durations_s})
+
+    def event(self, name: str, **info) -> None:
+        self.append({"kind": "event", "name": name, **info})
+
+    def trial_end(self, trial: int, reason: str, **info) -> None:
+        self.append({"kind": "trial_end", "trial": trial, "reason": reason, **info})
+
+    def close(self) -> None:
+        if not self._f.closed:
+            os.fsync(self._f.fileno())
+            self._f.close()
+
+    def __enter__(self) -> "TrialLog":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+@dataclass
+class LogContents:
+    records: list[dict] = field(default_factory=list)
+    truncated: bool = False
+    """True when the file ends in an incomplete or corrupt record (everything before it is read)."""
+    valid_bytes: int = 0
+    """Length of the file prefix made of complete, CRC-valid records."""
+    problem: str | None = None
+
+    def of_kind(self, kind: str) -> list[dict]:
+        return [r for r in self.records if r.get("kind") == kind]
+
+    def frames(self) -> list[HardwareFrame]:
+        return [frame_from_record(r) for r in self.of_kind("sensor")]
+
+
+def iter_records(data: bytes) -> Iterator[tuple[int, dict]]:
+    """Yield (end offset, record) for each complete valid record of a log's bytes; stops at the
+    first bad one (raising nothing)."""
+    off = len(MAGIC)
+    while off + FRAMING.size <= len(data):
+        n, crc = FRAMING.unpack_from(data, off)
+        start, end = off + FRAMING.size, off + FRAMING.size + n
+        if n > MAX_RECORD or end > len(data):
+            return
+        payload = data[start:end]
+        if zlib.crc32(payload) != crc:
+            return
+        try:
+            rec = _from_json(json.loads(payload.decode("utf-8")))
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            return
+        if not isinstance(rec, dict):
+            return
+        yield end, rec
+        off = end
+
+
+def read_log(path: str | os.PathLike) -> LogContents:
+    """Read every complete record of a (possibly truncated or still growing) log file."""
+    data = Path(path).read_bytes()
+    if not data.startswith(MAGIC):
+        if MAGIC.startswith(data):  # killed before even the magic was complete
+            return LogContents(truncated=bool(data), valid_bytes=0, problem="no header yet" if data else None)
+        raise ValueError(f"{path} is not an eed trial log (magic {data[:8]!r})")
+    out = LogContents(valid_bytes=len(MAGIC))
+    for end, rec in iter_records(data):
+        out.records.append(rec)
+        out.valid_bytes = end
+    if out.valid_bytes != len(data):
+        out.truncated = True
+        out.problem = f"{len(data) - out.valid_bytes} trailing bytes are not a complete valid record"
+    return out

@@ -1,0 +1,154 @@
+"""A :class:`hardware.interface.Robot` over the UDP wire protocol (Sec. IV-A1).
+
+Talks to ``eed hardware emulate`` or to any robot driver that speaks :mod:`hardware.protocol`:
+a vendor's driver replaces the emulator, never this client or the loop above it. This class is the
+raw link and does not make commands safe; controllers get it wrapped by
+:class:`hardware.safety.SafeRobot` (use :func:`open_robot`).
+"""
+
+from __future__ import annotations
+
+import random
+import socket
+import time
+from collections import Counter
+
+import numpy as np
+
+from hardware import protocol as P
+from hardware.interface import HardwareFrame
+from hardware.safety import SafeRobot
+
+
+class RobotTimeout(TimeoutError):
+    """No valid sensor frame arrived within the read timeout."""
+
+
+def parse_address(address: str, default_port: int = 9740) -> tuple[str, int]:
+    """``"HOST:PORT"``, ``"HOST"`` or ``"udp://HOST:PORT"`` -> (host, port)."""
+    address = address.removeprefix("udp://")
+    host, _, port = address.rpartition(":") if ":" in address else (address, "", "")
+    try:
+        return (host or "127.0.0.1"), int(port) if port else default_port
+    except ValueError:
+        raise ValueError(f"robot address must be HOST:PORT, got {address!r}") from None
+
+
+class UdpRobot:
+    """Client side of the wire: one session with a fresh random id, one seq counter for all
+    controller -> robot messages, a :class:`SequenceGuard` on the robot's frames."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 9740, timeout: float = 1.0,
+                 session: int | None = None, clock=time.monotonic) -> None:
+        self.address = (host, port)
+        self.timeout = timeout
+        self.session = session if session is not None else random.SystemRandom().randrange(1, 2**32)
+        self.clock = clock
+        self.seq = 0
+        self.guard = P.SequenceGuard()
+        self.rejected: Counter[str] = Counter()
+        self.frames_superseded = 0
+        self.last_frame: HardwareFrame | None = None
+        self.sock: socket.socket | None = None
+
+    def _next_seq(self) -> int:
+        self.seq += 1
+        return self.seq
+
+    def _send(self, datagram: bytes) -> None:
+        if self.sock is None:
+            raise RuntimeError("UdpRobot is not connected")
+        self.sock.sendto(datagram, self.address)
+
+    def connect(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1" if self.address[0] in ("127.0.0.1", "localhost") else "0.0.0.0", 0))
+        self.heartbeat()
+
+    def heartbeat(self) -> None:
+        """Tell the robot where we are (it answers to the last accepted sender)."""
+        self._send(P.encode_heartbeat(session=self.session, seq=self._next_seq(), stamp=self.clock()))
+
+    def close(self) -> None:
+        if self.sock is not None:
+            self.sock.close()
+            self.sock = None
+
+    def _recv_frame(self, deadline: float, block: bool) -> HardwareFrame | None:
+        assert self.sock is not None
+        while True:
+            remaining = deadline - self.clock()
+            if block and remaining <= 0:
+                return None
+            self.sock.settimeout(max(remaining, 1e-4) if block else 0.0)
+            try:
+                data, addr = self.sock.recvfrom(65536)
+            except (socket.timeout, BlockingIOError):
+                return None
+            try:
+                msg = P.decode(data)
+            except P.ProtocolError as exc:
+                self.rejected[type(exc).__name__] += 1
+                continue
+            if not isinstance(msg, P.SensorMessage):
+                self.rejected["unexpected_type"] += 1
+                continue
+            reason = self.guard.check(msg.header.session, msg.header.seq)
+            if reason is not None:
+                self.rejected[reason] += 1
+                continue
+            return msg.frame
+
+    def read(self) -> HardwareFrame:
+        """Block for the next valid frame; if several are queued, return the newest (the others
+        are counted in ``frames_superseded``: a late controller acts on the freshest reading)."""
+        if self.sock is None:
+            raise RuntimeError("UdpRobot is not connected")
+        frame = self._recv_frame(self.clock() + self.timeout, block=True)
+        if frame is None:
+            raise RobotTimeout(f"no sensor frame from {self.address} within {self.timeout} s")
+        while (newer := self._recv_frame(0.0, block=False)) is not None:
+            self.frames_superseded += 1
+            frame = newer
+        self.last_frame = frame
+        return frame
+
+    def send(self, theta_act_dot_cmd) -> None:
+        sensor_seq = self.last_frame.seq if self.last_frame is not None else 0
+        self._send(P.encode_command(np.asarray(theta_act_dot_cmd, dtype=float), session=self.session,
+                                    seq=self._next_seq(), stamp=self.clock(), sensor_seq=sensor_seq))
+
+    def estop(self) -> None:
+        """Send ESTOP three times (UDP may drop one); the robot latches it."""
+        for _ in range(3):
+            self._send(P.encode_estop(session=self.session, seq=self._next_seq(), stamp=self.clock(),
+                                      reason=P.ESTOP_CONTROLLER))
+
+    def start_trial(self, seed: int | None = None, terrain: str = "flat") -> HardwareFrame:
+        """Send RESET until a frame of a newer trial arrives (resent every 0.2 s, up to timeout)."""
+        if self.sock is None:
+            raise RuntimeError("UdpRobot is not connected")
+        if self.last_frame is None:
+            self.read()  # learn the robot's current trial number first
+        previous = self.last_frame.trial
+        deadline = self.clock() + max(self.timeout, 0.5)
+        while self.clock() < deadline:
+            self._send(P.encode_reset(session=self.session, seq=self._next_seq(), stamp=self.clock(),
+                                      seed=seed, terrain=terrain))
+            resend = min(deadline, self.clock() + 0.2)
+            while (frame := self._recv_frame(resend, block=True)) is not None:
+                if frame.trial > previous:
+                    self.last_frame = frame
+                    return frame
+        raise RobotTimeout(f"robot at {self.address} did not start a new trial")
+
+    def report(self) -> dict:
+        return {"frames_rejected": dict(self.rejected), "frames_superseded": self.frames_superseded}
+
+
+def open_robot(address: str, timeout: float = 1.0, **safety_kwargs) -> SafeRobot:
+    """Connect to the robot at ``address`` (HOST:PORT) and return it behind the safety layer."""
+    host, port = parse_address(address)
+    robot = SafeRobot(UdpRobot(host, port, timeout=timeout), **safety_kwargs)
+    robot.connect()
+    return robot

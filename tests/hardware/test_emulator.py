@@ -1,0 +1,141 @@
+"""The emulator's receive path, watchdog and sensor model, in process with explicit robot times.
+
+These run on the STAND-IN dynamics (hardware.emulator.StandInDynamics), which is not a robot
+model: they test the wire, the watchdog and the sensor imperfections, not walking.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import given, strategies as st
+
+from eed.params import RobotParams
+from hardware import protocol as P
+from hardware.emulator import Emulator, EmulatorParams, StandInDynamics, quantise, standing_pose
+from hardware.interface import STATUS_ESTOP, STATUS_STAND_IN, STATUS_WATCHDOG_HOLD
+
+DT = RobotParams().dt
+ADDR = ("127.0.0.1", 5555)
+
+
+def emulator(seed=0):
+    return Emulator(StandInDynamics(), seed=seed)
+
+
+def command(u, seq, session=11, stamp=0.0):
+    return P.encode_command(np.asarray(u, float), session=session, seq=seq, stamp=stamp)
+
+
+def frames_of(em, times):
+    return [P.decode(em.tick(t)[1]).frame for t in times]
+
+
+def test_watchdog_never_lets_a_command_act_past_100_ms():
+    em = emulator()
+    em.receive(command([1.0, 0, 0, 0], seq=1), ADDR, now=0.0)
+    frames = frames_of(em, [k * DT for k in range(8)])
+    applied = [f.u_applied[0] for f in frames]
+    # ticks at 0, 25, 50, 75 ms act until 25..100 ms <= 100 ms; the tick at 100 ms would act until
+    # 125 ms, so it and all later ones hold
+    assert applied == [1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0]
+    assert [f.has(STATUS_WATCHDOG_HOLD) for f in frames] == [False] * 4 + [True] * 4
+    assert all(f.has(STATUS_STAND_IN) for f in frames)
+    assert [round(f.cmd_age, 6) for f in frames[:5]] == [0.0, 0.025, 0.05, 0.075, 0.1]
+    em.receive(command([2.0, 0, 0, 0], seq=2), ADDR, now=8 * DT)
+    assert frames_of(em, [8 * DT])[0].u_applied[0] == 2.0  # a fresh command ends the hold
+
+
+def test_no_command_yet_means_hold():
+    em = emulator()
+    f = frames_of(em, [0.0])[0]
+    assert f.has(STATUS_WATCHDOG_HOLD) and f.u_applied.tolist() == [0.0] * 4 and f.cmd_seq == 0
+
+
+def test_robot_side_clamp_and_estop_latch():
+    em = emulator()
+    em.receive(command([9.0, -9.0, 0.5, 0], seq=1), ADDR, now=0.0)
+    assert frames_of(em, [0.0])[0].u_applied.tolist() == [6.0, -6.0, 0.5, 0.0]
+    assert em.clamped == 1
+    em.receive(P.encode_estop(session=11, seq=2, stamp=0.0), ADDR, now=0.01)
+    em.receive(command([1.0, 1.0, 1.0, 1.0], seq=3), ADDR, now=0.02)
+    f = frames_of(em, [0.025])[0]
+    assert f.has(STATUS_ESTOP) and f.u_applied.tolist() == [0.0] * 4
+    em.receive(P.encode_reset(session=11, seq=4, stamp=0.0, seed=3), ADDR, now=0.03)
+    f = frames_of(em, [0.05])[0]
+    assert not f.has(STATUS_ESTOP) and f.trial == 1 and f.has(STATUS_WATCHDOG_HOLD)
+
+
+def test_replayed_stale_and_out_of_order_commands_are_counted_and_not_acted_on():
+    em = emulator()
+    assert em.receive(command([1.0, 0, 0, 0], seq=5), ADDR, now=0.0) is None
+    assert em.receive(command([3.0, 0, 0, 0], seq=5), ADDR, now=0.001) == "replayed"
+    assert em.receive(command([4.0, 0, 0, 0], seq=4), ADDR, now=0.002) == "out_of_order"
+    assert em.receive(P.encode_sensor_frame(frames_of(em, [0.0])[0], session=11), ADDR, now=0.003) \
+        == "unexpected_type"
+    assert em.u_cmd[0] == 1.0 and em.cmd_seq == 5 and em.t_cmd == 0.0
+    assert em.rejected == {"replayed": 1, "out_of_order": 1, "unexpected_type": 1}
+
+
+def _valid_controller_packets():
+    return [command([0.5, 0.5, -0.5, 0.25], seq=1),
+            P.encode_heartbeat(session=11, seq=1, stamp=0.0),
+            P.encode_estop(session=11, seq=1, stamp=0.0),
+            P.encode_reset(session=11, seq=1, stamp=0.0, seed=1, terrain="flat")]
+
+
+@given(st.lists(st.one_of(
+    st.binary(max_size=300),
+    st.tuples(st.sampled_from(range(4)), st.lists(st.integers(0, 8 * 64 - 1), min_size=1, max_size=6)),
+), min_size=1, max_size=30))
+def test_fuzzed_packets_never_crash_the_receive_path_and_are_all_counted(items):
+    """Random datagrams and bit-flipped valid packets: none is accepted, each rejection is counted,
+    the applied command and the trial never change."""
+    em = emulator()
+    base = _valid_controller_packets()
+    sent = 0
+    for item in items:
+        if isinstance(item, bytes):
+            data = item
+        else:
+            idx, bits = item
+            pkt = bytearray(base[idx])
+            for b in set(bits):
+                pkt[(b // 8) % len(pkt)] ^= 1 << (b % 8)
+            data = bytes(pkt)
+            if data == base[idx]:
+                continue  # flips cancelled out: this is a valid packet, not a fuzzed one
+        reason = em.receive(data, ADDR, now=0.001 * sent)
+        sent += 1
+        assert reason is not None
+    assert sum(em.rejected.values()) == sent
+    assert sum(em.accepted.values()) == 0
+    f = frames_of(em, [0.1])[0]
+    assert f.u_applied.tolist() == [0.0] * 4 and f.trial == 0 and not f.has(STATUS_ESTOP)
+
+
+def test_encoders_are_14_bit_quantised_and_other_sensors_noisy():
+    params = EmulatorParams()
+    q = 2 * np.pi / 2**14
+    assert params.encoder_step == pytest.approx(q)
+    em = emulator(seed=4)
+    em.receive(command([0.3, -0.2, 0.1, 0.05], seq=1), ADDR, now=0.0)
+    frames = frames_of(em, [k * DT for k in range(3)])
+    for f in frames:
+        k = f.sensor.theta_act / q
+        np.testing.assert_allclose(k, np.round(k), atol=1e-6)
+    true = StandInDynamics().reset(seed=4)  # the emulator resets its replica with its seed
+    np.testing.assert_allclose(frames[0].sensor.theta_act, true.theta_act, atol=q / 2 + 1e-12)
+    # the IMU and load cells carry noise of the documented size (sigma 0.002 rad, 0.5 N)
+    em2 = emulator(seed=5)
+    pitch = [P.decode(em2.tick(k * DT)[1]).frame.sensor.theta_T for k in range(400)]
+    assert 0.0015 < np.std(pitch) < 0.0025
+    assert np.allclose(quantise([0.0, q * 0.49, q * 0.51], q), [0.0, 0.0, q])
+
+
+def test_stand_in_servo_tracks_velocity_and_starts_in_the_stand():
+    s = StandInDynamics()
+    s.reset(seed=None)
+    np.testing.assert_allclose(standing_pose(), np.deg2rad([62, -20, 90, 8]), atol=1e-12)
+    for _ in range(40):  # 1 s at 1 rad/s on theta1 L
+        f = s.step(np.array([1.0, 0, 0, 0]))
+    assert f.theta_act_dot[0] == pytest.approx(1.0, abs=1e-6)
+    assert f.t == pytest.approx(1.0)

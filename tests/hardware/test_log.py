@@ -1,0 +1,139 @@
+"""Trial logs: exact round trip, truncated files read up to the last complete record, kill -9."""
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, strategies as st
+
+from hardware.log import MAGIC, TrialLog, encode_record, read_log
+from hw_strategies import make_frame
+
+
+def write_sample(path, n=20):
+    with TrialLog(path, meta={"run": "test", "seed": 3}) as log:
+        log.trial_start(1, seed=3)
+        for i in range(n):
+            f = make_frame(seq=i + 1, stamp=0.025 * i, cmd_age=0.01 if i else math.inf)
+            log.sensor(f)
+            log.command(i + 1, [7.0, 0, 0, 0], [6.0, 0, 0, 0], deadline_miss=False)
+            log.planner(i + 1, u_plan=np.arange(12.0).reshape(3, 4), cost=np.float64(1.5),
+                        iters=np.int64(4), mask=np.array([True, False]))
+            log.timing(i + 1, read=1e-4, plan=2e-3)
+        log.trial_end(1, "joint_limit", steps=n)
+    return path
+
+
+def test_round_trip_keeps_arrays_frames_and_infinities(tmp_path):
+    p = write_sample(tmp_path / "a.eedlog")
+    c = read_log(p)
+    assert not c.truncated and c.problem is None
+    kinds = [r["kind"] for r in c.records]
+    assert kinds[:2] == ["meta", "trial_start"] and kinds[-1] == "trial_end"
+    assert len(c.of_kind("sensor")) == len(c.of_kind("planner")) == 20
+    plan = c.of_kind("planner")[3]
+    assert plan["u_plan"].shape == (3, 4) and plan["u_plan"][2, 3] == 11.0 and plan["iters"] == 4
+    assert plan["mask"].dtype == bool and plan["mask"].tolist() == [True, False]
+    frames = c.frames()
+    assert math.isinf(frames[0].cmd_age) and frames[1].cmd_age == 0.01
+    orig = make_frame(seq=5, stamp=0.1, cmd_age=0.01)
+    np.testing.assert_array_equal(frames[4].sensor.theta_act, orig.sensor.theta_act)
+    np.testing.assert_array_equal(frames[4].u_applied, orig.u_applied)
+    assert c.of_kind("command")[0]["u_sent"].tolist() == [6.0, 0, 0, 0]
+
+
+def test_every_truncation_point_reads_up_to_the_last_complete_record(tmp_path):
+    p = write_sample(tmp_path / "a.eedlog", n=3)
+    data = p.read_bytes()
+    full = read_log(p).records
+    ends, off = [], len(MAGIC)
+    for r in full:
+        off += len(encode_record(r))
+        ends.append(off)
+    assert ends[-1] == len(data)
+    q = tmp_path / "cut.eedlog"
+    for cut in range(len(MAGIC), len(data) + 1):
+        q.write_bytes(data[:cut])
+        c = read_log(q)
+        complete = sum(e <= cut for e in ends)
+        assert len(c.records) == complete
+        assert c.truncated == (cut not in [len(MAGIC)] + ends)
+        assert c.valid_bytes == ([len(MAGIC)] + ends)[complete]
+    q.write_bytes(data[:3])
+    assert read_log(q).records == [] and read_log(q).truncated
+
+
+@given(pos=st.integers(0, 10_000), bit=st.integers(0, 7))
+def test_a_corrupt_byte_stops_reading_there_and_never_raises(pos, bit, tmp_path_factory):
+    p = tmp_path_factory.mktemp("c") / "a.eedlog"
+    data = bytearray(write_sample(p, n=2).read_bytes())
+    full = len(read_log(p).records)
+    pos = len(MAGIC) + pos % (len(data) - len(MAGIC))
+    data[pos] ^= 1 << bit
+    p.write_bytes(bytes(data))
+    c = read_log(p)
+    assert c.truncated and len(c.records) < full
+    assert c.valid_bytes <= pos
+
+
+def test_appending_to_a_torn_log_cuts_the_tail_first(tmp_path):
+    p = write_sample(tmp_path / "a.eedlog", n=2)
+    n = len(read_log(p).records)
+    p.write_bytes(p.read_bytes()[:-5])
+    with TrialLog(p) as log:
+        log.event("resumed")
+    c = read_log(p)
+    assert not c.truncated and len(c.records) == n and c.records[-1]["name"] == "resumed"
+
+
+def test_not_a_log_is_an_error(tmp_path):
+    p = tmp_path / "x"
+    p.write_bytes(b"hello world")
+    with pytest.raises(ValueError):
+        read_log(p)
+    with pytest.raises(ValueError):
+        encode_record({"no": "kind"})
+
+
+WRITER = textwrap.dedent("""
+    import sys, time
+    import numpy as np
+    from hardware.log import TrialLog
+    log = TrialLog(sys.argv[1], meta={"writer": "kill test"})
+    print("ready", flush=True)
+    i = 0
+    while True:  # 400 records/s, each with its wall-clock time, until killed
+        log.append({"kind": "tick", "i": i, "wall": time.time(), "x": np.arange(8.0) * i})
+        i += 1
+        time.sleep(0.0025)
+""")
+
+
+def test_sigkill_loses_at_most_the_last_second(tmp_path):
+    p = tmp_path / "killed.eedlog"
+    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(p)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "ready"
+        time.sleep(1.5)
+        t_kill = time.time()
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGKILL
+    c = read_log(p)
+    ticks = c.of_kind("tick")
+    assert c.records[0]["kind"] == "meta"
+    assert len(ticks) > 100                                   # it really ran (~400/s for 1.5 s)
+    assert [r["i"] for r in ticks] == list(range(len(ticks)))  # nothing missing in the middle
+    lost = t_kill - ticks[-1]["wall"]
+    assert lost < 1.0, f"lost {lost:.3f} s of records"
+    assert ticks[-1]["x"].tolist() == (np.arange(8.0) * ticks[-1]["i"]).tolist()
+    print(json.dumps({"records": len(ticks), "lost_s": lost, "truncated_tail": c.truncated}))

@@ -1,0 +1,151 @@
+"""A real emulator process on 127.0.0.1: the link, fuzzing over the socket, the watchdog after kill -9.
+
+The emulator runs ``--stand-in`` (labelled stand-in dynamics, not a robot model): these tests are
+about the wire and the watchdog. Every process here stops by itself (``--max-seconds``).
+"""
+
+import json
+import random
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from eed.params import RobotParams
+from hardware import protocol as P
+from hardware.interface import STATUS_ESTOP, STATUS_STAND_IN, STATUS_WATCHDOG_HOLD
+from hardware.log import read_log
+from hardware.udp_robot import open_robot
+
+DT = RobotParams().dt
+
+
+class EmulatorProcess:
+    def __init__(self, max_seconds: float, log=None, seed=1):
+        cmd = [sys.executable, "-m", "eed.cli", "hardware", "emulate", "--port", "0", "--stand-in",
+               "--seed", str(seed), "--max-seconds", str(max_seconds)]
+        if log is not None:
+            cmd += ["--log", str(log)]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+        line = json.loads(self.proc.stdout.readline())
+        assert line["event"] == "listening" and line["host"] == "127.0.0.1" and line["stand_in"]
+        self.port = line["port"]
+
+    def report(self, timeout=15.0) -> dict:
+        self.proc.send_signal(signal.SIGTERM)
+        out, _ = self.proc.communicate(timeout=timeout)
+        return json.loads(out.strip().splitlines()[-1])
+
+    def kill(self):
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
+@pytest.fixture
+def emulator(tmp_path):
+    emu = EmulatorProcess(max_seconds=20, log=tmp_path / "emulator.eedlog")
+    yield emu
+    emu.kill()
+
+
+def test_commands_estop_and_socket_fuzz_through_a_real_emulator(emulator, tmp_path):
+    robot = open_robot(f"127.0.0.1:{emulator.port}")
+    udp = robot.robot
+    first = robot.start_trial(seed=2)
+    assert first.trial == 1 and first.has(STATUS_STAND_IN)
+    applied = []
+    for k in range(40):  # one second at 40 Hz
+        frame = robot.read()
+        applied.append(frame.u_applied.tolist())
+        # 9 rad/s is clamped to 6 by the layer (once only: theta2 R would reach its limit in 0.2 s)
+        robot.send(np.array([0.5, 0.0, 0.0, 9.0 if k == 0 else 0.0]))
+    assert [0.5, 0.0, 0.0, 6.0] in applied
+    assert applied.count([0.5, 0.0, 0.0, 0.0]) >= 30          # commands reach the actuators
+    assert robot.counts["clamped"] == 1 and robot.trial_end is None
+
+    # fuzz the emulator's socket: random bytes, bit flips and replays of commands already accepted
+    rng = random.Random(7)
+    fuzz = [bytes(rng.randrange(256) for _ in range(rng.randrange(0, 300))) for _ in range(60)]
+    valid = P.encode_command([1.0, 1.0, 1.0, 1.0], session=udp.session, seq=udp.seq + 100, stamp=0.0)
+    for _ in range(60):
+        bad = bytearray(valid)
+        bad[rng.randrange(len(bad))] ^= 1 << rng.randrange(8)
+        fuzz.append(bytes(bad))
+    replays = [P.encode_command([6.0, 6.0, 6.0, 6.0], session=udp.session, seq=s, stamp=0.0)
+               for s in range(2, 12)]
+    for data in fuzz + replays:
+        udp.sock.sendto(data, udp.address)
+    for _ in range(8):
+        frame = robot.read()
+        assert frame.u_applied.tolist() != [6.0] * 4   # nothing fuzzed or replayed is acted on
+        robot.send(np.array([0.5, 0.0, 0.0, 0.0]))
+
+    robot.switch.trigger("test: viser hook")
+    robot.send(np.array([0.5, 0.0, 0.0, 0.0]))        # goes out as zero, plus ESTOP to the robot
+    frames = [robot.read() for _ in range(6)]
+    assert frames[-1].has(STATUS_ESTOP) and frames[-1].u_applied.tolist() == [0.0] * 4
+    robot.close()
+
+    report = emulator.report()
+    assert report["event"] == "stopped"
+    assert report["rejected_total"] == len(fuzz) + len(replays) == 130
+    assert report["rejected"]["replayed"] == 10
+    assert report["accepted"]["ESTOP"] == 3 and report["accepted"]["RESET"] >= 1
+    assert report["estop"] is True
+    log = read_log(tmp_path / "emulator.eedlog")
+    assert not log.truncated and len(log.frames()) == report["ticks"]
+
+
+CONTROLLER = textwrap.dedent("""
+    import sys, time
+    import numpy as np
+    from hardware.udp_robot import open_robot
+    robot = open_robot(sys.argv[1])
+    robot.start_trial(seed=5)
+    t0 = time.monotonic()
+    while True:   # oscillate theta1 L until killed
+        f = robot.read()
+        robot.send(np.array([0.8 * np.sin(2 * np.pi * (f.stamp - t0)), 0.3, 0.0, 0.0]))
+        if time.monotonic() - t0 > 1.0:
+            print("running", flush=True)
+""")
+
+
+def test_watchdog_holds_within_100_ms_after_the_controller_is_killed(tmp_path):
+    log_path = tmp_path / "robot.eedlog"
+    emu = EmulatorProcess(max_seconds=15, log=log_path)
+    ctrl = subprocess.Popen([sys.executable, "-c", CONTROLLER, f"127.0.0.1:{emu.port}"],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert ctrl.stdout.readline().strip() == "running"
+        time.sleep(0.3)
+        ctrl.send_signal(signal.SIGKILL)
+        ctrl.wait(timeout=5)
+        time.sleep(0.5)
+        report = emu.report()
+    finally:
+        ctrl.kill()
+        emu.kill()
+    frames = [f for f in read_log(log_path).frames() if f.trial == 1]
+    moving = [f for f in frames if np.any(f.u_applied != 0.0)]
+    assert len(moving) > 40                                    # the controller really drove it
+    # the rule: a command is applied only if it will have acted for <= 100 ms when the next tick comes
+    assert max(f.cmd_age for f in moving) + DT <= 0.100 + 1e-9
+    last = moving[-1]
+    t_last_cmd = last.stamp - last.cmd_age                     # robot clock, arrival of the last command
+    after = [f for f in frames if f.stamp > last.stamp]
+    assert len(after) >= 10 and all(f.has(STATUS_WATCHDOG_HOLD) and not np.any(f.u_applied) for f in after)
+    hold_delay = after[0].stamp - t_last_cmd
+    scheduled_late = after[0].stamp - last.stamp - DT         # how late this VM ran the hold tick
+    assert hold_delay <= 0.100 + max(scheduled_late, 0.0) + 1e-9
+    assert hold_delay < 0.2
+    # the velocity servo of the stand-in actually stops (tau = 20 ms): by 100 ms after the hold
+    later = [f for f in after if f.stamp - after[0].stamp >= 0.1]
+    assert np.all(np.abs(later[0].sensor.theta_act_dot) < 0.1)
+    assert report["watchdog_hold_ticks"] >= len(after)
+    print(json.dumps({"hold_delay_ms": 1e3 * hold_delay, "hold_tick_late_ms": 1e3 * scheduled_late}))
