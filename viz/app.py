@@ -1,0 +1,328 @@
+"""The viser app: the walker in 3D (:mod:`viz.scene`) beside its energy exchange (:mod:`viz.plots`),
+fed by a :class:`viz.sources.Source`, with start / pause / reset, source, gait speed and camera
+follow controls.
+
+The gait-speed slider sets ``v_p`` and so the target ``E* = m |g| L_stan + 0.5 m v_p**2`` (Eq. 19,
+``eed.energy.target_energy``); a producer learns about it through the ``on_gait_speed`` callback.
+
+Threads: producers push frames into a source and never wait; one viewer thread pulls them
+(:meth:`ViewerApp._tick`), poses the scene ~30 times a second and refreshes the plots ~10 times a
+second. GUI callbacks run on viser's thread pool; their exceptions (which viser only prints) are
+captured in :attr:`ViewerApp.errors`.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import socket
+import sys
+import threading
+import time
+import traceback
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from eed.energy import target_energy
+from eed.params import GaitParams, RobotParams
+from viz.plots import EnergyPlots
+from viz.scene import MujocoScene
+from viz.sources import ReplaySource, Source, ViewFrame
+
+CAMERA_OFFSET = np.array([0.35, -1.6, 0.35])
+"""Side view: camera position relative to the point it looks at (m)."""
+CAMERA_TARGET_Z = 0.3
+LOOPBACK_NAMES = ("localhost", "localhost.localdomain", "ip6-localhost")
+
+
+def is_loopback(host: str) -> bool:
+    """True if ``host`` only accepts connections from this machine (127.0.0.0/8, ::1, localhost)."""
+    if host.lower() in LOOPBACK_NAMES:
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        try:
+            return all(ipaddress.ip_address(info[4][0]).is_loopback
+                       for info in socket.getaddrinfo(host, None))
+        except (socket.gaierror, ValueError):
+            return False
+
+
+def host_warning(host: str) -> str | None:
+    """The warning printed when the viewer binds a non-loopback address (None for loopback)."""
+    if is_loopback(host):
+        return None
+    return (f"WARNING: binding the viewer to {host!r}: anyone who can reach this machine on that "
+            "address can see the run and press its buttons. The default is 127.0.0.1.")
+
+
+def target_energy_at(v_p: float, robot: RobotParams = RobotParams(),
+                     gait: GaitParams = GaitParams()) -> float:
+    """Eq. (19) ``E* = m |g| L_stan + 0.5 m v_p**2`` at gait speed ``v_p`` (m/s)."""
+    return float(target_energy(robot, gait.with_speed(v_p)))
+
+
+class ViewerApp:
+    """``ViewerApp(model, source).start()`` serves the page; ``run(max_seconds)`` blocks.
+
+    ``source`` is one :class:`Source` or a ``{name: Source}`` mapping (the GUI's source dropdown).
+    ``on_gait_speed(v_p)`` is called when the slider moves (from viser's thread: keep it short).
+    """
+
+    def __init__(self, model, source: Source | Mapping[str, Source], *, host: str = "127.0.0.1",
+                 port: int = 8080, on_gait_speed: Callable[[float], None] | None = None,
+                 v_p: float = GaitParams().v_p, scene_hz: float = 30.0, plot_hz: float = 10.0,
+                 follow: bool = True, window: int = 400, verbose: bool = True) -> None:
+        self.model = model
+        self.sources: dict[str, Source] = (dict(source) if isinstance(source, Mapping)
+                                           else {source.name: source})
+        if not self.sources:
+            raise ValueError("ViewerApp needs at least one source")
+        self.source_name = next(iter(self.sources))
+        self.host, self.requested_port = host, port
+        self.on_gait_speed = on_gait_speed
+        self.v_p = float(v_p)
+        self.scene_hz, self.plot_hz = scene_hz, plot_hz
+        self.follow = follow
+        self.window = window
+        self.verbose = verbose
+        self.errors: list[str] = []
+        self.frames_received = 0
+        self.scene_updates = 0
+        self.last_frame: ViewFrame | None = None
+        self.tick_times: list[float] = []
+        self.server = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._follow_x: float | None = None
+        self._plot_dirty = True
+        self._last_plot = 0.0
+
+    # -- lifecycle -----------------------------------------------------------------------------
+    @property
+    def source(self) -> Source:
+        return self.sources[self.source_name]
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    @property
+    def url(self) -> str:
+        host = self.host if self.host not in ("0.0.0.0", "::") else "127.0.0.1"
+        return f"http://{host}:{self.port}"
+
+    def start(self) -> "ViewerApp":
+        import viser
+
+        warning = host_warning(self.host)
+        if warning:
+            print(warning, file=sys.stderr)
+        self.server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
+        # Software WebGL: no HDRI and no shadows cut the first frame from 5-7 s to ~1 s.
+        self.server.scene.configure_environment_map(hdri=None)
+        self.server.scene.configure_default_lights(cast_shadow=False)
+        self.server.scene.add_light_hemisphere("/light_sky", sky_color=(255, 255, 255),
+                                               ground_color=(120, 120, 110), intensity=1.2)
+        self.server.gui.configure_theme(control_width="large", show_share_button=False)
+        self.server.initial_camera.position = CAMERA_OFFSET + (0.0, 0.0, CAMERA_TARGET_Z)
+        self.server.initial_camera.look_at = (0.0, 0.0, CAMERA_TARGET_Z)
+        self.server.on_client_connect(self._guard("connect", lambda client: self._place_camera(
+            client, 0.0 if self._follow_x is None else self._follow_x)))
+        self.scene = MujocoScene(self.server, self.model)
+        self._build_gui()
+        self._thread = threading.Thread(target=self._loop, name="eed-viewer", daemon=True)
+        self._thread.start()
+        if self.verbose:
+            print(f"eed viewer: {self.url}  (source: {self.source_name})", flush=True)
+        return self
+
+    def run(self, max_seconds: float | None = None) -> int:
+        """Serve until ``max_seconds`` pass (None: until Ctrl-C); 1 if an error was captured."""
+        if self.server is None:
+            self.start()
+        deadline = None if max_seconds is None else time.monotonic() + max_seconds
+        try:
+            while not self._stop.is_set() and (deadline is None or time.monotonic() < deadline):
+                time.sleep(0.05)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.stop()
+        for err in self.errors:
+            print(f"eed viewer: captured error:\n{err}", file=sys.stderr)
+        return 1 if self.errors else 0
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        if self.server is not None:
+            self.server.stop()
+
+    # -- errors --------------------------------------------------------------------------------
+    def _record_error(self, where: str) -> None:
+        text = f"{where}: {traceback.format_exc()}"
+        self.errors.append(text)
+        print(f"eed viewer: error in {text}", file=sys.stderr)
+
+    def _guard(self, where: str, fn: Callable) -> Callable:
+        """Wrap a GUI callback so its exception is recorded, not just printed by viser."""
+        def wrapped(event) -> None:
+            try:
+                fn(event)
+            except Exception:
+                self._record_error(where)
+        return wrapped
+
+    # -- GUI -----------------------------------------------------------------------------------
+    def _build_gui(self) -> None:
+        gui = self.server.gui
+        gui.add_markdown("**eed** live view: walker and energy exchange (Eq. 18 vs E*, Eq. 19)")
+        self.gui_source = gui.add_dropdown("source", tuple(self.sources), initial_value=self.source_name)
+        self.gui_source.on_update(self._guard("source", self._on_source))
+        self.gui_control = gui.add_button_group("run", ("Start", "Pause", "Reset"))
+        self.gui_control.on_click(self._guard("run", self._on_control))
+        self.gui_state = gui.add_markdown(self._state_text())
+        self.gui_speed = gui.add_slider("v_p (m/s)", min=0.0, max=1.0, step=0.05, initial_value=self.v_p)
+        self.gui_speed.on_update(self._guard("v_p", self._on_speed))
+        self.gui_estar = gui.add_markdown(self._estar_text())
+        self.gui_follow = gui.add_checkbox("camera follow", initial_value=self.follow)
+        self.gui_follow.on_update(self._guard("follow", self._on_follow))
+        self.gui_scrub = gui.add_slider("scrub (step)", min=0, max=1, step=1, initial_value=0,
+                                        visible=False)
+        self.gui_scrub.on_update(self._guard("scrub", self._on_scrub))
+        self._configure_scrub()
+        self.gui_status = gui.add_markdown(EnergyPlots.status_markdown(None))
+        gui.main_panel.dock_left()
+        gui.main_panel.set_width(330)
+        self.plot_panel = gui.add_panel()
+        with self.plot_panel.add_tab("Energy"):
+            self.plots = EnergyPlots(gui, window=self.window)
+        self.plot_panel.dock_right()
+        self.plot_panel.set_width(440)
+
+    def _state_text(self) -> str:
+        state = "paused" if self.source.paused else "running"
+        return f"source **{self.source_name}**: **{state}**"
+
+    def _estar_text(self) -> str:
+        return f"target E* = {target_energy_at(self.v_p):.3f} J (Eq. 19, v_p = {self.v_p:.2f} m/s)"
+
+    def _configure_scrub(self) -> None:
+        src = self.source
+        if isinstance(src, ReplaySource):
+            self.gui_scrub.max = max(src.n_steps - 1, 1)
+            self.gui_scrub.visible = True
+        else:
+            self.gui_scrub.visible = False
+
+    def _on_source(self, event) -> None:
+        self.source_name = self.gui_source.value
+        self._configure_scrub()
+        self._clear()
+        self.gui_state.content = self._state_text()
+
+    def _on_control(self, event) -> None:
+        action = self.gui_control.value
+        {"Start": self.source.start, "Pause": self.source.pause, "Reset": self.source.reset}[action]()
+        if action == "Reset":
+            self._clear()
+        self.gui_state.content = self._state_text()
+
+    def _on_speed(self, event) -> None:
+        self.v_p = float(self.gui_speed.value)
+        self.gui_estar.content = self._estar_text()
+        if self.on_gait_speed is not None:
+            self.on_gait_speed(self.v_p)
+
+    def _on_follow(self, event) -> None:
+        self.follow = bool(self.gui_follow.value)
+        self._follow_x = None
+
+    def _on_scrub(self, event) -> None:
+        if event.client is None:  # our own progress update, not the user dragging
+            return
+        src = self.source
+        if isinstance(src, ReplaySource):
+            src.seek(int(self.gui_scrub.value))
+            self._clear()
+            self._show(src.peek())
+
+    def _clear(self) -> None:
+        self.plots.clear()
+        self.scene.clear_trails()
+        self._plot_dirty = True
+
+    # -- the viewer thread ---------------------------------------------------------------------
+    def _loop(self) -> None:
+        period = 1.0 / self.scene_hz
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            t0 = time.perf_counter()
+            try:
+                self._tick()
+            except Exception:
+                self._record_error("viewer loop")
+                if len(self.errors) > 20:
+                    break
+            self.tick_times.append(time.perf_counter() - t0)
+            next_t += period
+            delay = next_t - time.monotonic()
+            if delay < 0:
+                next_t = time.monotonic()
+            self._stop.wait(max(delay, 0.0))
+
+    def _tick(self) -> None:
+        frames = self.source.poll()
+        if frames:
+            prev = self.last_frame
+            for frame in frames:
+                if prev is not None and (frame.trial != prev.trial or frame.t < prev.t):
+                    self.scene.clear_trails()
+                self.plots.push(frame)
+                prev = frame
+            self.frames_received += len(frames)
+            self._show(frames[-1])
+            self._plot_dirty = True
+        now = time.monotonic()
+        if self._plot_dirty and now - self._last_plot >= 1.0 / self.plot_hz:
+            src = self.source
+            extra = ""
+            if isinstance(src, ReplaySource):
+                extra = f"replay step {src.position}/{src.n_steps}"
+                self.gui_scrub.value = min(src.position, src.n_steps - 1)
+            self.plots.refresh()
+            self.gui_status.content = EnergyPlots.status_markdown(self.last_frame, extra)
+            self._last_plot = now
+            self._plot_dirty = False
+
+    def _show(self, frame: ViewFrame | None) -> None:
+        if frame is None:
+            return
+        self.last_frame = frame
+        if frame.qpos is not None:
+            com = self.scene.show_qpos(frame.qpos)
+        elif frame.body_xpos is not None:
+            com = self.scene.show_poses(frame.body_xpos, frame.body_xquat)
+        else:
+            return
+        self.scene_updates += 1
+        if self.follow:
+            self._follow(com)
+
+    def _follow(self, com: np.ndarray) -> None:
+        """Keep every client's camera on a side view of the CoM, moving with it along x."""
+        x = float(com[0])
+        if self._follow_x is not None and abs(x - self._follow_x) < 0.01:
+            return
+        self._follow_x = x
+        for client in self.server.get_clients().values():
+            self._place_camera(client, x)
+
+    def _place_camera(self, client, x: float = 0.0) -> None:
+        target = np.array([x, 0.0, CAMERA_TARGET_Z])
+        with client.atomic():
+            client.camera.look_at = target
+            client.camera.position = target + CAMERA_OFFSET

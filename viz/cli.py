@@ -1,0 +1,83 @@
+"""``eed view``: the live browser view (viser) of a saved run or of a demo producer.
+
+* ``eed view --replay DIR`` plays a run saved in the ``eed-replay-1`` format (:mod:`viz.sources`).
+* ``eed view --demo`` runs a stand-in producer (:mod:`viz.toy`) in its own thread at 40 Hz.
+
+Binds 127.0.0.1 unless ``--host`` says otherwise (with a warning), prints the URL, takes ``--port``
+(a busy port moves to the next free one: the printed URL is the real one) and ``--max-seconds``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import mujoco
+
+
+def add_server_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--host``, ``--port`` and ``--max-seconds``, shared with ``eed learn --view``."""
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="address to bind (default 127.0.0.1; anything else is reachable by others)")
+    parser.add_argument("--port", type=int, default=8080,
+                        help="port (default 8080; if busy the next free one is used and printed)")
+    parser.add_argument("--max-seconds", type=float, default=None,
+                        help="stop by itself after this many seconds (for tests and CI)")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--replay", type=Path, metavar="DIR", help="a run directory (eed-replay-1)")
+    what.add_argument("--demo", action="store_true",
+                      help="a stand-in producer: the toy walker of viz.toy stepped at 40 Hz")
+    parser.add_argument("--speed", type=float, default=1.0, help="replay speed (x real time)")
+    parser.add_argument("--loop", action="store_true", help="replay: start over at the end")
+    add_server_arguments(parser)
+
+
+def replay_model(source) -> mujoco.MjModel:
+    """The model a replay was recorded with (``model.xml`` in the run), else the toy's."""
+    path = source.model_xml_path
+    if path is not None:
+        return mujoco.MjModel.from_xml_path(str(path))
+    from viz.toy import toy_model
+    print("eed view: the run has no model.xml; showing the viewer's toy model", file=sys.stderr)
+    return toy_model()
+
+
+def run(args: argparse.Namespace) -> int:
+    from viz.app import ViewerApp
+    from viz.sources import QueueSource, ReplaySource
+
+    producer = None
+    if args.replay is not None:
+        try:
+            source = ReplaySource(args.replay, speed=args.speed, loop=args.loop)
+        except (FileNotFoundError, ValueError) as exc:
+            print(f"eed view: {exc}", file=sys.stderr)
+            return 2
+        model = replay_model(source)
+        on_speed = None
+    else:
+        from viz.toy import Producer, ToyWalker
+        walker = ToyWalker()
+        model = walker.model
+        source = QueueSource("demo (toy walker)")
+        producer = Producer(walker, source.push)
+        def on_speed(v_p: float) -> None:
+            with producer.lock:
+                walker.set_speed(v_p)
+    app = ViewerApp(model, source, host=args.host, port=args.port, on_gait_speed=on_speed)
+    app.start()
+    if producer is not None:
+        producer.start()
+    try:
+        code = app.run(args.max_seconds)
+    finally:
+        if producer is not None:
+            producer.stop()
+            if producer.error is not None:
+                print(f"eed view: the producer failed: {producer.error!r}", file=sys.stderr)
+                code = 1
+    return code
