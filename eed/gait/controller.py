@@ -94,6 +94,8 @@ def ds_holds(phi_swg, psi_swg, psi_sup, theta_T, gains: HoldGains = HoldGains(),
     ``psi_swg_dot = K_psi ((-0.5 theta_stride - theta_T) - psi_swg)``,
     ``psi_sup_dot = K_psi ((+0.5 theta_stride - theta_T) - psi_sup)``.
     Returns ``(phi_swg_dot, psi_swg_dot, psi_sup_dot)``."""
+    # Deviation: G2 -- the paper holds "phi_sup, psi_sup, psi_swg"; phi_sup is the kick, so we hold
+    # phi_swg (L_swg = L_stan) instead, and psi at the R^DS world orientations via Eq. (33).
     req = ds_requirements(robot, gait)
     return (gains.K_length * (req.phi_swg - np.asarray(phi_swg, dtype=float)),
             gains.K_orient * (kinematics.torso_relative_orientation(req.psi_swg_w, theta_T) - psi_swg),

@@ -169,6 +169,9 @@ def swing_reference(psi_sup_w, robot: RobotParams = _R, gait: GaitParams = _G,
     ``S_L = L_stan - (L_stan - L_lift) b(p) / max b``, ``b = s_lift(p) - s_extend(p)``;
     ``S_psi = 0.5 theta_stride - theta_stride s_swing(p)``;
     ``phi* = arccos(S_L / l_leg)``, ``dphi*/dpsi = -(dS_L/dpsi) / (l_leg sin phi*)``."""
+    # Deviation: G1 -- the paper's sigmoids are fitted to human data (ref. [24]) we do not have; these
+    # are designed from the textbook shape of human swing kinematics and normalised to start and end
+    # exactly at the DS stance configuration.
     p, dp = stride_phase(psi_sup_w, gait)
     L_stan = energy.stance_length(robot, gait)
     L_lift = energy.lifted_length(robot, gait)
