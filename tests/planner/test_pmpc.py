@@ -1,0 +1,122 @@
+"""pMPC (Eq. 2): it never returns NaN or a control outside the boxes whatever the model (Hypothesis),
+respects its caps, warm-starts, implements the ahead scheme (Sec. III-D) and does optimise."""
+
+import types
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from eed.model.lgmff import LGMFFArrays
+from eed.planner.losses import SaturatingLoss
+from eed.planner.pmpc import PMPC, PMPCOptions, objective_numpy
+from tests.model.helpers import fitted_transition
+
+wild = st.floats(allow_nan=True, allow_infinity=True, width=64)
+tame = st.floats(-1e3, 1e3, allow_nan=False)
+
+
+@st.composite
+def problems(draw):
+    D, U, M, H = draw(st.integers(1, 4)), draw(st.integers(1, 2)), draw(st.integers(1, 5)), draw(st.integers(1, 3))
+    el = st.one_of(tame, wild) if draw(st.booleans()) else tame
+    arr = lambda shape: draw(arrays(np.float64, shape, elements=el))
+    a = LGMFFArrays(Omega=arr((M, D + U)), b=arr(M), Wc=arr((M, D)), Ws=arr((M, D)), y_mean=arr(D),
+                    noise_var=np.abs(arr(D)), Bcc=arr((M, M)), Bss=arr((M, M)), Bsc=arr((M, M)))
+    model = types.SimpleNamespace(D=D, U=U, delta=draw(st.booleans()), arrays=a)
+    mu = draw(arrays(np.float64, D, elements=tame))
+    L = draw(arrays(np.float64, (D, D), elements=st.floats(-10, 10)))
+    lo = draw(arrays(np.float64, (H, U), elements=st.floats(-10, 10)))
+    width = draw(arrays(np.float64, (H, U), elements=st.floats(0, 10)))
+    loss = SaturatingLoss(draw(arrays(np.float64, 2, elements=st.floats(0, 5))),
+                          draw(arrays(np.float64, (2, D), elements=tame)),
+                          draw(arrays(np.float64, (H, 2), elements=tame)))
+    return model, mu, L @ L.T, loss, lo, lo + width, H
+
+
+@given(problems(), st.booleans())
+def test_plan_is_finite_and_inside_the_boxes_whatever_the_model(fast_kernels, problem, use_fast):
+    model, mu, S, loss, lo, hi, H = problem
+    planner = PMPC(model, PMPCOptions(H=H, max_evaluations=8, deadline=1.0, fast=use_fast))
+    with np.errstate(all="ignore"):
+        for _ in range(2):                      # the second plan is warm-started
+            r = planner.plan(mu, S, loss, lo, hi)
+            assert r.u.shape == lo.shape
+            assert np.all(np.isfinite(r.u))
+            assert np.all(r.u >= lo) and np.all(r.u <= hi)
+            assert not np.isnan(r.value)
+            assert 1 <= r.evaluations <= 8
+            assert r.hit_bound.shape == lo.shape
+
+
+@pytest.fixture(scope="module")
+def problem():
+    model = fitted_transition(D=3, U=2, M=15, seed=11)
+    H = 3
+    loss = SaturatingLoss(np.ones(1), np.array([[1.0, 1.0, 0.0]]), np.full((H, 1), 0.4))
+    return model, loss, -np.ones((H, 2)), np.ones((H, 2))
+
+
+def test_plan_improves_on_the_start_and_on_random_controls(fast_kernels, problem):
+    model, loss, lo, hi = problem
+    mu, S = np.zeros(3), 1e-3 * np.eye(3)
+    r = PMPC(model).plan(mu, S, loss, lo, hi)
+    v0 = objective_numpy(model.arrays, True, mu, S, 0.5 * (lo + hi), loss)[0]
+    rng = np.random.default_rng(0)
+    random_values = [objective_numpy(model.arrays, True, mu, S, rng.uniform(lo, hi), loss)[0]
+                     for _ in range(200)]
+    assert r.value < v0
+    assert r.value <= min(random_values) + 1e-6
+    assert abs(r.value - objective_numpy(model.arrays, True, mu, S, r.u, loss)[0]) < 1e-12
+    # the rollout returned for plotting is the rollout of the plan
+    assert np.allclose(r.means[1:], [m for m, _ in model.rollout(mu, S, r.u)], atol=1e-12)
+
+
+def test_fast_and_readable_planners_agree(fast_kernels, problem):
+    model, loss, lo, hi = problem
+    mu, S = np.array([0.1, -0.2, 0.3]), 1e-3 * np.eye(3)
+    rf = PMPC(model, PMPCOptions(fast=True, deadline=10.0)).plan(mu, S, loss, lo, hi)
+    rn = PMPC(model, PMPCOptions(fast=False, deadline=10.0)).plan(mu, S, loss, lo, hi)
+    assert rf.status == rn.status == "converged" and rf.evaluations == rn.evaluations
+    assert np.max(np.abs(rf.u - rn.u)) < 1e-6 and abs(rf.value - rn.value) < 1e-9
+
+
+def test_caps_warm_start_and_ahead(fast_kernels, problem):
+    model, loss, lo, hi = problem
+    mu, S = np.zeros(3), 1e-3 * np.eye(3)
+    r = PMPC(model, PMPCOptions(max_evaluations=3)).plan(mu, S, loss, lo, hi)
+    assert r.evaluations <= 3
+    r = PMPC(model, PMPCOptions(deadline=0.0)).plan(mu, S, loss, lo, hi)
+    assert r.evaluations == 1 and r.status == "deadline"
+    planner = PMPC(model)
+    first = planner.plan(mu, S, loss, lo, hi)
+    shifted = planner.warm_start(lo, hi)
+    assert np.array_equal(shifted[:-1], first.u[1:]) and np.array_equal(shifted[-1], first.u[-1])
+    assert np.array_equal(planner.warm_start(lo, np.minimum(hi, 0.0)),
+                          np.clip(shifted, lo, np.minimum(hi, 0.0)))
+    planner.reset()
+    assert np.array_equal(planner.warm_start(lo, hi), 0.5 * (lo + hi))
+    # ahead scheme: plan from p(x_{t+1}) = f_M(p(x_t), u_now)
+    u_now = np.array([0.3, -0.1])
+    ahead = PMPC(model).plan_ahead(mu, S, u_now, loss, lo, hi)
+    mu1, S1 = model.step(mu, S, u_now)
+    direct = PMPC(model).plan(mu1, S1, loss, lo, hi)
+    assert np.array_equal(ahead.u, direct.u) and np.array_equal(ahead.means[0], mu1)
+    assert np.array_equal(ahead.extras["predicted_next"][1], S1)
+
+
+def test_bad_planner_input(problem):
+    model, loss, lo, hi = problem
+    planner = PMPC(model)
+    with pytest.raises(ValueError, match="lo > hi"):
+        planner.plan(np.zeros(3), np.eye(3), loss, hi, lo - 3)
+    with pytest.raises(ValueError, match="shape"):
+        planner.plan(np.zeros(3), np.eye(3), loss, lo[:2], hi[:2])
+    with pytest.raises(ValueError, match="NaN"):
+        planner.plan(np.zeros(3), np.eye(3), loss, lo, np.full_like(hi, np.nan))
+    with pytest.raises(ValueError, match="loss"):
+        planner.plan(np.zeros(3), np.eye(3), SaturatingLoss(np.ones(1), np.ones((1, 3)), np.zeros((2, 1))), lo, hi)
+    with pytest.raises(ValueError, match="positive semi-definite"):
+        planner.plan(np.zeros(3), -np.eye(3), loss, lo, hi)
