@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -128,16 +129,18 @@ def stride_phase(psi_sup_w, gait: GaitParams = _G):
 def normalised_sigmoid(p, c: float, w: float):
     """``s(p) = (sigma((p - c)/w) - sigma(-c/w)) / (sigma((1 - c)/w) - sigma(-c/w))`` with the
     logistic sigma: exactly 0 at p = 0 and 1 at p = 1, increasing. Returns ``(s, ds/dp)``."""
+    s0, span = _sigmoid_ends(float(c), float(w))
+    sp = 1.0 / (1.0 + np.exp(-(np.asarray(p, dtype=float) - c) / w))
+    return (sp - s0) / span, sp * (1.0 - sp) / (w * span)
+
+
+@functools.lru_cache(maxsize=64)
+def _sigmoid_ends(c: float, w: float) -> tuple[float, float]:
+    """``sigma(0)`` and ``sigma(1) - sigma(0)`` of the logistic ``sigma((p - c)/w)``."""
     if not w > 0.0:
         raise ValueError(f"sigmoid width must be positive, got {w!r}")
-    p = np.asarray(p, dtype=float)
-
-    def sigma(q):
-        return 1.0 / (1.0 + np.exp(-(q - c) / w))
-
-    s0, s1 = sigma(0.0), sigma(1.0)
-    sp = sigma(p)
-    return (sp - s0) / (s1 - s0), sp * (1.0 - sp) / (w * (s1 - s0))
+    s0 = 1.0 / (1.0 + math.exp(c / w))
+    return s0, 1.0 / (1.0 + math.exp(-(1.0 - c) / w)) - s0
 
 
 def _lift_bump(p, shape: SwingReferenceParams):
