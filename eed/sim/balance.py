@@ -72,6 +72,7 @@ def work_energy_balance(env, controls, limp: bool = False) -> Balance:
         for u in controls:
             d.ctrl[:] = clamp_actuator_velocities(u, env.frame.theta if env.frame is not None else
                                                   np.zeros(4), env.robot)
+            env.window.place(d, env.terrain_heights(), float(d.qpos[0]))
             for _ in range(env.n_substeps):
                 v0 = d.qvel.copy()
                 mujoco.mj_step(m, d)

@@ -40,7 +40,7 @@ from eed.kinematics import foot_position_world, local_from_task
 from eed.observation import LEG_NAMES, SensorFrame
 from eed.params import DEG, RobotParams, TerminationParams
 from eed.sim.robot import ReplicaParams, replica_mjcf
-from eed.sim.terrain import FLAT, TerrainParams, ground_height, sample_heights, terrain_mjcf, tile_geom_z
+from eed.sim.terrain import FLAT, TerrainParams, TerrainWindow, ball_centre_height, sample_heights, terrain_mjcf
 
 __all__ = ["InitialPose", "HipState", "WalkerEnv", "termination_reason", "CommandError"]
 
@@ -106,10 +106,9 @@ class _Index:
     foot_site: np.ndarray = field(default_factory=lambda: np.zeros(2, int))
     foot_sensor: np.ndarray = field(default_factory=lambda: np.zeros((2, 3), int))
     hip_site: int = 0
-    tile_geoms: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
 
 
-def _resolve(model: mujoco.MjModel, n_tiles: int) -> _Index:
+def _resolve(model: mujoco.MjModel) -> _Index:
     def jq(name):
         return int(model.jnt_qposadr[model.joint(name).id])
 
@@ -129,7 +128,6 @@ def _resolve(model: mujoco.MjModel, n_tiles: int) -> _Index:
     ix.foot_sensor = np.array([int(model.sensor_adr[model.sensor(f"F_foot_{leg}").id]) + np.arange(1, 4)
                                for leg in LEG_NAMES])
     ix.hip_site = model.site("hip").id
-    ix.tile_geoms = np.array([model.geom(f"tile_{i}").id for i in range(n_tiles)], dtype=int)
     actuator_order = [model.actuator(f"theta{j}_{leg}").id for leg in LEG_NAMES for j in (1, 2)]
     if actuator_order != [0, 1, 2, 3]:
         raise RuntimeError(f"actuators out of joint order: {actuator_order}")
@@ -153,7 +151,8 @@ class WalkerEnv:
         self.xml = replica_mjcf(robot, replica, terrain_mjcf(terrain))
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
-        self.ix = _resolve(self.model, terrain.n_tiles)
+        self.ix = _resolve(self.model)
+        self.window = TerrainWindow(self.model, terrain)
         self.n_substeps = replica.n_substeps(robot)
         self._gain = self.model.actuator_gainprm.copy()
         self._bias = self.model.actuator_biasprm.copy()
@@ -178,6 +177,17 @@ class WalkerEnv:
         """Tile top heights of the current terrain (for tests and viewers; the walker never sees them)."""
         return self._heights.copy()
 
+    def set_terrain_heights(self, heights) -> None:
+        """Set the course's tile top heights (m, each in ``[0, h_max]``), effective at once
+        (``reset`` draws them from its seed and calls this)."""
+        h = np.asarray(heights, dtype=float)
+        if h.shape != (self.terrain.n_tiles,):
+            raise ValueError(f"expected {self.terrain.n_tiles} tile heights, got shape {h.shape}")
+        if np.any(~np.isfinite(h)) or np.any(h < 0.0) or np.any(h > self.terrain.h_max):
+            raise ValueError(f"tile heights must lie in [0, {self.terrain.h_max}] m")
+        self._heights = h.copy()
+        self.window.place(self.data, self._heights, float(self.data.qpos[self.ROOT_X]), force=True)
+
     def _pose_qpos(self, pose: InitialPose) -> np.ndarray:
         """qpos for ``pose`` with zero spring deflection and the feet ``clearance`` above the ground."""
         m, r = self.robot, self.replica
@@ -192,8 +202,8 @@ class WalkerEnv:
             raise ValueError(f"initial phi must lie in [{m.phi_stop}, {r.phi_max_stop}] rad, got {phi}")
         qpos[self.ix.knee_q] = 2.0 * phi                     # q_knee = theta2 + theta_knee - theta1 = 2 phi
         feet = foot_position_world((pose.hip_x, 0.0), theta[[0, 2]], theta[[1, 3]], pose.theta_T, m)
-        ground = ground_height(self.terrain, self._heights, feet[:, 0], r.foot_radius)
-        qpos[self.ROOT_Z] = float(np.max(ground + r.foot_radius + r.clearance - feet[:, 1]))
+        rest = ball_centre_height(self.terrain, self._heights, feet[:, 0], r.foot_radius)
+        qpos[self.ROOT_Z] = float(np.max(rest + r.clearance - feet[:, 1]))
         return qpos
 
     def _initial_velocity(self, speed: float) -> None:
@@ -222,10 +232,9 @@ class WalkerEnv:
         m, d = self.model, self.data
         pose = InitialPose() if initial_pose is None else initial_pose
         mujoco.mj_resetData(m, d)
-        self._heights = sample_heights(self.terrain, seed)
-        if self.terrain.n_tiles:
-            m.geom_pos[self.ix.tile_geoms, 2] = tile_geom_z(self._heights)
+        self.set_terrain_heights(sample_heights(self.terrain, seed))
         d.qpos[:] = self._pose_qpos(pose)
+        self.window.place(d, self._heights, pose.hip_x, force=True)
         d.act[:] = d.qpos[self.ix.act_q]          # intvelocity setpoints = current rotor angles
         d.ctrl[:] = 0.0
         mujoco.mj_forward(m, d)
@@ -253,6 +262,7 @@ class WalkerEnv:
         u = clamp_actuator_velocities(u_act, self._theta, self.robot)
         m, d = self.model, self.data
         d.ctrl[:] = u
+        self.window.place(d, self._heights, float(d.qpos[self.ROOT_X]))
         mujoco.mj_step(m, d, nstep=self.n_substeps)
         mujoco.mj_forward(m, d)
         if not np.all(np.isfinite(d.qpos)):
@@ -263,24 +273,28 @@ class WalkerEnv:
     # --- observation ---------------------------------------------------------------------------------
 
     def _frame(self) -> SensorFrame:
-        d, ix, tk = self.data, self.ix, self.robot.theta_knee
+        d, ix = self.data, self.ix
         qpos, qvel = d.qpos, d.qvel
         theta_act = qpos[ix.act_q]
-        lever = d.ten_length[ix.lever_tendon]
-        theta_spr = np.array([qpos[ix.spr_q[0]], lever[0] - tk, qpos[ix.spr_q[1]], lever[1] - tk])
-        lever_dot = d.ten_velocity[ix.lever_tendon]
-        theta_spr_dot = np.array([qvel[ix.spr_v[0]], lever_dot[0], qvel[ix.spr_v[1]], lever_dot[1]])
-        F = np.sqrt(np.sum(d.sensordata[ix.foot_sensor] ** 2, axis=1))
+        theta_spr = np.empty(4)
+        theta_spr[0::2] = qpos[ix.spr_q]
+        theta_spr[1::2] = d.ten_length[ix.lever_tendon]
+        theta_spr[1::2] -= self.robot.theta_knee        # Eq. (38): tendon = theta2^spr + theta_knee
+        theta_spr_dot = np.empty(4)
+        theta_spr_dot[0::2] = qvel[ix.spr_v]
+        theta_spr_dot[1::2] = d.ten_velocity[ix.lever_tendon]
+        force = d.sensordata[ix.foot_sensor]             # (2, 3) net contact force per foot
+        F = np.sqrt((force * force).sum(axis=1))
         self._theta = theta_act + theta_spr
-        hip = d.site_xpos[ix.hip_site]
-        feet = d.site_xpos[ix.foot_site][:, [0, 2]]
+        hip = d.site_xpos[ix.hip_site, ::2].copy()
+        feet = d.site_xpos[ix.foot_site][:, ::2]
         extras = {
             "E_potential": float(d.energy[0]),
             "E_kinetic": float(d.energy[1]),
-            "hip_pos": np.array([hip[0], hip[2]]),
-            "hip_vel": np.array([qvel[self.ROOT_X], qvel[self.ROOT_Z]]),
-            "foot_pos": feet.copy(),
-            "P_z_true": float(hip[2] - feet[:, 1].min()),
+            "hip_pos": hip,
+            "hip_vel": qvel[:2].copy(),                  # root_x, root_z: the hip site is on the root
+            "foot_pos": feet,
+            "P_z_true": float(hip[1] - feet[:, 1].min()),
             "distance": float(hip[0] - self._x0),
             "qpos": qpos.copy(),
             "qvel": qvel.copy(),
@@ -290,6 +304,13 @@ class WalkerEnv:
             theta_act_dot=qvel[ix.act_v], theta_spr_dot=theta_spr_dot,
             theta_T=float(qpos[self.ROOT_PITCH]), theta_T_dot=float(qvel[self.ROOT_PITCH]),
             F_foot=F, extras=extras)
+
+    def observe(self) -> SensorFrame:
+        """``mj_forward`` and the frame of the current MuJoCo state (e.g. after editing ``data.qpos``)."""
+        self.window.place(self.data, self._heights, float(self.data.qpos[self.ROOT_X]))
+        mujoco.mj_forward(self.model, self.data)
+        self.frame = self._frame()
+        return self.frame
 
     # --- ground truth helpers --------------------------------------------------------------------------
 

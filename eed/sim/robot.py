@@ -204,6 +204,9 @@ def _leg_mjcf(leg: str, y: float, robot: RobotParams, rep: ReplicaParams) -> str
     lt, ls = robot.l_thigh, robot.l_shin
     knee_lo, knee_hi = 2.0 * robot.phi_stop, 2.0 * rep.phi_max_stop
     rI = rep.m_rotor * 1e-3
+    # knee link, rigid with the shin at theta_knee: in the shin frame (shin along local angle 0) it
+    # points along local angle -theta_knee, i.e. along theta2 in the torso frame (parallelogram)
+    rx, rz = -robot.l_knee * math.cos(robot.theta_knee), robot.l_knee * math.sin(robot.theta_knee)
     inertia_rod = lambda m, l: (m * l * l / 12.0)  # noqa: E731  thin rod about its centre
     return f"""
     <body name="thigh_rotor_{leg}" pos="0 {y:.6g} 0">
@@ -222,6 +225,8 @@ def _leg_mjcf(leg: str, y: float, robot: RobotParams, rep: ReplicaParams) -> str
           <geom name="foot_{leg}" class="foot" pos="{-ls} 0 0"/>
           <site name="foot_{leg}" pos="{-ls} 0 0"/>
           <site name="knee_{leg}" pos="0 0 0"/>
+          <geom name="knee_link_{leg}" class="link" fromto="0 0 0 {rx:.10g} 0 {rz:.10g}" size="0.008"/>
+          <site name="rod_end_{leg}" pos="{rx:.10g} 0 {rz:.10g}"/>
         </body>
       </body>
     </body>

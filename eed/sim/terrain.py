@@ -2,11 +2,17 @@
 
 Rough ground is a row of thin boxes ("tiles") of length ``tile_length`` whose top faces lie at heights
 drawn i.i.d. uniform in ``[0, h_max]``, so the steps between tiles are *true edges* (no ramps, unlike
-a heightfield). Before the first and after the last tile, long boxes at height 0 continue the ground.
-Heights are re-drawn at every reset from a seed and written into ``model.geom_pos`` at run time (the
-boxes keep their size, only their z position moves), so no recompilation is needed. The walker is
-never told the heights: they appear in no :class:`eed.observation.SensorFrame` field (the env offers
-them only to tests and viewers through :meth:`eed.sim.env.WalkerEnv.terrain_heights`).
+a heightfield). The course (``x_start`` to ``x_end``, 310 tiles) is shown through a window of
+``window_tiles`` boxes on mocap bodies that follows the robot (:class:`TerrainWindow`: from
+``window_behind`` behind the hip forward; feet and torso never leave it): MuJoCo then computes
+kinematics and collisions for 40 boxes instead of 310, and heights and positions are written into
+``mjData.mocap_pos`` at run time, so a reset re-draws the terrain without recompiling. Outside the
+window (before ``x_start``, after ``x_end``) a plane 2 mm below zero continues the ground.
+(Static world geoms would not do: MuJoCo's midphase keeps their compile-time bounding boxes, so a
+moved tile can let a foot sink into it unseen -- a bug an earlier version of this replica had.)
+The walker is never told the heights: they appear in no :class:`eed.observation.SensorFrame` field
+(the env offers them only to tests and viewers through
+:meth:`eed.sim.env.WalkerEnv.terrain_heights`).
 
 # Deviation: the paper gives the height range only; tile length (10 cm, about a third of a step) and
 # the i.i.d. uniform distribution are choices of this replica.
@@ -34,6 +40,8 @@ class TerrainParams:
         0.10, "-", "m", "chosen here: paper gives none; ~1/3 of a 0.28 m step, so most steps meet an edge")
     x_start: float = param(-1.0, "-", "m", "chosen here: tiles start behind the initial stance")
     x_end: float = param(30.0, "-", "m", "chosen here: beyond the 20 m target distance (Sec. III-D)")
+    window_tiles: int = param(40, "-", "-", "chosen here: 4 m of tiles simulated around the robot")
+    window_behind: float = param(1.5, "-", "m", "chosen here: the window starts this far behind the hip")
     seed: int | None = param(
         None, "-", "-", "chosen here: None draws the heights from each reset's seed; an int fixes one terrain")
 
@@ -42,12 +50,19 @@ class TerrainParams:
             raise ValueError(f"h_max must lie in [0, 0.05] m, got {self.h_max!r}")
         if not (math.isfinite(self.tile_length) and self.tile_length >= 0.01):
             raise ValueError(f"tile_length must be >= 0.01 m, got {self.tile_length!r}")
+        if self.window_tiles < 2 or self.window_behind < 0.6:
+            raise ValueError("the terrain window needs >= 2 tiles and >= 0.6 m behind the hip")
         if not self.x_end > self.x_start + self.tile_length:
             raise ValueError("x_end must lie beyond x_start by at least one tile")
 
     @property
     def flat(self) -> bool:
         return self.h_max == 0.0
+
+    @property
+    def n_window(self) -> int:
+        """Number of tile bodies in the model."""
+        return min(self.window_tiles, self.n_tiles)
 
     @property
     def n_tiles(self) -> int:
@@ -73,25 +88,59 @@ def sample_heights(terrain: TerrainParams, seed: int | None) -> np.ndarray:
     return rng.uniform(0.0, terrain.h_max, terrain.n_tiles)
 
 
+FLOOR_BELOW = 0.002
+"""Depth of the catch-all plane under rough terrain (m): below every tile top, so never touched
+where tiles are, and 2 mm below the course outside the tiles."""
+
+
 def terrain_mjcf(terrain: TerrainParams) -> str:
-    """``<geom>`` elements of the ground (class ``ground`` of :func:`eed.sim.robot.replica_mjcf`)."""
+    """Worldbody elements of the ground (geom class ``ground`` of :func:`eed.sim.robot.replica_mjcf`):
+    a plane at z = 0 if flat; else a plane at ``-FLOOR_BELOW`` and ``n_window`` mocap tile bodies
+    (placed by :class:`TerrainWindow` at every reset and step)."""
     if terrain.flat:
         return '<geom name="floor" class="ground" type="plane" size="50 1 0.1" pos="20 0 0"/>'
     half_t = 0.5 * TILE_THICKNESS
-    edges = terrain.tile_edges()
-    rows = []
-    pad = 50.0
-    rows.append(f'<geom name="ground_before" class="ground" type="box" size="{pad / 2} 0.5 {half_t}" '
-                f'pos="{edges[0] - pad / 2:.6f} 0 {-half_t}"/>')
-    rows.append(f'<geom name="ground_after" class="ground" type="box" size="{pad / 2} 0.5 {half_t}" '
-                f'pos="{edges[-1] + pad / 2:.6f} 0 {-half_t}"/>')
-    for i in range(terrain.n_tiles):
-        xc = 0.5 * (edges[i] + edges[i + 1])
-        shade = 0.62 + 0.08 * (i % 2)
-        rows.append(f'<geom name="tile_{i}" class="ground" type="box" '
-                    f'size="{terrain.tile_length / 2:.6f} 0.5 {half_t}" pos="{xc:.6f} 0 {-half_t}" '
-                    f'rgba="{shade} {shade} {shade - 0.05} 1"/>')
+    rows = [f'<geom name="floor" class="ground" type="plane" size="50 1 0.1" pos="20 0 {-FLOOR_BELOW}"/>']
+    for j in range(terrain.n_window):
+        shade = 0.62 + 0.08 * (j % 2)
+        rows.append(f'<body name="tile_{j}" mocap="true" pos="{terrain.x_start + (j + 0.5) * terrain.tile_length:.6f} 0 {-half_t}">'
+                    f'<geom name="tile_{j}" class="ground" type="box" '
+                    f'size="{terrain.tile_length / 2:.6f} 0.5 {half_t}" rgba="{shade} {shade} {shade - 0.05} 1"/></body>')
     return "\n    ".join(rows)
+
+
+class TerrainWindow:
+    """Shows course tiles ``k0 .. k0 + n_window - 1`` on the model's tile bodies, with
+    ``k0 = floor((hip_x - window_behind - x_start) / tile_length)`` clipped to the course."""
+
+    def __init__(self, model, terrain: TerrainParams):
+        self.terrain = terrain
+        self.mocap = np.array([model.body_mocapid[model.body(f"tile_{j}").id]
+                               for j in range(terrain.n_window)], dtype=int)
+        self.k0 = -1
+
+    def first_tile(self, hip_x: float) -> int:
+        t = self.terrain
+        k0 = int(math.floor((hip_x - t.window_behind - t.x_start) / t.tile_length))
+        return min(max(k0, 0), t.n_tiles - t.n_window)
+
+    def place(self, data, heights: np.ndarray, hip_x: float, force: bool = False) -> None:
+        """Move the tile bodies so the window covers the hip (no-op if it already does)."""
+        if self.mocap.size == 0:
+            return
+        k0 = self.first_tile(hip_x)
+        if k0 == self.k0 and not force:
+            return
+        t = self.terrain
+        k = k0 + np.arange(t.n_window)
+        data.mocap_pos[self.mocap, 0] = t.x_start + (k + 0.5) * t.tile_length
+        data.mocap_pos[self.mocap, 2] = tile_geom_z(heights[k])
+        self.k0 = k0
+
+    def covered(self) -> tuple[float, float]:
+        """x range currently covered by tiles."""
+        t = self.terrain
+        return t.x_start + self.k0 * t.tile_length, t.x_start + (self.k0 + t.n_window) * t.tile_length
 
 
 def tile_geom_z(heights: np.ndarray) -> np.ndarray:
@@ -113,4 +162,24 @@ def ground_height(terrain: TerrainParams, heights: np.ndarray, x, half_width: fl
         a, b = max(lo[k], 0), min(hi[k], heights.size - 1)
         if a <= b:
             out[k] = max(0.0, float(np.max(heights[a:b + 1])))
+    return out
+
+
+def ball_centre_height(terrain: TerrainParams, heights: np.ndarray, x, radius: float):
+    """Height of the centre of a ball of ``radius`` resting on the ground at horizontal position x:
+    ``max`` over tiles of ``h_i + radius`` (x over the tile) or ``h_i + sqrt(radius^2 - dx^2)`` (the
+    ball touches the tile's top edge at horizontal distance dx < radius); ground 0 outside the tiles."""
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    if terrain.flat:
+        return np.full_like(x, radius)
+    edges = terrain.tile_edges()
+    out = np.full_like(x, radius)
+    for k in range(x.size):
+        lo = max(int(np.searchsorted(edges, x[k] - radius, side="right")) - 1, 0)
+        hi = min(int(np.searchsorted(edges, x[k] + radius, side="left")) - 1, heights.size - 1)
+        for i in range(lo, hi + 1):
+            a, b = edges[i], edges[i + 1]
+            dx = 0.0 if a <= x[k] <= b else min(abs(x[k] - a), abs(x[k] - b))
+            if dx < radius:
+                out[k] = max(out[k], heights[i] + math.sqrt(radius * radius - dx * dx))
     return out

@@ -1,0 +1,205 @@
+"""WalkerEnv: reset/settle, standing, limp fall, foot force thresholds, the one clamp, termination
+(issue 3, items 2, 3 and 5)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from eed import states
+from eed.actuation import CommandError
+from eed.kinematics import local_rates_from_task, task_from_local
+from eed.observation import LEFT, RIGHT, SensorFrame
+from eed.params import DEG, GaitParams, RobotParams, TerminationParams
+from eed.sim.demo import retraction_command, stand_then_retract
+from eed.sim.env import InitialPose, WalkerEnv, termination_reason
+
+R = RobotParams()
+G = GaitParams()
+MG = R.m * R.g
+EXTRAS = {"E_potential", "E_kinetic", "hip_pos", "hip_vel", "foot_pos", "P_z_true", "distance",
+          "qpos", "qvel"}
+
+
+@pytest.fixture(scope="module")
+def env():
+    return WalkerEnv()
+
+
+def _vertical_forces(env):
+    return -env.data.sensordata[env.ix.foot_sensor][:, 2]
+
+
+def test_reset_returns_a_settled_double_support_frame(env):
+    f = env.reset(0)
+    assert isinstance(f, SensorFrame) and f.t == 0.0
+    assert set(f.extras) == EXTRAS
+    assert np.all(f.F_foot > 40.0)                       # both feet loaded after settling
+    assert f.extras["E_kinetic"] < 1e-3                  # at rest
+    assert abs(f.theta_T) < 0.5 * DEG
+    # intvelocity setpoints were set to the rotor angles (they reset to 0 otherwise, walking notes):
+    # after settling the rotors sit within the servo's static error tau / kp (< 10 N m / 800) of them
+    err = np.abs(env.data.act - f.theta_act)
+    assert np.max(err) < 10.0 / env.replica.servo_kp
+    assert np.allclose(env.data.act, InitialPose().joint_angles(R))
+    phi, psi = task_from_local(f.theta[[0, 2]], f.theta[[1, 3]])
+    psi_w = psi + f.theta_T
+    assert np.degrees(psi_w) == pytest.approx([14.0, -14.0], abs=1.5)   # left rear, right front
+    assert np.all(np.degrees(phi) > 14.0) and np.all(np.degrees(phi) < 17.0)  # springs compressed
+
+
+def test_standing_holds_and_foot_forces_sum_to_mg(env):
+    env.reset(0)
+    for _ in range(80):                                   # 2 s of zero commands
+        f = env.step(np.zeros(4))
+    assert _vertical_forces(env).sum() == pytest.approx(MG, rel=0.02)
+    assert f.F_foot.sum() == pytest.approx(MG, rel=0.02)  # magnitudes include the small friction
+    assert f.extras["P_z_true"] > 0.46
+    assert abs(f.theta_T) < 0.5 * DEG
+    assert abs(f.extras["distance"]) < 1e-3
+    assert f.t == pytest.approx(2.0)
+
+
+def test_retracted_foot_reads_below_5N_and_support_foot_above_20N(env):
+    env.reset(0)
+    u = retraction_command(RIGHT, 6.0)
+    forces = []
+    for _ in range(4):                                    # 0.1 s at 6 rad/s on phi
+        forces.append(env.step(u).F_foot.copy())
+    forces = np.array(forces)
+    assert forces[-1, RIGHT] < G.F_liftoff                # unloaded within 0.1 s (5 N, Sec. IV-C1)
+    assert np.all(forces[:, LEFT] > G.F_touchdown)        # loaded foot reads > 20 N
+    assert np.all(forces[-2:, RIGHT] == 0.0)              # a lifted foot reads exactly 0
+
+
+def test_limp_robot_falls_within_one_second():
+    env = WalkerEnv(limp=False)
+    env.reset(0)
+    env.set_actuation(False)
+    reason, t = None, 0.0
+    while reason is None and t < 1.0:
+        f = env.step(np.zeros(4))
+        reason, t = env.termination(f), f.t
+    assert reason == "fall" and t < 1.0
+    assert f.extras["P_z_true"] <= TerminationParams().P_z_fall
+
+
+def test_limp_option_at_construction():
+    env = WalkerEnv(limp=True)
+    assert not env.actuated and np.all(env.model.actuator_gainprm == 0.0)
+    env.set_actuation(True)
+    assert env.model.actuator_gainprm[0, 0] == env.replica.servo_kp
+
+
+def test_a_10_rad_s_command_moves_the_rotor_no_faster_than_6_rad_s(env):
+    """The servo setpoint moves at exactly 6 rad/s; the rotor follows it within the servo's
+    tracking error (instantaneous rates overshoot transiently, ~6.9 rad/s measured), so over n
+    steps it moves at most 6 n dt plus the initial setpoint error (< 0.0125 rad, see above)."""
+    env.reset(0)
+    before = env.frame.theta_act.copy()
+    act0 = env.data.act.copy()
+    for n in range(1, 5):
+        env.step([10.0, 10.0, 0.0, 0.0])
+        moved = np.abs(env.frame.theta_act[:2] - before[:2])
+        assert np.all(moved <= 6.0 * n * R.dt + 0.0125)
+        assert np.allclose(np.abs(env.data.act[:2] - act0[:2]), 6.0 * n * R.dt)   # setpoint at 6 rad/s
+    assert np.all(moved > 0.8 * 6.0 * 4 * R.dt)          # and it does move, at about 6 rad/s
+    assert np.all(env.data.ctrl[:2] == [6.0, 6.0])
+
+
+def test_non_finite_or_misshaped_commands_raise(env):
+    env.reset(0)
+    for bad in ([np.nan, 0, 0, 0], [0, np.inf, 0, 0], [0, 0, 0, -np.inf]):
+        with pytest.raises(CommandError):
+            env.step(bad)
+    with pytest.raises(CommandError):
+        env.step([0.0, 0.0, 0.0])
+    with pytest.raises(RuntimeError, match="reset"):
+        WalkerEnv().step(np.zeros(4))
+
+
+def test_joint_limit_command_is_zeroed_by_the_one_clamp(env):
+    """theta1 at its upper hardware limit: a positive command is not passed on."""
+    pose = InitialPose(phi=(14 * DEG, 14 * DEG), psi_w=(14 * DEG, -14 * DEG))
+    env.reset(0, pose)
+    env.frame.theta[0]  # noqa: B018
+    env._theta = env.frame.theta.copy()
+    env._theta[0] = R.theta1_max
+    env.step([3.0, 0.0, 0.0, 0.0])
+    assert env.data.ctrl[0] == 0.0
+
+
+def test_deterministic_for_a_seed():
+    def run():
+        e = WalkerEnv()
+        e.reset(3)
+        u = retraction_command(LEFT, -2.0) + retraction_command(RIGHT, 3.0)
+        return np.concatenate([e.step(u).extras["qpos"] for _ in range(10)])
+    assert np.array_equal(run(), run())
+
+
+def test_initial_speed_moves_the_hip_with_the_feet_at_rest(env):
+    f = env.reset(0, initial_speed=0.5)
+    assert f.extras["hip_vel"][0] == pytest.approx(0.5, abs=1e-9)
+    import mujoco
+    jac = np.zeros((3, env.model.nv))
+    for leg in ("left", "right"):
+        mujoco.mj_jacSite(env.model, env.data, jac, None, env.model.site(f"foot_{leg}").id)
+        assert np.max(np.abs(jac @ env.data.qvel)) < 1e-9
+    f = env.step(np.zeros(4))
+    assert f.extras["distance"] > 0.005
+
+
+def test_support_leg_estimates_match_the_true_hip_in_standing(env):
+    """Table I: CoM ~ hip, from the support leg; P_z above the support foot's centre."""
+    f = env.reset(0)
+    m = states.measure(f, LEFT)
+    hip, foot = f.extras["hip_pos"], f.extras["foot_pos"][LEFT]
+    assert m.P_z == pytest.approx(hip[1] - foot[1], abs=1e-4)
+    # the estimate assumes the support foot at rest; the ball foot's centre rolls with the shin, so
+    # estimate + foot-centre velocity = true hip velocity (exactly)
+    import mujoco
+    jac = np.zeros((3, env.model.nv))
+    mujoco.mj_jacSite(env.model, env.data, jac, None, env.model.site("foot_left").id)
+    v_foot = (jac @ env.data.qvel)[[0, 2]]
+    assert m.P_x_dot + v_foot[0] == pytest.approx(f.extras["hip_vel"][0], abs=1e-9)
+    assert m.P_z_dot + v_foot[1] == pytest.approx(f.extras["hip_vel"][1], abs=1e-9)
+
+
+def test_termination_conditions_of_sec_IIID():
+    p = TerminationParams()
+    assert termination_reason(1.0, 0.46, 0.4, p) is None
+    assert termination_reason(1.0, 0.35, 0.4, p) == "fall"
+    assert termination_reason(1.0, 0.46, -0.75, p) == "back"
+    assert termination_reason(20.0, 0.46, 0.4, p) == "target"
+    assert termination_reason(19.99, 0.46, 0.4, p) is None
+    with pytest.raises(ValueError):
+        termination_reason(math.nan, 0.46, 0.4, p)
+
+
+def test_env_termination_uses_support_leg_estimates_when_given(env):
+    f = env.reset(0)
+    assert env.termination(f) is None
+    assert env.termination(f, P_z=0.3) == "fall"
+    assert env.termination(f, P_x_dot=-1.0) == "back"
+    short = WalkerEnv(termination=TerminationParams(target_distance=0.01))
+    short.reset(0, initial_speed=0.6)
+    reasons = [short.termination(short.step(np.zeros(4))) for _ in range(4)]
+    assert "target" in reasons
+
+
+def test_demo_lifts_the_leg_and_the_robot_tips_over():
+    frames = stand_then_retract(t_stand=0.25, t_after=0.6)
+    phi_r = [task_from_local(f.theta[2], f.theta[3])[0] for f in frames]
+    assert max(phi_r) > 37 * DEG
+    assert frames[12].F_foot[RIGHT] < 5.0
+    assert frames[-1].extras["P_z_true"] < TerminationParams().P_z_fall
+
+
+def test_task_space_velocity_commands_reach_the_rotors(env):
+    env.reset(0)
+    a, b = local_rates_from_task(2.0, 0.0)
+    f = env.step([0.0, 0.0, a, b])
+    f = env.step([0.0, 0.0, a, b])
+    assert f.theta_act_dot[2] == pytest.approx(a, rel=0.15)
+    assert f.theta_act_dot[3] == pytest.approx(b, rel=0.15)
