@@ -7,8 +7,9 @@
   ``psi_k* = S_psi(psi^w_sup,k)`` (Eq. 12-13, :mod:`eed.gait.reference`).
 
 Both are written in the one form the planner takes the Gaussian expectation of
-(``eed.planner.losses``): ``l_k(x) = -sum_i w_i exp(-|a_k,i - c_i^T x|)``, a :class:`LossSpec` with
-``weights (n,)``, ``C (n, D)`` and per-step targets ``a (H, n)``. Rows of C select state entries *by
+(``eed.planner.losses``): ``l_k(x) = -sum_i w_i exp(-|a_k,i - c_i^T x|)``, a
+:class:`eed.planner.losses.SaturatingLoss` (alias :data:`LossSpec`) with ``weights (n,)``, ``C (n, D)``
+and per-step targets ``a (H, n)``; :func:`evaluate` is its deterministic value at point states. Rows of C select state entries *by
 name* from the state layout (:meth:`eed.states.NamedState.names`), so the same code serves every
 formulation that carries the needed entries:
 
@@ -33,12 +34,11 @@ it to :func:`ss_loss_spec` instead.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
-
 import numpy as np
 
 from eed.gait.reference import SwingReferenceParams, swing_reference
 from eed.params import GaitParams, RobotParams
+from eed.planner.losses import SaturatingLoss
 
 _R = RobotParams()
 _G = GaitParams()
@@ -69,37 +69,17 @@ def selector_row(layout, coefficients: dict[str, float]) -> np.ndarray:
     return row
 
 
-@dataclass(frozen=True)
-class LossSpec:
-    """``l_k(x) = -sum_i weights_i exp(-|a[k, i] - C[i] @ x|)`` for horizon steps k = 1..H."""
+LossSpec = SaturatingLoss
+"""The planner's loss type (:class:`eed.planner.losses.SaturatingLoss`): ``weights (n,)``,
+``C (n, D)``, ``a (H, n)``, ``l_k(x) = -sum_i weights_i exp(-|a[k, i] - C[i] @ x|)``; its
+``expected(k, mu, S)`` is the closed-form expectation under ``x ~ N(mu, S)``."""
 
-    weights: np.ndarray
-    """(n,) non-negative weights."""
-    C: np.ndarray
-    """(n, D) rows selecting (combinations of) state entries."""
-    a: np.ndarray
-    """(H, n) per-step targets."""
 
-    def __post_init__(self) -> None:
-        w, C, a = (np.asarray(v, dtype=float) for v in (self.weights, self.C, self.a))
-        if w.ndim != 1 or C.ndim != 2 or a.ndim != 2 or C.shape[0] != w.size or a.shape[1] != w.size:
-            raise ValueError(f"LossSpec shapes must be weights (n,), C (n, D), a (H, n); got "
-                             f"{w.shape}, {C.shape}, {a.shape}")
-        if not (np.all(np.isfinite(w)) and np.all(np.isfinite(C)) and np.all(np.isfinite(a))):
-            raise ValueError("LossSpec holds a NaN or infinite value")
-        for name, v in (("weights", w), ("C", C), ("a", a)):
-            object.__setattr__(self, name, v)
-
-    @property
-    def horizon(self) -> int:
-        return self.a.shape[0]
-
-    def evaluate(self, x) -> np.ndarray:
-        """Deterministic loss of point states: ``x`` (D,) (the same state at every step) or (H, D)
-        (one state per step). Returns (H,)."""
-        x = np.asarray(x, dtype=float)
-        x = np.broadcast_to(x, (self.horizon, self.C.shape[1]))
-        return -np.sum(self.weights * np.exp(-np.abs(self.a - x @ self.C.T)), axis=-1)
+def evaluate(loss: SaturatingLoss, x) -> np.ndarray:
+    """Deterministic loss of point states: ``x`` (D,) (the same state at every step) or (H, D)
+    (one state per step). Returns (H,): ``-sum_i w_i exp(-|a[k, i] - C[i] @ x_k|)``."""
+    x = np.broadcast_to(np.asarray(x, dtype=float), (loss.H, loss.D))
+    return -np.sum(loss.weights * np.exp(-np.abs(loss.a - x @ loss.C.T)), axis=-1)
 
 
 # --- Eq. (21): DS ----------------------------------------------------------------------------------
@@ -207,6 +187,6 @@ def check_horizon(H) -> None:
 
 
 __all__: Sequence[str] = (
-    "ENERGY_ENTRIES", "LossSpec", "ds_loss", "ds_loss_spec", "extrapolate_support_orientation",
+    "ENERGY_ENTRIES", "LossSpec", "ds_loss", "ds_loss_spec", "evaluate", "extrapolate_support_orientation",
     "layout_names", "selector_row", "ss_loss", "ss_loss_spec", "ss_targets", "standard_state_energy",
 )

@@ -52,7 +52,7 @@ def test_ds_spec_equals_the_plain_eq21(E):
     E = np.array(E) + np.array([50.0, 0.0, 0.0, 0.0])
     x = vec(EnergyState, phi_swg=0.3, theta_T=-0.1, E_g=E[0], E_R=E[1], E_T=E[2], E_S=E[3])
     spec = L.ds_loss_spec(EnergyState, 2, E_STAR)
-    np.testing.assert_allclose(spec.evaluate(x), L.ds_loss(E, E_STAR), rtol=1e-12)
+    np.testing.assert_allclose(L.evaluate(spec, x), L.ds_loss(E, E_STAR), rtol=1e-12)
     assert L.ds_loss(E, E_STAR) == pytest.approx(-math.exp(-abs(E_STAR - E.sum())))
 
 
@@ -70,7 +70,7 @@ def test_ss_spec_equals_the_plain_eq23(phi, psi, theta_T, psi_sup_w):
     spec = L.ss_loss_spec(EnergyState, psi_sup_w)
     x = vec(EnergyState, phi_swg=phi, psi_swg=psi, theta_T=theta_T, E_g=50.0)
     ref = swing_reference(np.array(psi_sup_w))
-    np.testing.assert_allclose(spec.evaluate(x), L.ss_loss(ref.phi, ref.psi_w, phi, psi, theta_T),
+    np.testing.assert_allclose(L.evaluate(spec, x), L.ss_loss(ref.phi, ref.psi_w, phi, psi, theta_T),
                                rtol=1e-12)
 
 
@@ -97,11 +97,11 @@ def test_standard_state_ds_loss_is_exact_at_the_linearisation_point():
     x0 = vec(StandardState, P_z=0.46, P_R_dot=0.1, P_T_dot=0.5, theta_spr_1R=0.04)
     spec = L.ds_loss_spec(StandardState, 3, E_STAR, x_lin=x0)
     E0, _ = L.standard_state_energy(x0)
-    np.testing.assert_allclose(spec.evaluate(x0), -math.exp(-abs(E_STAR - E0)), rtol=1e-12)
+    np.testing.assert_allclose(L.evaluate(spec, x0), -math.exp(-abs(E_STAR - E0)), rtol=1e-12)
     # first order: a small step is close to the exact loss
     x1 = x0 + vec(StandardState, P_z=1e-3, P_R_dot=0.01)
     E1, _ = L.standard_state_energy(x1)
-    assert spec.evaluate(x1)[0] == pytest.approx(-math.exp(-abs(E_STAR - E1)), rel=1e-3)
+    assert L.evaluate(spec, x1)[0] == pytest.approx(-math.exp(-abs(E_STAR - E1)), rel=1e-3)
     with pytest.raises(ValueError, match="x_lin"):
         L.ds_loss_spec(StandardState, 3, E_STAR)
 
@@ -124,3 +124,19 @@ def test_bad_layouts_and_inputs_raise():
         L.LossSpec(weights=np.ones(2), C=np.ones((1, 9)), a=np.ones((3, 1)))
     with pytest.raises(ValueError):
         L.ds_loss([1.0, 2.0], E_STAR)
+
+
+@given(st.floats(10 * DEG, 40 * DEG), st.floats(-0.4, 0.4), st.floats(-0.2, 0.2), st.floats(1e-4, 0.05))
+def test_planner_expectation_matches_monte_carlo_and_the_point_value(phi, psi, theta_T, sd):
+    """The planner's closed form E[l_k] (eed.planner.losses) on our Eq. (23) spec: equals the point
+    value as the spread vanishes and a Monte Carlo average for a finite spread."""
+    spec = L.ss_loss_spec(EnergyState, [-0.1, 0.0, 0.1])
+    mu = vec(EnergyState, phi_swg=phi, psi_swg=psi, theta_T=theta_T, E_g=50.0)
+    tiny, _, _ = spec.expected(1, mu, 1e-14 * np.eye(9))
+    assert tiny == pytest.approx(L.evaluate(spec, mu)[1], abs=1e-6)
+    S = sd**2 * np.eye(9)
+    value, _, _ = spec.expected(2, mu, S)
+    rng = np.random.default_rng(0)
+    xs = mu + sd * rng.standard_normal((4000, 9))
+    mc = np.mean(-np.sum(spec.weights * np.exp(-np.abs(spec.a[2] - xs @ spec.C.T)), axis=-1))
+    assert value == pytest.approx(mc, abs=4 * 0.5 * sd / np.sqrt(4000) + 1e-3)

@@ -49,7 +49,7 @@ def test_ds_problem_matches_its_parts():
     box = cs.ds_control_space(52.0, 0.6, 15 * DEG, hold, E_STAR, 3)
     np.testing.assert_allclose(prob.box.lo, box.lo)
     np.testing.assert_allclose(prob.box.hi, box.hi)
-    np.testing.assert_allclose(prob.loss.evaluate(x), [-math.exp(-abs(E_STAR - 53.3))] * 3)
+    np.testing.assert_allclose(gl.evaluate(prob.loss, x), [-math.exp(-abs(E_STAR - 53.3))] * 3)
     # this pose is far from R^DS (psi_sup = -8 deg): the psi_sup hold takes 4.5 rad/s of the budget
     assert hold == pytest.approx(10.0 * 26 * DEG)
     u = pb.theoretical_control("DS", x, EnergyState, 0.0)
