@@ -53,6 +53,7 @@ class InitialPose:
     ``psi^w = +14 deg`` (foot behind the hip) and the right (front) leg at ``psi^w = -14 deg``:
     the DS requirements of Sec. IV-C1 with theta_stride = 28 deg."""
 
+    # Deviation (R5): the paper gives no start pose; this is the DS requirement pose, left leg rear.
     phi: tuple[float, float] = (14.0 * DEG, 14.0 * DEG)
     psi_w: tuple[float, float] = (14.0 * DEG, -14.0 * DEG)
     theta_T: float = 0.0
@@ -209,6 +210,8 @@ class WalkerEnv:
     def _initial_velocity(self, speed: float) -> None:
         """Hip moving forward at ``speed`` with both feet at rest: solve the spring and knee rates of
         each leg from its foot Jacobian; rotors start at rest."""
+        # Deviation (R5): the paper does not say how a trial starts moving; the walking notes' batches
+        # used initial forward speeds 0-0.8 m/s. This gives the speed with both feet planted.
         m, d = self.model, self.data
         d.qvel[:] = 0.0
         d.qvel[self.ROOT_X] = speed
@@ -333,6 +336,7 @@ class WalkerEnv:
         f = self.frame if frame is None else frame
         if f is None:
             raise RuntimeError("call reset() first")
+        # Deviation (R6): without support-leg estimates, ground truth stands in for P_z and P_x_dot.
         Pz = f.extras["P_z_true"] if P_z is None else P_z
         Pxd = float(f.extras["hip_vel"][0]) if P_x_dot is None else P_x_dot
         return termination_reason(f.extras["distance"], Pz, Pxd, self.termination_params)

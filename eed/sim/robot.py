@@ -30,8 +30,8 @@ Structure (generated as MJCF text by :func:`replica_mjcf`; radians throughout):
   ``q_knee = theta2 + theta_knee - theta1 = 2 phi`` (Eq. 34), the foot is at
   ``l_thigh u(theta1) + l_shin u(theta2 + theta_knee)`` and ``L = (l_thigh + l_shin) cos phi``
   (Eq. 36). The knee stop ``phi >= phi_stop`` is the lower limit of the knee joint.
-  # Deviation: the lever and rod are massless (their mass, a few grams on the hardware, is lumped
-  # into the thigh); the design note measured 0.4 mm / 0.15 deg against an explicit 1 g linkage.
+  # Deviation (R1): the lever and rod are massless (their mass is counted in m_thigh); the design
+  # note measured 0.4 mm / 0.15 deg against an explicit linkage with 1 g links over 0.6 s.
 """
 
 from __future__ import annotations
@@ -81,6 +81,8 @@ result on this replica must be reported together with this value, and ablations 
 class ReplicaParams:
     """Physical parameters of the MuJoCo replica that the paper does not give (Sec. IV-A2)."""
 
+    # Deviation (R2): every field below is a replica parameter the paper does not give (Sec. IV-A2
+    # says only "friction and damping in all joints"); the reason for each value is its source.
     # --- masses ---------------------------------------------------------------------------------
     m_thigh: float = param(
         0.20, "m_thigh", "kg",
@@ -118,6 +120,7 @@ class ReplicaParams:
     rotor_frictionloss: float = param(
         0.2, "f_act", "N m", "chosen here: Coulomb gear friction, ~0.5% of the torque limit")
     # --- springs and passive joints -------------------------------------------------------------
+    # Deviation (R3): spring damping, first-class: zeta = 0.2 of the stance leg's radial mode.
     spring_damping: float = param(
         round(spring_damping_for_ratio(SPRING_DAMPING_RATIO), 3), "d_spr", "N m s/rad",
         "chosen here: gives the stance leg's radial mode (6.8 Hz at phi = 14 deg) a damping ratio "
@@ -274,6 +277,8 @@ def replica_mjcf(robot: RobotParams = RobotParams(), replica: ReplicaParams = Re
     acts = []
     for leg in LEG_NAMES:
         for j, (lo, hi) in (("theta1", (lo1, hi1)), ("theta2", (lo2, hi2))):
+            # Deviation (R7): the servo's integrated setpoint is bounded to the joint range (actrange),
+            # the servo-side counterpart of eed.actuation's rule "no driving beyond a joint limit".
             acts.append(
                 f'<intvelocity name="{j}_{leg}" joint="{j}_act_{leg}" kp="{rep.servo_kp}" '
                 f'kv="{rep.servo_kv}" ctrlrange="{-robot.u_max} {robot.u_max}" '

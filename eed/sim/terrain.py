@@ -14,7 +14,7 @@ The walker is never told the heights: they appear in no :class:`eed.observation.
 (the env offers them only to tests and viewers through
 :meth:`eed.sim.env.WalkerEnv.terrain_heights`).
 
-# Deviation: the paper gives the height range only; tile length (10 cm, about a third of a step) and
+# Deviation (R4): the paper gives the height range only; tile length (10 cm, about a third of a step) and
 # the i.i.d. uniform distribution are choices of this replica.
 """
 

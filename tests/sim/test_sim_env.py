@@ -203,3 +203,21 @@ def test_task_space_velocity_commands_reach_the_rotors(env):
     f = env.step([0.0, 0.0, a, b])
     assert f.theta_act_dot[2] == pytest.approx(a, rel=0.15)
     assert f.theta_act_dot[3] == pytest.approx(b, rel=0.15)
+
+
+def test_knee_stop_holds_against_a_full_kick(env):
+    """phi_dot = -6 rad/s on the loaded rear leg for 0.5 s: phi stays at the knee stop (3 deg)."""
+    env.reset(0)
+    phis = [task_from_local(*env.step(retraction_command(LEFT, -6.0)).theta[:2])[0] for _ in range(20)]
+    assert min(phis) > R.phi_stop - 0.2 * DEG
+    assert min(phis) < R.phi_stop + 0.5 * DEG              # and the kick does reach the stop
+
+
+def test_hardware_limit_on_theta1_holds(env):
+    """Both right actuators at -6 rad/s for 1 s: theta1 stops at 36.5 deg (stiff tendon limit, the
+    clamp and the servo's setpoint range), within 0.2 deg."""
+    env.reset(0)
+    u = np.array([0.0, 0.0, -6.0, -6.0])
+    th = [env.step(u).theta[2] for _ in range(40)]
+    assert min(th) > R.theta1_min - 0.2 * DEG
+    assert min(th) < R.theta1_min + 0.5 * DEG
