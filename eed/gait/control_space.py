@@ -152,7 +152,8 @@ def _check_mode(mode: str, delta: float) -> None:
 def ds_control_space(E_g, E_T, phi_sup, psi_sup_dot_hold, E_star: float, H: int,
                      mode: Mode = "state-aware", delta: float = _P.delta_sim,
                      robot: RobotParams = _R,
-                     params: ControlSpaceParams = ControlSpaceParams()) -> ControlBox:
+                     params: ControlSpaceParams = ControlSpaceParams(),
+                     phi_guard: float | None = None) -> ControlBox:
     """Eq. (29) per horizon step: ``phi_sup_dot in [u* - delta, u* + delta]`` within
     ``|phi_sup_dot| <= u_max - |psi_sup_dot_hold|`` and above the knee-stop guard.
 
@@ -161,21 +162,31 @@ def ds_control_space(E_g, E_T, phi_sup, psi_sup_dot_hold, E_star: float, H: int,
     or (H,) per-step predictions. The start state is *not* propagated under u* here, unlike in SS:
     in DS the kick works against the loaded springs, so commanded actuator motion does not move phi
     one for one, and DS lasts only 1-3 steps. Only the first control is applied, and its box is
-    recomputed from the measured state at every control step."""
+    recomputed from the measured state at every control step.
+
+    Knee guard: ``phi_guard`` (default ``phi_sup``) is propagated under each step's *lower* bound,
+    ``phi_g,k+1 = phi_g,k + dt lo_k``, and ``lo_k >= (phi_stop + margin - phi_g,k) / dt``, so every
+    control sequence inside the boxes keeps it above the floor over the whole horizon. Pass the
+    actuator-side inner angle (Eq. 34 of ``theta_act``, no spring deflection): under load the springs
+    hide how far the actuators have extended the leg, and give it back when the foot unloads."""
     _check_mode(mode, delta)
     _check_horizon(H)
     E_g, E_T, phi, hold = (np.broadcast_to(np.asarray(v, dtype=float), (H,))
                            for v in (E_g, E_T, phi_sup, psi_sup_dot_hold))
     u = theoretical_kick(E_g, E_T, phi, E_star, robot)
     A = np.maximum(robot.u_max - np.abs(hold), 0.0)
-    floor = np.clip(_phi_floor_rate(phi, robot, params), -A, A)
-    if mode == "state-aware":
-        lo, hi = _clip_box(u - delta, u + delta, floor, A)
-    elif mode == "full":
-        lo, hi = floor, A
-    else:  # "none": u* made feasible
-        lo = hi = np.clip(u, floor, A)
-    return ControlBox(lo=np.array(lo)[:, None], hi=np.array(hi)[:, None], u_star=u[:, None])
+    lo, hi = np.empty(H), np.empty(H)
+    guard = float(phi[0] if phi_guard is None else phi_guard)
+    for k in range(H):
+        floor = min(max(float(_phi_floor_rate(guard, robot, params)), -A[k]), A[k])
+        if mode == "state-aware":
+            lo[k], hi[k] = _clip_box(u[k] - delta, u[k] + delta, floor, A[k])
+        elif mode == "full":
+            lo[k], hi[k] = floor, A[k]
+        else:  # "none": u* made feasible
+            lo[k] = hi[k] = np.clip(u[k], floor, A[k])
+        guard += robot.dt * lo[k]
+    return ControlBox(lo=lo[:, None], hi=hi[:, None], u_star=u[:, None])
 
 
 def ss_control_space(phi_swg: float, psi_swg_w: float, phi_ref_seq, psi_ref_seq, H: int | None = None,

@@ -95,17 +95,22 @@ def step_problem(phase: Phase, x, layout, psi_sup_w_dot: float, H: int = _P.H,
                  robot: RobotParams = _R, gait: GaitParams = _G, planner: PlannerParams = _P,
                  gains: HoldGains = HoldGains(),
                  shape: SwingReferenceParams = SwingReferenceParams(),
-                 params: cs.ControlSpaceParams = cs.ControlSpaceParams()) -> StepProblem:
+                 params: cs.ControlSpaceParams = cs.ControlSpaceParams(),
+                 phi_sup_act: float | None = None) -> StepProblem:
     """The DS or SS planning problem from the start state ``x``.
 
     ``psi_sup_w_dot`` is the support leg's world rotation rate used to forecast the SS references
     (deviation G5), e.g. ``m.sup.psi_dot + frame.theta_T_dot`` from :func:`eed.states.measure`;
-    it is ignored in DS. For the standard state, the DS loss is linearised about ``x`` (deviation G4)."""
+    it is ignored in DS. ``phi_sup_act``, the support leg's actuator-side inner angle (Eq. 34 of
+    ``theta_act``), feeds the DS knee guard (:func:`eed.gait.control_space.ds_control_space`); without
+    it the guard uses ``phi_sup``. For the standard state, the DS loss is linearised about ``x``
+    (deviation G4)."""
     q = planning_quantities(x, layout, robot)
     if phase == DS:
         E_star = ds_reference(robot, gait).E_star
         hold = float(ds_holds(q.phi_swg, q.psi_swg, q.psi_sup, q.theta_T, gains, robot, gait)[2])
-        box = cs.ds_control_space(q.E_g, q.E_T, q.phi_sup, hold, E_star, H, mode, delta, robot, params)
+        box = cs.ds_control_space(q.E_g, q.E_T, q.phi_sup, hold, E_star, H, mode, delta, robot, params,
+                                  phi_guard=phi_sup_act)
         return StepProblem(DS, gl.ds_loss_spec(layout, H, E_star, x_lin=x, robot=robot), box)
     if phase == SS:
         psi_seq = gl.extrapolate_support_orientation(q.psi_sup_w, psi_sup_w_dot, H, robot.dt, first_step=1)

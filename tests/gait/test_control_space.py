@@ -51,10 +51,27 @@ def test_ds_box_by_hand():
     box = cs.ds_control_space(52.0, 0.5, 16 * DEG, 0.3, E_STAR, H=3)
     u = -4.26339
     np.testing.assert_allclose(box.u_star, np.full((3, 1), u), atol=1e-4)
-    np.testing.assert_allclose(box.lo, np.full((3, 1), u - 1.2), atol=1e-4)   # -5.476 >= -(6 - 0.3)
-    np.testing.assert_allclose(box.hi, np.full((3, 1), u + 1.2), atol=1e-4)
+    # step 1: [u - 1.2, u + 1.2] (inside |.| <= 6 - 0.3); guard inactive at 16 deg
+    assert box.lo[0, 0] == pytest.approx(u - 1.2, abs=1e-4)
+    assert box.hi[0, 0] == pytest.approx(u + 1.2, abs=1e-4)
+    # step 2: after a step at lo_1 the guard angle is 16 deg + dt lo_1 = 8.2 deg; reaching 5 deg
+    # allows -2.2 rad/s, above the whole box [u - 1.2, u + 1.2]: the box collapses onto the guard
+    phi2 = 16 * DEG + R.dt * box.lo[0, 0]
+    assert (FLOOR - phi2) / R.dt > u + 1.2
+    assert box.lo[1, 0] == box.hi[1, 0] == pytest.approx((FLOOR - phi2) / R.dt, abs=1e-9)
+    # step 3: the guard angle is at the floor, no further extension
+    assert box.lo[2, 0] == box.hi[2, 0] == pytest.approx(0.0, abs=1e-9)
     tight = cs.ds_control_space(52.0, 0.5, 16 * DEG, 1.0, E_STAR, H=1)      # bound 6 - 1 = 5
     assert tight.lo[0, 0] == pytest.approx(-5.0) and tight.hi[0, 0] == pytest.approx(u + 1.2, abs=1e-4)
+
+
+def test_guard_uses_the_actuator_side_angle_when_given():
+    # loaded springs: measured phi 18 deg, actuators already at 8 deg -> only 3 deg of travel left
+    box = cs.ds_control_space(50.0, 0.0, 18 * DEG, 0.0, E_STAR, H=2, phi_guard=8 * DEG)
+    assert box.lo[0, 0] == pytest.approx((FLOOR - 8 * DEG) / R.dt)
+    assert box.lo[1, 0] == pytest.approx(0.0, abs=1e-12) and box.hi[1, 0] >= 0.0
+    free = cs.ds_control_space(50.0, 0.0, 18 * DEG, 0.0, E_STAR, H=1)
+    assert free.lo[0, 0] < box.lo[0, 0]
 
 
 def test_first_kick_guard_keeps_phi_above_the_knee_stop():
@@ -76,15 +93,14 @@ def test_ds_boxes_are_never_empty_and_actuator_feasible(E_g, E_T, phi, hold, mod
     assert np.all(box.lo <= box.hi)
     # both support actuators stay within +-u_max with the psi_sup hold: |phi_dot| + |hold| <= u_max
     assert np.all(np.abs(box.lo) <= A + 1e-12) and np.all(np.abs(box.hi) <= A + 1e-12)
+    # step 1: u* made feasible (actuator bound, knee guard) lies in the box
     floor = np.clip((FLOOR - phi) / R.dt, -A, A)
-    feasible_u_star = np.clip(box.u_star, floor, A)
-    assert np.all((box.lo - 1e-12 <= feasible_u_star) & (feasible_u_star <= box.hi + 1e-12))
-    clipped = np.clip(box.u_star, box.lo, box.hi)
+    feasible = np.clip(box.u_star[0, 0], floor, A)
+    assert box.lo[0, 0] - 1e-12 <= feasible <= box.hi[0, 0] + 1e-12
+    if phi >= FLOOR:  # any control sequence inside the boxes keeps phi above the floor
+        assert np.all(phi + R.dt * np.cumsum(box.lo[:, 0]) >= FLOOR - 1e-12)
     if mode == "state-aware":
         assert np.all(box.hi - box.lo <= 2 * delta + 1e-12)
-        # u* lies in the box unless the bound or the guard excludes it
-        inside = (np.abs(box.u_star) <= A) & (phi + R.dt * box.u_star >= FLOOR)
-        assert np.all(np.where(inside, clipped == box.u_star, True))
     if mode == "none":
         np.testing.assert_array_equal(box.lo, box.hi)
 
