@@ -24,9 +24,11 @@ lies inside it is what the planner can explore without the clamp distorting its 
   when the two needs together exceed it.
 
 Each box is clipped into its bound end by end, so it is never empty: a box wholly outside collapses
-to the feasible bound nearest to it. Knee-stop guard (both phases, all modes): a control may not
-drive phi below ``phi_stop + margin`` within one step, ``phi + dt u >= phi_floor``; the walking notes
-found that the first kick from rest otherwise hyperextends the knee.
+to the feasible bound nearest to it. Knee-stop guard (both phases, all modes; deviations G7, G9): a
+control may not drive phi below ``phi_stop + margin`` within one step, ``phi + dt u >= phi_floor``; in
+DS the guarded angle (best: the actuator-side phi) is propagated under the lower bounds so that no
+control sequence inside the boxes passes the floor over the horizon. The walking notes found that the
+first kick from rest otherwise hyperextends the knee.
 
 Modes for the ablations of Sec. V-A2: ``"state-aware"`` (ours, the boxes above), ``"full"`` (the
 actuator range, "standard pMPC": +-u_max per task dimension less the hold rate in DS, as the paper's
