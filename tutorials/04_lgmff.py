@@ -34,13 +34,13 @@ import time
 import matplotlib.pyplot as plt
 import numpy as np
 
-from eed import kinematics, states
+from eed import states
 from eed.model.lgmff import LGMFF
 from eed.model.transition import TransitionModel
-from eed.observation import LEFT
 from eed.sim.env import WalkerEnv
 
 from _figures import FAST, save
+from _replica_data import train_and_test
 
 rng = np.random.default_rng(0)
 
@@ -169,34 +169,13 @@ assert gap_update < 1e-9
 # $\dot\phi \in [-0.8, 0.8]$ rad/s (held 0.1 s each; the actuators are otherwise pulled back to their start),
 # and record the 9-D energy state of Eq. (16) with the rear (left) leg as support.
 # `TransitionModel` learns the *change* $x_{t+1} - x_t$ with one LGM-FF (inputs $[x_t, u_t] \in \mathbb R^{10}$).
-# This is a teaching dataset — a stand-in for the MBRL loop's data (tutorial 08), not the paper's.
+# This is a teaching dataset (`tutorials/_replica_data.py`) — a stand-in for the MBRL loop's data
+# (tutorial 08), not the paper's.
 
 # %%
-def pumping_episode(env, seed, n_steps, amplitude=0.8):
-    """Transitions (x, u, x_next) of the replica standing while both knees are pumped at random."""
-    frame = env.reset(seed)
-    pump = np.random.default_rng(seed)
-    theta_act0 = frame.theta_act.copy()
-    x = states.build_state("eed", frame, LEFT).to_vector()
-    X, U, X_next, u = [], [], [], np.zeros(1)
-    for k in range(n_steps):
-        if k % 4 == 0:
-            u = pump.uniform(-amplitude, amplitude, 1)
-        command = 10.0 * (theta_act0 - frame.theta_act)               # pull the actuators back
-        for leg in (0, 1):
-            command[2 * leg:2 * leg + 2] += kinematics.local_rates_from_task(u[0], 0.0)
-        frame = env.step(command)
-        x_next = states.build_state("eed", frame, LEFT).to_vector()
-        X.append(x), U.append(u.copy()), X_next.append(x_next)
-        x = x_next
-    return np.array(X), np.array(U), np.array(X_next)
-
-
 env = WalkerEnv()
 n_episodes, n_steps = (3, 160) if FAST else (6, 200)
-episodes = [pumping_episode(env, seed, n_steps) for seed in range(n_episodes)]
-X_train, U_train, Xn_train = (np.concatenate(parts) for parts in zip(*episodes[:-1]))
-X_test, U_test, Xn_test = episodes[-1]
+(X_train, U_train, Xn_train), (X_test, U_test, Xn_test) = train_and_test(env, n_episodes, n_steps)
 names = states.EnergyState.names()
 print(f"{len(X_train)} training and {len(X_test)} test transitions of the {len(names)}-D energy state")
 
