@@ -323,6 +323,6 @@ class ViewerApp:
 
     def _place_camera(self, client, x: float = 0.0) -> None:
         target = np.array([x, 0.0, CAMERA_TARGET_Z])
-        with client.atomic():
-            client.camera.look_at = target
+        with client.atomic():  # position first: viser moves look_at along with a new position
             client.camera.position = target + CAMERA_OFFSET
+            client.camera.look_at = target

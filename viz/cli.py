@@ -48,36 +48,28 @@ def replay_model(source) -> mujoco.MjModel:
 
 def run(args: argparse.Namespace) -> int:
     from viz.app import ViewerApp
-    from viz.sources import QueueSource, ReplaySource
+    from viz.sources import ReplaySource
 
-    producer = None
-    if args.replay is not None:
-        try:
-            source = ReplaySource(args.replay, speed=args.speed, loop=args.loop)
-        except (FileNotFoundError, ValueError) as exc:
-            print(f"eed view: {exc}", file=sys.stderr)
-            return 2
-        model = replay_model(source)
-        on_speed = None
-    else:
-        from viz.toy import Producer, ToyWalker
-        walker = ToyWalker()
-        model = walker.model
-        source = QueueSource("demo (toy walker)")
-        producer = Producer(walker, source.push)
-        def on_speed(v_p: float) -> None:
-            with producer.lock:
-                walker.set_speed(v_p)
-    app = ViewerApp(model, source, host=args.host, port=args.port, on_gait_speed=on_speed)
-    app.start()
-    if producer is not None:
-        producer.start()
+    if args.demo:
+        return run_demo(args)
     try:
-        code = app.run(args.max_seconds)
+        source = ReplaySource(args.replay, speed=args.speed, loop=args.loop)
+    except (FileNotFoundError, ValueError) as exc:
+        print(f"eed view: {exc}", file=sys.stderr)
+        return 2
+    app = ViewerApp(replay_model(source), source, host=args.host, port=args.port)
+    return app.run(args.max_seconds)
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    from viz.toy import start_demo
+
+    demo = start_demo(host=args.host, port=args.port, verbose=True)
+    try:
+        code = demo.app.run(args.max_seconds)
     finally:
-        if producer is not None:
-            producer.stop()
-            if producer.error is not None:
-                print(f"eed view: the producer failed: {producer.error!r}", file=sys.stderr)
-                code = 1
+        demo.producer.stop()
+    if demo.producer.error is not None:
+        print(f"eed view: the producer failed: {demo.producer.error!r}", file=sys.stderr)
+        code = 1
     return code

@@ -19,6 +19,19 @@ CHROMIUM_FLAGS = (
 VIEWPORT = {"width": 1280, "height": 720}  # smaller viewports let the WebGL notice block clicks
 
 
+def wait_for(predicate, timeout: float = 10.0, step: float = 0.05):
+    """Poll ``predicate()`` until it is truthy or ``timeout`` s pass; returns its last value."""
+    import time
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(step)
+    return predicate()
+
+
 def chromium_available() -> bool:
     return os.access(CHROMIUM, os.X_OK)
 
@@ -56,3 +69,64 @@ class HeadlessBrowser:
         finally:
             self._pw.stop()
             self._tmp.cleanup()
+
+
+CANVAS_DIGEST_JS = """(index) => {
+  const c = document.querySelectorAll('.uplot canvas')[index];
+  if (!c) return null;
+  if (!c.width || !c.height) return {hash: 0, ink: 0, width: c.width, height: c.height};
+  const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+  let hash = 0, ink = 0;
+  for (let i = 0; i < d.length; i += 4) {
+    hash = (Math.imul(hash, 31) + d[i] * 3 + d[i + 1] * 5 + d[i + 2] * 7 + d[i + 3]) | 0;
+    if (d[i + 3] > 0 && (d[i] < 200 || d[i + 1] < 200 || d[i + 2] < 200)) ink++;
+  }
+  return {hash: hash, ink: ink, width: c.width, height: c.height};
+}"""
+"""Page function: a hash of uPlot canvas ``index``'s pixels and how many are drawn (not white)."""
+
+
+def uplot_digest(page, index: int = 0) -> dict | None:
+    """``{hash, ink, width, height}`` of the ``index``-th uPlot canvas on the page."""
+    return page.evaluate(CANVAS_DIGEST_JS, index)
+
+
+def close_notifications(page) -> int:
+    """Close viser's notifications (the "software WebGL" notice covers part of the 3D view)."""
+    buttons = page.locator(".mantine-Notification-closeButton")
+    n = buttons.count()
+    for i in range(n):
+        buttons.nth(0).click()
+    return n
+
+
+def screenshot_demo(path: str, seconds: float = 2.5) -> str:
+    """Run the toy demo (viz.toy) in the viewer for ``seconds`` and save a 1280x720 screenshot."""
+    import time
+
+    from viz.toy import start_demo
+
+    demo = start_demo(start_producer=False)
+    app, producer = demo.app, demo.producer
+    try:
+        with HeadlessBrowser() as browser:
+            page = browser.open(app.url)
+            deadline = time.monotonic() + 40
+            while not app.server.get_clients() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            producer.start()  # once the page is up, so the shot shows `seconds` of one trial
+            page.wait_for_function("document.querySelectorAll('.uplot canvas').length >= 2",
+                                   timeout=30_000)
+            time.sleep(seconds)
+            close_notifications(page)
+            time.sleep(0.3)
+            page.screenshot(path=path)
+    finally:
+        demo.stop()
+    return path
+
+
+if __name__ == "__main__":  # python -m viz.headless docs/img/viewer.png
+    import sys
+
+    print(screenshot_demo(sys.argv[1] if len(sys.argv) > 1 else "viewer.png"))

@@ -112,11 +112,12 @@ class EnergyHistory:
         E = rows[:, self.E]
         return (rows[:, self.T], *E.T, E.sum(axis=1), rows[:, self.E_STAR])
 
-    def prediction_data(self) -> tuple[np.ndarray, ...]:
+    def prediction_data(self, last: int | None = None) -> tuple[np.ndarray, ...]:
         """uPlot data of the Fig. 6 plot over the steps that have a prediction: ``t`` then per
-        entry of E: actual, predicted mean, mean + 2 std, mean - 2 std. (uPlot in viser draws
+        entry of E: actual, predicted mean, mean + 2 std, mean - 2 std, over the ``last`` steps
+        (all if None). (uPlot in viser draws
         nothing if any value is NaN, so steps without a prediction are left out, not blanked.)"""
-        rows = self.rows.view()
+        rows = self.rows.view()[-last:] if last else self.rows.view()
         rows = rows[np.isfinite(rows[:, self.P_MEAN]).all(axis=1)]
         mean, std = rows[:, self.P_MEAN], rows[:, self.P_STD]
         out = [rows[:, self.T]]
@@ -139,17 +140,22 @@ def _scales_axes(x_label: str, left_label: str = "E_g, 1^T E, E* (J)"):
 class EnergyPlots:
     """The two uPlot plots, added to the current viser GUI container (e.g. inside a panel's tab)."""
 
-    def __init__(self, gui, window: int = 400, height: int = 250, lead: int = 1) -> None:
+    def __init__(self, gui, window: int = 400, height: int = 250, lead: int = 1,
+                 prediction_window: int = 100) -> None:
         from viser import uplot
 
         self.history = EnergyHistory(window, lead)
+        self.prediction_window = prediction_window
         scales, axes = _scales_axes("t in trial (s)")
         ex_keys = (*ENERGY_KEYS, "sum", "E_star")
         ex_series = (uplot.Series(label="t"),) + tuple(
             uplot.Series(label=LABELS[k], stroke=COLORS[k], width=2 if k == "sum" else 1.5,
                          scale=SCALE[k], **({"dash": (6, 4)} if k == "E_star" else {}))
             for k in ex_keys)
-        self.exchange = gui.add_uplot(data=self.history.exchange_data(), series=ex_series,
+        # viser's uPlot never draws again once given empty data (measured: viser 1.1.1), so the plots
+        # start hidden with a placeholder point and only ever receive windows of >= 2 points.
+        placeholder = tuple(np.zeros(1) for _ in range(1 + len(ex_keys)))
+        self.exchange = gui.add_uplot(data=placeholder, series=ex_series, visible=False,
                                       title="Energy exchange (Eq. 18) vs E* (Eq. 19)",
                                       scales=scales, axes=axes, height=height, aspect=1.6)
         pr_series = [uplot.Series(label="t")]
@@ -166,10 +172,12 @@ class EnergyPlots:
             ]
             bands.append(uplot.Band(series=(base + 2, base + 3), fill=BAND_FILL[k]))
         scales, axes = _scales_axes("t in trial (s)", "E_g (J)")
-        self.prediction = gui.add_uplot(data=self.history.prediction_data(), series=tuple(pr_series),
+        placeholder = tuple(np.zeros(1) for _ in range(len(pr_series)))
+        self.prediction = gui.add_uplot(data=placeholder, series=tuple(pr_series), visible=False,
                                         bands=tuple(bands), title=f"Actual vs predicted {lead} step ahead, +-2 sd (Fig. 6)",
                                         scales=scales, axes=axes, height=height, aspect=1.6,
                                         legend=uplot.Legend(show=False))
+        self.note = gui.add_markdown("*waiting for frames*")
         self.refreshes = 0
 
     def push(self, frame: ViewFrame) -> None:
@@ -179,9 +187,22 @@ class EnergyPlots:
         self.history.clear()
 
     def refresh(self) -> None:
-        """Send the current window to the browser (one message per plot)."""
-        self.exchange.data = self.history.exchange_data()
-        self.prediction.data = self.history.prediction_data()
+        """Send the current window to the browser (one message per plot); windows of fewer than
+        2 points are not sent (the plot keeps its last picture)."""
+        exchange = self.history.exchange_data()
+        if len(exchange[0]) >= 2:
+            self.exchange.data = exchange
+            self.exchange.visible = True
+        prediction = self.history.prediction_data(self.prediction_window)
+        if len(prediction[0]) >= 2:
+            self.prediction.data = prediction
+            self.prediction.visible = True
+        note = ("" if self.prediction.visible else
+                "*no pMPC predictions from this source yet (Fig. 6 plot hidden)*")
+        if not self.exchange.visible:
+            note = "*waiting for frames*"
+        if self.note.content != note:
+            self.note.content = note
         self.refreshes += 1
 
     @staticmethod

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
@@ -221,3 +222,42 @@ class Producer:
                         self.late += 1
         except BaseException as exc:  # reported by whoever owns the producer
             self.error = exc
+
+
+@dataclass
+class Demo:
+    """A viewer fed by the toy: ``app`` (started), ``source``, ``producer`` (started if asked),
+    ``walker``; every gait speed set from the GUI is applied to the walker and kept in ``speeds``."""
+
+    app: object
+    source: object
+    producer: Producer
+    walker: ToyWalker
+    speeds: list = field(default_factory=list)
+
+    def stop(self) -> None:
+        self.producer.stop()
+        self.app.stop()
+
+
+def start_demo(*, host: str = "127.0.0.1", port: int = 0, start_producer: bool = True,
+               verbose: bool = False, name: str = "demo (toy walker)") -> Demo:
+    """Start a :class:`viz.app.ViewerApp` on the toy, its producer pushing 40 Hz frames."""
+    from viz.app import ViewerApp
+    from viz.sources import QueueSource
+
+    walker = ToyWalker()
+    source = QueueSource(name)
+    producer = Producer(walker, source.push)
+    demo = Demo(app=None, source=source, producer=producer, walker=walker)
+
+    def on_gait_speed(v_p: float) -> None:
+        with producer.lock:
+            walker.set_speed(v_p)
+        demo.speeds.append(v_p)
+
+    demo.app = ViewerApp(walker.model, source, host=host, port=port, on_gait_speed=on_gait_speed,
+                         verbose=verbose).start()
+    if start_producer:
+        producer.start()
+    return demo

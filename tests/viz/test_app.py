@@ -11,7 +11,8 @@ import pytest
 from eed.cli import main as eed_main
 from viz.app import ViewerApp, host_warning, is_loopback, target_energy_at
 from viz.sources import QueueSource, ReplaySource, ReplayWriter
-from viz.toy import Producer, ToyWalker, toy_model, TOY_WALKER_XML
+from viz.headless import wait_for
+from viz.toy import TOY_WALKER_XML, ToyWalker, start_demo, toy_model
 
 
 @pytest.mark.parametrize("host", ["127.0.0.1", "127.0.0.2", "localhost", "::1"])
@@ -35,23 +36,9 @@ def test_target_energy_of_the_speed_slider():
 
 @pytest.fixture
 def live_app():
-    walker = ToyWalker()
-    source = QueueSource("toy")
-    speeds = []
-    app = ViewerApp(walker.model, source, port=0, on_gait_speed=speeds.append, verbose=False).start()
-    producer = Producer(walker, source.push).start()
-    yield app, source, speeds, producer
-    producer.stop()
-    app.stop()
-
-
-def wait_for(predicate, timeout=5.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return False
+    demo = start_demo()
+    yield demo.app, demo.source, demo.speeds, demo.producer
+    demo.stop()
 
 
 def test_live_app_pulls_frames_and_the_speed_reaches_the_producer(live_app):
@@ -145,3 +132,27 @@ def test_replay_app_scrub_slider_tracks_the_position(tmp_path):
         np.testing.assert_allclose(app.last_frame.t, source.frame_at(39).t)
     finally:
         app.stop()
+
+
+def test_plots_stay_hidden_until_there_is_something_to_draw():
+    # viser's uPlot never draws after receiving empty data: the app must not send any
+    from viz.sources import ViewFrame, energies_dict
+
+    source = QueueSource("manual")
+    app = ViewerApp(toy_model(), source, port=0, verbose=False).start()
+    try:
+        time.sleep(0.2)
+        assert not app.plots.exchange.visible and "waiting" in app.plots.note.content
+        for i in range(3):   # frames without predictions (e.g. a hardware stream)
+            source.push(ViewFrame(t=i * 0.025, energies=energies_dict([50, 0, 0, 1], 54.4)))
+        assert wait_for(lambda: app.plots.exchange.visible)
+        assert not app.plots.prediction.visible and "no pMPC predictions" in app.plots.note.content
+        np.testing.assert_allclose(app.plots.exchange.data[0], [0, 0.025, 0.05])
+        np.testing.assert_allclose(app.plots.exchange.data[5], 51.0)   # 1^T E
+    finally:
+        app.stop()
+
+
+def test_eed_view_demo_ends_by_itself(capsys):
+    assert eed_main(["view", "--demo", "--port", "0", "--max-seconds", "1"]) == 0
+    assert "eed viewer: http://127.0.0.1:" in capsys.readouterr().out

@@ -71,6 +71,7 @@ def test_prediction_is_aligned_with_the_step_it_predicts():
     np.testing.assert_allclose(up_g - mean_g, 1.0)             # +2 sd with sd = 0.5
     np.testing.assert_allclose(mean_g - lo_g, 1.0)
     assert len(data) == 1 + 4 * 4 and all(np.isfinite(a).all() for a in data)
+    np.testing.assert_allclose(h.prediction_data(last=2)[0], [3 * DT, 4 * DT])
 
     h3 = EnergyHistory(window=10, lead=3)
     for i in range(5):

@@ -1,0 +1,107 @@
+"""The viewer in a real browser (Debian's chromium, headless, software WebGL).
+
+One browser and one app for the module: the toy producer (viz.toy) pushes frames at 40 Hz into a
+QueueSource, the page shows them. Needs /usr/bin/chromium (``bash scripts/install-browser.sh``).
+"""
+
+import io
+import time
+from urllib.parse import urlparse
+
+import numpy as np
+import pytest
+
+from viz.headless import (HeadlessBrowser, chromium_available, close_notifications, uplot_digest,
+                          wait_for)
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not chromium_available(),
+                       reason="/usr/bin/chromium missing: run `bash scripts/install-browser.sh`"),
+]
+
+
+@pytest.fixture(scope="module")
+def viewer():
+    from viz.toy import start_demo
+
+    demo = start_demo()
+    app, source, producer, speeds = demo.app, demo.source, demo.producer, demo.speeds
+    with HeadlessBrowser() as browser:
+        page = browser.open(app.url)
+        connected = wait_for(lambda: len(app.server.get_clients()) == 1, timeout=40)
+        page.wait_for_function("document.querySelectorAll('.uplot canvas').length >= 2",
+                               timeout=30_000)
+        close_notifications(page)
+        yield dict(app=app, source=source, page=page, browser=browser, producer=producer,
+                   speeds=speeds, connected=connected)
+    demo.stop()
+
+
+def test_client_connects_with_webgl(viewer):
+    # viser registers the client only once its WebGL canvas works
+    assert viewer["connected"] and len(viewer["app"].server.get_clients()) == 1
+    assert any("WebGL support: true" in line for line in viewer["browser"].console)
+
+
+def test_server_side_render_is_not_blank(viewer):
+    client = next(iter(viewer["app"].server.get_clients().values()))
+    image = client.get_render(240, 320, timeout=20)
+    assert image.shape == (240, 320, 3)
+    assert float(image.std()) > 5.0
+    # the walker is drawn: some pixels are far from the light background and grid
+    dark = (image.astype(int).sum(axis=2) < 300).mean()
+    assert dark > 0.002, f"only {dark:.4%} dark pixels: the walker is not in view"
+
+
+def test_energy_plot_changes_while_running_and_freezes_while_paused(viewer):
+    page, app, source = viewer["page"], viewer["app"], viewer["source"]
+    first = wait_for(lambda: (d := uplot_digest(page, 0)) and d["ink"] > 500 and d)
+    assert first, "the energy plot has no lines"
+    time.sleep(0.6)
+    second = uplot_digest(page, 0)
+    assert second["hash"] != first["hash"], "the plot did not change while running"
+    pred = uplot_digest(page, 1)
+    assert pred["ink"] > 500, "the Fig. 6 plot (actual vs predicted) is empty"
+
+    page.get_by_role("button", name="Pause", exact=True).click()
+    assert wait_for(lambda: source.paused, timeout=5), "the Pause click did not reach the server"
+    time.sleep(0.6)  # let a refresh already in flight land
+    frozen = uplot_digest(page, 0)
+    time.sleep(0.8)
+    assert uplot_digest(page, 0)["hash"] == frozen["hash"], "the plot changed while paused"
+    assert "paused" in app.gui_state.content
+
+    page.get_by_role("button", name="Start", exact=True).click()
+    assert wait_for(lambda: not source.paused, timeout=5)
+    assert wait_for(lambda: uplot_digest(page, 0)["hash"] != frozen["hash"], timeout=5)
+
+
+def test_speed_input_reaches_the_producer(viewer):
+    page, app = viewer["page"], viewer["app"]
+    box = page.locator(".mantine-NumberInput-input").first
+    box.fill("0.6")
+    box.press("Enter")
+    box.blur()
+    assert wait_for(lambda: viewer["speeds"] and viewer["speeds"][-1] == pytest.approx(0.6), 5)
+    assert app.v_p == pytest.approx(0.6) and app.errors == []
+
+
+def test_screenshot_shows_the_scene_and_plots(viewer, tmp_path):
+    from PIL import Image
+
+    png = viewer["page"].screenshot()
+    image = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    assert image.shape[:2] == (720, 1280)
+    middle = image[:, 340:830]           # the 3D view between the two docked panels
+    assert middle.std() > 10, "the 3D view is uniform"
+
+
+def test_no_request_leaves_loopback(viewer):
+    urls = viewer["browser"].requests
+    assert urls, "no request was recorded"
+    for url in urls:
+        parsed = urlparse(url)
+        if parsed.scheme in ("data", "blob"):
+            continue
+        assert parsed.hostname == "127.0.0.1", f"request to {url}"
