@@ -211,21 +211,26 @@ def ss_control_space(phi_swg: float, psi_swg_w: float, phi_ref_seq, psi_ref_seq,
         raise ValueError(f"need {H} references per variable, got {phi_ref.size}")
     u_star, lo, hi = np.empty((H, 2)), np.empty((H, 2)), np.empty((H, 2))
     phi, psi_w = float(phi_swg), float(psi_swg_w)
-    for k in range(H):
-        u = np.array(theoretical_swing(phi_ref[k], psi_ref[k], phi, psi_w, alpha), dtype=float)
+    u_max, dt = robot.u_max, robot.dt
+    for k in range(H):  # plain floats: H x 2 numbers, numpy's per-call cost would dominate
+        u = (alpha * (phi_ref[k] - phi), alpha * (psi_ref[k] - psi_w))  # Eq. (27)-(28), as theoretical_swing
         if mode == "full":
-            A = np.full(2, robot.u_max)
-        else:
-            A = ss_swing_bounds(u, delta, robot)
-        lower = -A.copy()
-        lower[0] = min(max(float(_phi_floor_rate(phi, robot, params)), -A[0]), A[0])
-        if mode == "state-aware":
-            lo[k], hi[k] = _clip_box(u - delta, u + delta, lower, A)
-        elif mode == "full":
-            lo[k], hi[k] = lower, A
-        else:
-            lo[k] = hi[k] = np.clip(u, lower, A)
+            A = (u_max, u_max)
+        else:  # ss_swing_bounds for one step
+            need = (abs(u[0]) + delta, abs(u[1]) + delta)
+            total = need[0] + need[1]
+            A = need if total <= u_max else (u_max * need[0] / total, u_max * need[1] / total)
+        floor = (robot.phi_stop + params.phi_margin - phi) / dt
+        lower = (min(max(floor, -A[0]), A[0]), -A[1])
+        feasible = tuple(min(max(u[i], lower[i]), A[i]) for i in range(2))
+        for i in range(2):
+            if mode == "state-aware":
+                lo[k, i] = min(max(u[i] - delta, lower[i]), A[i])
+                hi[k, i] = min(max(u[i] + delta, lower[i]), A[i])
+            elif mode == "full":
+                lo[k, i], hi[k, i] = lower[i], A[i]
+            else:
+                lo[k, i] = hi[k, i] = feasible[i]
         u_star[k] = u
-        step = np.clip(u, lower, A)
-        phi, psi_w = phi + robot.dt * step[0], psi_w + robot.dt * step[1]
+        phi, psi_w = phi + dt * feasible[0], psi_w + dt * feasible[1]
     return ControlBox(lo=lo, hi=hi, u_star=u_star)

@@ -33,6 +33,7 @@ it to :func:`ss_loss_spec` instead.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 import numpy as np
 
@@ -172,12 +173,21 @@ def ss_targets(psi_sup_w_seq, robot: RobotParams = _R, gait: GaitParams = _G,
 
 
 def ss_loss_spec(layout, psi_sup_w_seq, robot: RobotParams = _R, gait: GaitParams = _G,
-                 shape: SwingReferenceParams = SwingReferenceParams()) -> LossSpec:
+                 shape: SwingReferenceParams = SwingReferenceParams(), targets=None) -> LossSpec:
     """Eq. (23) as a :class:`LossSpec`: weights (0.5, 0.5), rows ``phi_swg`` and
-    ``psi_swg + theta_T``, targets ``a = ss_targets(psi_sup_w_seq)`` (H, 2)."""
-    rows = np.stack([selector_row(layout, {"phi_swg": 1.0}),
-                     selector_row(layout, {"psi_swg": 1.0, "theta_T": 1.0})])
-    return LossSpec(weights=np.array([0.5, 0.5]), C=rows, a=ss_targets(psi_sup_w_seq, robot, gait, shape))
+    ``psi_swg + theta_T``, targets ``a = ss_targets(psi_sup_w_seq)`` (H, 2) (or ``targets`` when the
+    caller has computed them already)."""
+    a = ss_targets(psi_sup_w_seq, robot, gait, shape) if targets is None else np.asarray(targets, float)
+    return LossSpec(weights=np.array([0.5, 0.5]), C=_ss_rows(layout_names(layout)), a=a)
+
+
+@functools.lru_cache(maxsize=16)
+def _ss_rows(names: tuple[str, ...]) -> np.ndarray:
+    """The two selector rows of Eq. (23) for a layout (cached; read-only)."""
+    rows = np.stack([selector_row(names, {"phi_swg": 1.0}),
+                     selector_row(names, {"psi_swg": 1.0, "theta_T": 1.0})])
+    rows.setflags(write=False)
+    return rows
 
 
 def check_horizon(H) -> None:

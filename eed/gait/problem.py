@@ -117,7 +117,7 @@ def step_problem(phase: Phase, x, layout, psi_sup_w_dot: float, H: int = _P.H,
         targets = gl.ss_targets(psi_seq, robot, gait, shape)
         box = cs.ss_control_space(q.phi_swg, q.psi_swg_w, targets[:, 0], targets[:, 1], H, mode, delta,
                                   planner.alpha, robot, params)
-        return StepProblem(SS, gl.ss_loss_spec(layout, psi_seq, robot, gait, shape), box)
+        return StepProblem(SS, gl.ss_loss_spec(layout, psi_seq, robot, gait, shape, targets), box)
     raise ValueError(f"phase must be 'DS' or 'SS', got {phase!r}")
 
 
