@@ -110,7 +110,7 @@ assert std[in_gap].max() > 1.5 * std[in_data].mean()
 # $\mathbb E[f_*] = k_*^\top(K + s_n^2 I)^{-1}y$. Computed directly (normalised units, as the model stores them), it
 # should agree with LGM-FF better as $M$ grows. Each model is compared with the GP of *its own* fitted
 # hyperparameters, so that only the feature approximation differs; we take the median over five
-# feature draws (seeds) per $M$.
+# feature draws (seeds) per $M$ (three, and M up to 200, under `EED_FAST`).
 
 # %%
 def exact_gp_mean(model, x_train, y_train, x_test):
@@ -124,9 +124,10 @@ def exact_gp_mean(model, x_train, y_train, x_test):
 
 
 gp_gap, fitted_l = {}, {}
-for M in (10, 30, 100, 300):
+M_list, n_draws = ((10, 30, 100, 200), 3) if FAST else ((10, 30, 100, 300), 5)
+for M in M_list:
     gaps, ells = [], []
-    for seed in range(5):                                  # 5 feature draws per M
+    for seed in range(n_draws):                            # several feature draws per M
         model_M = LGMFF(n_frequencies=M, seed=seed).fit(x_train[:, None], y_train[:, None])
         diff = model_M.predict(x_grid[:, None])[0][:, 0] - exact_gp_mean(model_M, x_train, y_train, x_grid)
         gaps.append(np.sqrt(np.mean(diff[np.abs(x_grid) < 3] ** 2)))
@@ -135,7 +136,7 @@ for M in (10, 30, 100, 300):
     print(f"M = {M:3d}: median RMS |LGM-FF mean - exact GP mean| on [-3, 3] = {gp_gap[M]:.4f}; "
           f"fitted lengthscales {fitted_l[M][0]:.2f}-{fitted_l[M][1]:.2f}")
 gp_mean = exact_gp_mean(toy, x_train, y_train, x_grid)
-assert gp_gap[300] < 0.5 * gp_gap[10]
+assert gp_gap[M_list[-1]] < 0.5 * gp_gap[10]
 
 # %% [markdown]
 # With a few hundred features the feature model is within ~0.02 of the exact GP (the noise is 0.1).

@@ -96,14 +96,14 @@ for sigma in (0.1, 0.5, 1.5):
     assert abs(S_mm[0, 0] - v_mc) < 0.05 * v_mc
 
 # %% [markdown]
-# How fast does Monte Carlo get there? Its RMS error in the mean (over 10 seeds) falls like $1/\sqrt n$; the analytic moments
+# How fast does Monte Carlo get there? Its RMS error in the mean (over 10 seeds, 6 under `EED_FAST`) falls like $1/\sqrt n$; the analytic moments
 # cost one evaluation — $\mathcal O(M^2(E + D))$, independent of the number of training samples.
 
 # %%
 m_exact = toy.propagate(np.array([0.3]), np.array([[0.5**2]]))[0][0]
 n_list = np.array([100, 300, 1000, 3000, 10_000] + ([] if FAST else [30_000, 100_000]))
 mc_error = np.array([np.sqrt(np.mean([(monte_carlo_moments(toy, 0.3, 0.5, n, seed)[0] - m_exact) ** 2
-                                      for seed in range(0, 20, 2)])) for n in n_list])
+                                      for seed in range(0, 12 if FAST else 20, 2)])) for n in n_list])
 slope = np.polyfit(np.log(n_list), np.log(mc_error), 1)[0]
 print(f"Monte Carlo error of the mean ~ n^{slope:.2f} (expected -0.5)")
 assert -0.7 < slope < -0.3

@@ -17,6 +17,7 @@ from __future__ import annotations
 import ast
 import os
 import re
+import resource
 import subprocess
 import sys
 import time
@@ -62,13 +63,18 @@ def test_tutorial_runs_as_a_script(path: Path, tmp_path: Path, record_property):
     env = dict(os.environ, EED_FAST="1", MPLBACKEND="Agg", OMP_NUM_THREADS="1",
                OPENBLAS_NUM_THREADS="1", PYTHONHASHSEED="0")
     start = time.perf_counter()
+    cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
     try:
         proc = subprocess.run([sys.executable, str(path)], cwd=tmp_path, env=env,
                               capture_output=True, text=True, timeout=TIMEOUT_S)
     except subprocess.TimeoutExpired as exc:
         pytest.fail(f"{path.name} did not finish within {TIMEOUT_S} s\n--- stderr ---\n{exc.stderr}")
     elapsed = time.perf_counter() - start
-    record_property("seconds", round(elapsed, 2))
+    cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (cpu_after.ru_utime - cpu_before.ru_utime) + (cpu_after.ru_stime - cpu_before.ru_stime)
+    record_property("wall_seconds", round(elapsed, 2))
+    record_property("cpu_seconds", round(cpu, 2))
+    print(f"{path.name}: {elapsed:.1f} s wall, {cpu:.1f} s CPU")
     assert proc.returncode == 0, (
         f"{path.name} failed (exit {proc.returncode}) after {elapsed:.1f} s\n"
         f"--- stderr ---\n{proc.stderr[-6000:]}\n--- stdout (tail) ---\n{proc.stdout[-2000:]}")
