@@ -1,0 +1,247 @@
+"""The walking agent: one 40 Hz step of the MBRL process of Fig. 4 (Sec. III-D, IV-C).
+
+Per step t the agent
+
+1. updates the gait phase from the foot forces (Sec. IV-C1) and measures the robot with the current
+   support leg (:func:`eed.states.measure`), giving the state x_t of the chosen formulation;
+2. picks the control u_t of the current phase (Eq. 20 in DS, Eq. 22 in SS):
+   * the *ahead* plan made at t-1 for this step, if it was made for this phase and support leg;
+   * otherwise (first step of a phase, no model yet, or "No pMPC") the theoretical control u* of
+     Eq. (26)-(28) -- during the first trial, before any model exists, a uniform draw from the
+     state-aware box instead (exploration, see ``explore``);
+3. maps u_t and the PD holds of the other task variables to four actuator commands (the controller,
+   then THE clamp);
+4. plans ahead (Sec. III-D): predicts p(x_{t+1}) = f_M(x_t, u_t) with this phase's model (Eq. 1),
+   builds the control space (Eq. 24-30) and the loss (Eq. 21 / 23) from that prediction and solves
+   Eq. (2) from it; the first control is kept for step t+1.
+
+After the robot has moved, :meth:`observe` stores the transition ``(x_t, u_t, x_{t+1})`` with x_{t+1}
+measured with the *same* support leg as x_t, and returns the step's log record.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from eed import energy, kinematics
+from eed.gait import controller, losses
+from eed.gait.control_space import ds_control_space, ss_control_space
+from eed.gait.phases import DS, SS, GaitPhase, PhaseTracker
+from eed.learning.config import LearnConfig
+from eed.learning.dataset import Dataset
+from eed.model.transition import TransitionModel
+from eed.observation import SensorFrame
+from eed.params import GaitParams, PlannerParams, RobotParams
+from eed.planner.losses import SaturatingLoss
+from eed.planner.pmpc import PMPC, PMPCOptions
+from eed.states import STATE_FORMULATIONS, Measurements, measure
+
+PHASE_U = {DS: 1, SS: 2}
+
+
+@dataclass
+class _Pending:
+    """The ahead plan made at step t for step t+1."""
+
+    phase: str
+    support: int
+    u: np.ndarray
+    means: np.ndarray
+    covs: np.ndarray
+    hit_bound: bool
+    evaluations: int
+    elapsed: float
+
+
+def quantities(layout, x) -> dict[str, float]:
+    """The gait quantities the control space and losses need, read from a state vector of any
+    formulation: task angles, theta_T, E_g, signed E_T, and the support leg's world rate
+    ``psi^w_sup_dot = P_T_dot / L_sup`` (Sec. IV-B; P_T_dot from the signed E_T when the state holds
+    energies, else from the standard state's P_T_dot)."""
+    names = layout.names()
+    v = dict(zip(names, np.asarray(x, dtype=float)))
+    r = RobotParams()
+    if "E_g" in v:
+        E_g, E_T = v["E_g"], v["E_T"]
+        P_T_dot = np.sign(E_T) * np.sqrt(2.0 * abs(E_T) / r.m)
+    else:
+        E_g = float(energy.gravitational_energy(v["P_z"], r.m, r.g))
+        P_T_dot = v["P_T_dot"]
+        E_T = float(energy.signed_tangential_energy(energy.kinetic_energy(P_T_dot, r.m), P_T_dot))
+    L_sup = float(kinematics.leg_length(v["phi_sup"], r.l_leg))
+    return {"phi_swg": v["phi_swg"], "psi_swg": v["psi_swg"], "phi_sup": v["phi_sup"],
+            "psi_sup": v["psi_sup"], "theta_T": v["theta_T"], "E_g": E_g, "E_T": E_T,
+            "psi_sup_w_dot": float(P_T_dot / max(L_sup, 1e-6))}
+
+
+class WalkingAgent:
+    """Phase tracking, energy state, ahead pMPC and controller for one robot (see module docstring)."""
+
+    def __init__(self, config: LearnConfig, models: dict[str, TransitionModel] | None = None, *,
+                 robot: RobotParams = RobotParams(), gait: GaitParams = GaitParams(),
+                 planner: PlannerParams = PlannerParams(), pmpc_options: PMPCOptions | None = None,
+                 delta: float | None = None, explore: bool = True):
+        self.config, self.robot, self.planner_params = config, robot, planner
+        self.gait_base = gait
+        self.layout = STATE_FORMULATIONS[config.state]
+        self.delta = planner.delta_sim if delta is None else delta
+        self.explore = explore
+        self.options = pmpc_options or PMPCOptions(H=planner.H)
+        self.models: dict[str, TransitionModel] = dict(models or {})
+        self.planners = {ph: PMPC(mdl, self.options) for ph, mdl in self.models.items()}
+        self.dataset = Dataset(self.layout.dim())
+        self.tracker: PhaseTracker | None = None
+        self._rng = np.random.default_rng(config.seed)
+        self._last: dict | None = None
+        self._pending: _Pending | None = None
+        self.distance = 0.0
+
+    # --- model handling --------------------------------------------------------------------------
+
+    def set_models(self, models: dict[str, TransitionModel]) -> None:
+        self.models = dict(models)
+        self.planners = {ph: PMPC(mdl, self.options) for ph, mdl in self.models.items()}
+
+    @property
+    def gait(self) -> GaitParams:
+        return self.gait_base.with_speed(self.config.speed_at(self.distance))
+
+    # --- the trial ---------------------------------------------------------------------------------
+
+    def begin_trial(self, frame: SensorFrame, trial: int) -> None:
+        psi_w = [measure(frame, leg, self.robot).sup.psi_w for leg in (0, 1)]
+        self.tracker = PhaseTracker.start(psi_w[0], psi_w[1], frame.F_foot, self.gait)
+        self._rng = np.random.default_rng([self.config.seed, trial])
+        self._pending = None
+        self._last = None
+        self._trial = trial
+        self.distance = 0.0
+        for p in self.planners.values():
+            p.reset()
+
+    def state_vector(self, m: Measurements) -> np.ndarray:
+        return self.layout.from_measurements(m).to_vector()
+
+    def com_from_support(self, frame: SensorFrame) -> tuple[float, float]:
+        """``(P_z, P_x_dot)`` of the CoM from the current support leg (Table I), for Sec. III-D."""
+        support = self.tracker.support if self.tracker else 0
+        m = measure(frame, support, self.robot)
+        return m.P_z, m.P_x_dot
+
+    def _box(self, phase: str, q: dict[str, float], mode: str, first_step: int):
+        """Control space (Eq. 24-30) and loss (Eq. 21 / 23) of a plan starting from quantities q."""
+        H = self.options.H
+        gait = self.gait
+        E_star = energy.target_energy(self.robot, gait)
+        if phase == DS:
+            _, _, psi_sup_dot_hold = controller.ds_holds(q["phi_swg"], q["psi_swg"], q["psi_sup"],
+                                                         q["theta_T"], robot=self.robot, gait=gait)
+            box = ds_control_space(q["E_g"], q["E_T"], q["phi_sup"], float(psi_sup_dot_hold), E_star,
+                                   H, mode=mode, delta=self.delta, robot=self.robot)
+            return box, None, E_star
+        psi_sup_w = q["psi_sup"] + q["theta_T"]
+        seq = losses.extrapolate_support_orientation(psi_sup_w, q["psi_sup_w_dot"], H,
+                                                     self.robot.dt, first_step=first_step)
+        targets = losses.ss_targets(seq, self.robot, gait)
+        box = ss_control_space(q["phi_swg"], q["psi_swg"] + q["theta_T"], targets[:, 0], targets[:, 1],
+                               H, mode=mode, delta=self.delta, robot=self.robot)
+        return box, seq, E_star
+
+    def _loss(self, phase: str, seq, E_star: float, x_lin) -> SaturatingLoss:
+        if phase == DS:
+            spec = losses.ds_loss_spec(self.layout, self.options.H, E_star, x_lin=x_lin, robot=self.robot)
+        else:
+            spec = losses.ss_loss_spec(self.layout, seq, self.robot, self.gait)
+        return SaturatingLoss(spec.weights, spec.C, spec.a)
+
+    def act(self, frame: SensorFrame) -> np.ndarray:
+        assert self.tracker is not None, "begin_trial() first"
+        self.tracker.update(frame.F_foot)
+        gp: GaitPhase = self.tracker.state
+        m = measure(frame, gp.support, self.robot)
+        x = self.state_vector(m)
+        q = quantities(self.layout, x)
+        mode = self.config.control_space
+        # the box of this step, from the measured state (first row: this step's control)
+        box_now, _, _ = self._box(gp.phase, q, "state-aware" if mode == "none" else mode, first_step=1)
+        lo, hi = box_now.lo[0], box_now.hi[0]
+        u_star = np.clip(box_now.u_star[0], lo, hi)
+        pending = self._pending
+        model = self.models.get(gp.phase)
+        if mode == "none":
+            u, source = u_star, "u*"
+        elif pending is not None and pending.phase == gp.phase and pending.support == gp.support:
+            u, source = np.clip(pending.u, lo, hi), "plan"
+        elif model is None and self.explore:
+            u, source = self._rng.uniform(lo, hi), "explore"
+        else:
+            u, source = u_star, "u*"
+        command = controller.control(frame, gp, u, robot=self.robot, gait=self.gait)
+        # the control actually commanded, after the clamp, in task space (what the model learns from)
+        u_real = self._realised(command, gp)
+        self._pending = self._plan_ahead(gp, x, u_real, mode) if model is not None and mode != "none" else None
+        self._last = {"x": x, "u": u_real, "phase": gp.phase, "support": gp.support, "E": m.E.copy(),
+                      "source": source, "pending": pending}
+        return command
+
+    def _realised(self, command: np.ndarray, gp: GaitPhase) -> np.ndarray:
+        sl_sup = slice(2 * gp.support, 2 * gp.support + 2)
+        sl_swg = slice(2 * gp.swing, 2 * gp.swing + 2)
+        phi_sup_dot, _ = kinematics.task_rates_from_local(*command[sl_sup])
+        phi_swg_dot, psi_swg_dot = kinematics.task_rates_from_local(*command[sl_swg])
+        if gp.phase == DS:
+            return np.array([phi_sup_dot])
+        return np.array([phi_swg_dot, psi_swg_dot])
+
+    def _plan_ahead(self, gp: GaitPhase, x, u, mode: str) -> _Pending | None:
+        """Sec. III-D: predict p(x_{t+1}) under u_t and plan the controls from it."""
+        t0 = time.perf_counter()
+        model = self.models[gp.phase]
+        try:
+            mu1, S1 = model.step(x, np.zeros((x.size, x.size)), u)
+        except (ValueError, np.linalg.LinAlgError, FloatingPointError):
+            return None
+        if not (np.all(np.isfinite(mu1)) and np.all(np.isfinite(S1))):
+            return None
+        q1 = quantities(self.layout, mu1)
+        box, seq, E_star = self._box(gp.phase, q1, mode, first_step=2)
+        loss = self._loss(gp.phase, seq, E_star, mu1)
+        plan = self.planners[gp.phase].plan(mu1, S1, loss, box.lo, box.hi)
+        return _Pending(phase=gp.phase, support=gp.support, u=plan.u[0].copy(), means=plan.means,
+                        covs=plan.covs, hit_bound=bool(np.any(plan.hit_bound[0])),
+                        evaluations=plan.evaluations, elapsed=time.perf_counter() - t0)
+
+    def observe(self, next_frame: SensorFrame) -> dict:
+        """Store ``(x_t, u_t, x_{t+1})`` (x_{t+1} with the support leg of step t) and return the log
+        record of step t."""
+        last = self._last
+        assert last is not None, "act() first"
+        m_next = measure(next_frame, last["support"], self.robot)
+        x_next = self.state_vector(m_next)
+        crossed = self.tracker is not None and (
+            GaitPhase(last["phase"], last["support"]) != self._peek_phase(next_frame))
+        self.dataset.buffer(last["phase"]).add(last["x"], last["u"], x_next, crossed, self._trial)
+        rec = {"phase": 0 if last["phase"] == DS else 1, "support": last["support"], "x": last["x"],
+               "u": np.pad(last["u"], (0, 2 - last["u"].size)), "E": last["E"],
+               "E_star": energy.target_energy(self.robot, self.gait),
+               "source": {"plan": 0, "u*": 1, "explore": 2}[last["source"]]}
+        nan4 = np.full(4, np.nan)
+        rec.update(plan_ms=np.nan, plan_evals=0, plan_hit_bound=False, pred_E_mean=nan4,
+                   pred_E_std=nan4)
+        pend = last["pending"]
+        if pend is not None and last["source"] == "plan":
+            rec.update(plan_ms=pend.elapsed * 1e3, plan_evals=pend.evaluations,
+                       plan_hit_bound=pend.hit_bound)
+            # Fig. 6: the model's prediction of this step's state (made one step earlier), energies only
+            if "E_g" in self.layout.names():
+                idx = [self.layout.index(n) for n in ("E_g", "E_R", "E_T", "E_S")]
+                rec["pred_E_mean"] = pend.means[0][idx]
+                rec["pred_E_std"] = np.sqrt(np.maximum(np.diag(pend.covs[0])[idx], 0.0))
+        return rec
+
+    def _peek_phase(self, frame: SensorFrame) -> GaitPhase:
+        from eed.gait.phases import transition
+        return transition(self.tracker.state, frame.F_foot, self.gait)[0]

@@ -1,0 +1,97 @@
+"""``eed learn``: learn to walk from scratch (Sec. III-D, Fig. 4) in the MuJoCo replica, optionally
+with the live browser view, or on a robot behind the hardware protocol."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from eed.learning.config import CONTROL_SPACES, STATES, TERRAINS, LearnConfig
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--state", choices=STATES, default="eed",
+                        help="state formulation: eed (Eq. 16, ours), tde2 (Eq. 32), standard (Eq. 31)")
+    parser.add_argument("--control-space", choices=CONTROL_SPACES, default="state-aware",
+                        help="state-aware (Eq. 24-30, ours), full (standard pMPC), none (No pMPC)")
+    parser.add_argument("--terrain", choices=TERRAINS, default="flat")
+    parser.add_argument("--speed", default="0.4", help="v_p in m/s, or 'alternating' (0.3/0.7 every 5 m)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--samples", type=float, default=480.0, help="target sample duration, s")
+    parser.add_argument("--frequencies", type=int, default=100, help="LGM-FF frequencies M")
+    parser.add_argument("--spring-damping", type=float, default=None,
+                        help="override the replica's spring damping, N m s/rad (harder conditions)")
+    parser.add_argument("--target-distance", type=float, default=20.0, help="m (Sec. III-D: 20 m)")
+    parser.add_argument("--out", default=None, help="run directory (default: runs/<state>-<seed>)")
+    parser.add_argument("--resume", default=None, metavar="DIR", help="continue a run after a crash")
+    parser.add_argument("--json", action="store_true", help="print one JSON summary at the end")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--view", action="store_true", help="live browser view (viser)")
+    parser.add_argument("--host", default="127.0.0.1", help="viewer host (default loopback)")
+    parser.add_argument("--port", type=int, default=8080, help="viewer port")
+    parser.add_argument("--max-seconds", type=float, default=None,
+                        help="stop the viewer (and the run) after this many seconds")
+    parser.add_argument("--robot", default=None, metavar="ADDRESS",
+                        help="learn on a robot (or the emulator) at HOST:PORT instead of the replica")
+
+
+def config_from_args(args) -> LearnConfig:
+    return LearnConfig(state=args.state, control_space=args.control_space, terrain=args.terrain,
+                       speed=args.speed, seed=args.seed, samples_s=args.samples,
+                       n_frequencies=args.frequencies, target_distance=args.target_distance,
+                       spring_damping=args.spring_damping)
+
+
+def run(args) -> int:
+    from eed.learning.mbrl import Learner
+    from eed.learning.rundir import RunDir
+
+    try:
+        if args.resume:
+            out = RunDir(args.resume)
+            config = out.config()
+        else:
+            config = config_from_args(args)
+            out = RunDir(args.out or Path("runs") / f"{config.state}-{config.control_space}-{config.seed}")
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"eed learn: {exc}", file=sys.stderr)
+        return 2
+    env = None
+    if args.robot:
+        try:
+            from hardware.learning import robot_env
+        except ImportError as exc:
+            print(f"eed learn --robot: the hardware layer is not available ({exc})", file=sys.stderr)
+            return 2
+        env = robot_env(args.robot)
+    viewer = None
+    on_step = None
+    if args.view:
+        from viz.live import start_live_view
+        viewer = start_live_view(host=args.host, port=args.port, max_seconds=args.max_seconds,
+                                 env=env)
+        on_step = viewer.push
+    try:
+        learner = Learner(config, out, env=env if env is not None else (viewer.env if viewer else None),
+                          progress=not args.quiet, on_step=on_step, resume=bool(args.resume))
+    except (ValueError, FileExistsError, FileNotFoundError) as exc:
+        print(f"eed learn: {exc}", file=sys.stderr)
+        return 2
+    try:
+        summary = learner.run()
+    except KeyboardInterrupt:
+        print(f"\need learn: interrupted; samples are saved. Continue with: eed learn --resume {out.path}",
+              file=sys.stderr)
+        return 130
+    finally:
+        if viewer is not None:
+            viewer.stop()
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        ev = summary["evaluation"]
+        print(f"{summary['samples_s']:.1f} s of samples in {summary['wall_s']:.1f} s; "
+              f"{sum(t['success'] for t in summary['trials'])}/{len(summary['trials'])} trials reached "
+              f"the target; evaluation: {ev['distance_m']:.2f} m ({ev['reason']}). Run saved in {out.path}")
+    return 0

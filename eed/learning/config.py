@@ -1,0 +1,73 @@
+"""Configuration of one MBRL run (Sec. III-D, V-A): what the CLI's flags set.
+
+The paper-faithful defaults are ours: energy state, state-aware control space, flat ground, v_p =
+0.4 m/s, 480 s of samples. Options beyond the paper are named fields (``state_extra`` ...) listed in
+``papers/kuo2023_eed/deviations.md``; their defaults keep the paper's method.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+
+from eed.params import param
+
+STATES = ("eed", "tde2", "standard")
+CONTROL_SPACES = ("state-aware", "full", "none")
+TERRAINS = ("flat", "rough10", "rough15")
+
+
+@dataclass(frozen=True)
+class LearnConfig:
+    """One learning run. Field metadata: symbol, unit, source."""
+
+    state: str = param("eed", "x", "-", "Sec. V-A1: eed (Eq. 16), tde2 (Eq. 32) or standard (Eq. 31)")
+    control_space: str = param(
+        "state-aware", "U'", "-",
+        "Sec. V-A2: state-aware (Eq. 24-30), full (actuator range: 'standard pMPC') or none ('No pMPC')")
+    terrain: str = param("flat", "-", "-", "Sec. V-A3: flat, rough10 (0-10 mm), rough15 (0-15 mm)")
+    speed: str = param("0.4", "v_p", "m/s", "Sec. IV-C1 / V-A3: a speed, or 'alternating' (0.3/0.7 every 5 m)")
+    seed: int = param(0, "-", "-", "chosen here: seeds the model's frequencies, terrain and starts")
+    samples_s: float = param(480.0, "-", "s", "Sec. V-A: target sample duration 480 s in simulation")
+    n_frequencies: int = param(100, "M", "-", "chosen here (issue: LGM-FF): M = 100 beat 40 on replica data")
+    target_distance: float = param(20.0, "-", "m", "Sec. III-D: 20 m")
+    max_trial_s: float = param(
+        60.0, "-", "s", "chosen here: a trial that neither falls nor arrives ends after 60 s")
+    spring_damping: float | None = param(
+        None, "c", "N m s/rad", "replica default when None (eed.sim.robot.ReplicaParams); set for the harder condition")
+
+    def __post_init__(self) -> None:
+        for name, allowed in (("state", STATES), ("control_space", CONTROL_SPACES),
+                              ("terrain", TERRAINS)):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        if self.speed != "alternating":
+            try:
+                v = float(self.speed)
+            except ValueError:
+                raise ValueError(f"speed must be a number in m/s or 'alternating', got {self.speed!r}") from None
+            if not 0.0 < v < 2.0:
+                raise ValueError(f"speed must lie in (0, 2) m/s, got {v}")
+        if not self.samples_s > 0:
+            raise ValueError(f"samples_s must be positive, got {self.samples_s}")
+        if self.n_frequencies < 1:
+            raise ValueError(f"n_frequencies must be >= 1, got {self.n_frequencies}")
+
+    def speed_at(self, distance_m: float) -> float:
+        """v_p at a walked distance: the fixed speed, or 0.3 / 0.7 m/s alternating every 5 m (Fig. 10)."""
+        if self.speed != "alternating":
+            return float(self.speed)
+        return 0.3 if int(max(distance_m, 0.0) // 5.0) % 2 == 0 else 0.7
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> "LearnConfig":
+        data = json.loads(text)
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"unknown config keys {sorted(unknown)} (from a newer version?)")
+        return cls(**data)

@@ -1,0 +1,182 @@
+"""The MBRL loop of Fig. 4 (Sec. III-D): trials until the target sample duration, the DS and SS
+models retrained after every trial on all samples so far, learning from scratch.
+
+``Learner(config, out).run()`` does, until ``samples >= config.samples_s``:
+
+1. run a trial (:func:`eed.learning.trial.run_trial`) with the current models (none before the
+   first trial: the agent explores inside the state-aware box);
+2. save its samples and log (``RunDir.save_trial``), so nothing is lost on a crash;
+3. refit the DS and SS models (:class:`eed.model.transition.TransitionModel`, hyperparameters by
+   marginal likelihood) on all samples so far and save them;
+
+then an evaluation trial with the final models and no learning. ``--resume`` reloads the samples
+and continues; a trial that a crash interrupted is kept (its samples were flushed every 5 s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from typing import Callable
+
+import numpy as np
+
+from eed.learning.agent import WalkingAgent
+from eed.learning.config import LearnConfig
+from eed.learning.dataset import Dataset
+from eed.learning.rundir import RunDir
+from eed.learning.trial import TrialResult, log_arrays, run_trial
+from eed.model.transition import TransitionModel
+
+MIN_SAMPLES_TO_FIT = 10
+"""A phase model is fitted once its buffer holds this many samples (LGM-FF needs >= 2)."""
+
+
+def make_env(config: LearnConfig):
+    """The MuJoCo replica for a config (terrain, spring damping)."""
+    from eed.sim.env import WalkerEnv
+    from eed.sim.robot import ReplicaParams
+    from eed.sim.terrain import TerrainParams
+
+    replica = ReplicaParams()
+    if config.spring_damping is not None:
+        replica = dataclasses.replace(replica, spring_damping=config.spring_damping)
+    h_max = {"flat": 0.0, "rough10": 0.010, "rough15": 0.015}[config.terrain]
+    return WalkerEnv(replica=replica, terrain=TerrainParams(h_max=h_max))
+
+
+def fit_models(dataset: Dataset, config: LearnConfig) -> dict[str, TransitionModel]:
+    """DS and SS models on every sample so far (Sec. III-D: "updated using samples collected from
+    all previous trials")."""
+    models = {}
+    for phase in ("DS", "SS"):
+        X, U, Xn = dataset.buffer(phase).arrays()
+        if len(X) >= MIN_SAMPLES_TO_FIT:
+            models[phase] = TransitionModel(n_frequencies=config.n_frequencies,
+                                            seed=config.seed).fit(X, U, Xn)
+    return models
+
+
+def trial_seed(config: LearnConfig, trial: int) -> int:
+    """Seed of trial ``trial`` (terrain and exploration): a pure function of the run seed."""
+    return int(np.random.SeedSequence([config.seed, trial]).generate_state(1)[0])
+
+
+class Progress:
+    """One status line on stderr: samples collected / target, last trial's distance."""
+
+    def __init__(self, target_s: float, enabled: bool = True):
+        self.target_s, self.enabled, self.t0 = target_s, enabled, time.perf_counter()
+
+    def update(self, samples_s: float, trials: int, last: TrialResult | None) -> None:
+        if not self.enabled:
+            return
+        frac = min(samples_s / self.target_s, 1.0)
+        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
+        tail = f" | last {last.distance_m:5.1f} m ({last.reason})" if last else ""
+        sys.stderr.write(f"\r[{bar}] {samples_s:6.1f}/{self.target_s:.0f} s samples | trial {trials}"
+                         f"{tail} | {time.perf_counter() - self.t0:5.0f} s wall ")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
+class Learner:
+    """Runs the loop of Fig. 4 for one config into one run directory."""
+
+    def __init__(self, config: LearnConfig, out: RunDir, *, env=None, progress: bool = True,
+                 on_step: Callable[[dict], None] | None = None, resume: bool = False):
+        self.config, self.out = config, out
+        if resume:
+            saved = out.config()
+            if saved != config:
+                raise ValueError(f"--resume: {out.path} was run with a different config:\n{saved}")
+            out.adopt_partial()
+        else:
+            out.create(config)
+        self.env = env if env is not None else make_env(config)
+        self.agent = WalkingAgent(config)
+        self.agent.dataset = out.load_dataset(self.agent.layout.dim())
+        self.trials = out.metrics()
+        self.progress = Progress(config.samples_s, progress)
+        self.on_step = on_step
+        if len(self.agent.dataset):
+            self.agent.set_models(fit_models(self.agent.dataset, config))
+
+    @property
+    def samples_s(self) -> float:
+        return len(self.agent.dataset) / 40.0
+
+    def _max_steps(self) -> int:
+        return int(round(self.config.max_trial_s * 40))
+
+    def run_one(self) -> TrialResult:
+        index = len(self.out.trial_files())
+        start_ds, start_ss = len(self.agent.dataset.ds), len(self.agent.dataset.ss)
+
+        def arrays(log) -> dict:
+            d = self.agent.dataset
+            part = Dataset(d.D)
+            for buf, src, n0 in ((part.ds, d.ds, start_ds), (part.ss, d.ss, start_ss)):
+                for i in range(n0, len(src)):
+                    buf.add(src.X[i], src.Uc[i], src.X_next[i], src.crossed[i], src.trial[i])
+            return {**part.ds.to_arrays("ds"), **part.ss.to_arrays("ss"), **log_arrays(log)}
+
+        remaining = int(np.ceil((self.config.samples_s - self.samples_s) * 40))
+        result = run_trial(self.env, self.agent, trial=index, seed=trial_seed(self.config, index),
+                           target_distance=self.config.target_distance,
+                           max_steps=max(1, min(self._max_steps(), remaining)),
+                           on_step=self.on_step,
+                           on_flush=lambda log: self.out.save_partial(arrays(log)))
+        if result.reason == "timeout" and result.steps == remaining:
+            result.reason = "budget"  # the sample budget ended the trial
+        self.out.save_trial(index, arrays(result.log), result.metrics())
+        self.trials.append({"trial": index, **result.metrics()})
+        t0 = time.perf_counter()
+        models = fit_models(self.agent.dataset, self.config)
+        self.agent.set_models(models)
+        self.out.save_models({ph.lower(): m.to_dict() for ph, m in models.items()})
+        self.trials[-1]["fit_s"] = round(time.perf_counter() - t0, 3)
+        return result
+
+    def run(self) -> dict:
+        t0 = time.perf_counter()
+        last = None
+        self.progress.update(self.samples_s, len(self.trials), last)
+        try:
+            while self.samples_s < self.config.samples_s:
+                last = self.run_one()
+                self.progress.update(self.samples_s, len(self.trials), last)
+        finally:
+            self.progress.close()
+        evaluation = self.evaluate()
+        return {"samples_s": self.samples_s, "wall_s": round(time.perf_counter() - t0, 2),
+                "trials": [{k: t.get(k) for k in ("samples_s", "distance_m", "success", "reason")}
+                           for t in self.trials],
+                "evaluation": evaluation}
+
+    def evaluate(self, n: int = 1, seed_offset: int = 10_000) -> dict:
+        """Fresh trials with the final models and no learning (samples are not kept)."""
+        return evaluate_models(self.config, self.agent.models, self.env, n=n, seed_offset=seed_offset,
+                               on_step=self.on_step)
+
+
+def evaluate_models(config: LearnConfig, models: dict, env, n: int = 1, seed_offset: int = 10_000,
+                    on_step=None) -> dict:
+    """Run ``n`` evaluation trials; returns the first's outcome plus the success rate over ``n``."""
+    agent = WalkingAgent(config, models, explore=False)
+    results = []
+    for i in range(n):
+        r = run_trial(env, agent, trial=seed_offset + i, seed=trial_seed(config, seed_offset + i),
+                      target_distance=config.target_distance, max_steps=int(config.max_trial_s * 40),
+                      on_step=on_step)
+        results.append(r)
+    first = results[0]
+    out = {"success": first.success, "distance_m": round(first.distance_m, 4), "reason": first.reason}
+    if n > 1:
+        out["success_rate"] = float(np.mean([r.success for r in results]))
+        out["distances_m"] = [round(r.distance_m, 3) for r in results]
+    return out

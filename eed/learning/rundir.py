@@ -1,0 +1,137 @@
+"""A learning run on disk: config, every trial's samples and log, models, metrics.
+
+Layout of ``--out DIR``::
+
+    DIR/config.json             the LearnConfig (a resumed run must match it)
+    DIR/trials/trial_0000.npz   one file per finished trial: transition samples per phase
+                                (ds_X, ds_U, ds_Xn, ds_crossed, ds_trial, ss_...) and the per-step
+                                log (log_* arrays: t, qpos, energies, predictions, phase ...)
+    DIR/trials/partial.npz      the trial in progress, rewritten every few seconds of samples, so
+                                a crash (even kill -9) loses at most that much; on resume it is
+                                taken in as an interrupted trial
+    DIR/models/ds.npz, ss.npz   the latest models (after every trial)
+    DIR/metrics.jsonl           one JSON line per finished trial (samples_s, distance_m, success,
+                                reason, wall_s, ...)
+
+Every file is written to a temporary name and renamed into place (atomic on POSIX), so a crash never
+leaves a half-written file under the final name.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from eed.learning.config import LearnConfig
+from eed.learning.dataset import Dataset
+
+
+def _atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+class RunDir:
+    """The files of one run (see the module docstring)."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.trials = self.path / "trials"
+        self.models = self.path / "models"
+
+    # --- creation and resume ---------------------------------------------------------------------
+
+    def create(self, config: LearnConfig, *, exist_ok: bool = False) -> None:
+        """Start a new run. Refuses a directory that already holds a run unless ``exist_ok``."""
+        if (self.path / "config.json").exists() and not exist_ok:
+            raise FileExistsError(f"{self.path} already holds a run: use --resume {self.path} to "
+                                  "continue it, or choose another --out")
+        self.trials.mkdir(parents=True, exist_ok=True)
+        self.models.mkdir(parents=True, exist_ok=True)
+        (self.path / "config.json").write_text(config.to_json())
+
+    def config(self) -> LearnConfig:
+        f = self.path / "config.json"
+        if not f.exists():
+            raise FileNotFoundError(f"{self.path} holds no run (no config.json)")
+        return LearnConfig.from_json(f.read_text())
+
+    def trial_files(self) -> list[Path]:
+        return sorted(self.trials.glob("trial_[0-9][0-9][0-9][0-9].npz"))
+
+    def adopt_partial(self) -> bool:
+        """Turn a left-over ``partial.npz`` (a crashed trial) into the next finished trial file.
+        Returns whether there was one."""
+        partial = self.trials / "partial.npz"
+        if not partial.exists():
+            return False
+        index = len(self.trial_files())
+        os.replace(partial, self.trials / f"trial_{index:04d}.npz")
+        with np.load(self.trials / f"trial_{index:04d}.npz") as data:
+            samples = float(data["log_t"].size) / 40.0 if "log_t" in data else 0.0
+        self.append_metrics({"trial": index, "samples_s": samples, "distance_m": float("nan"),
+                             "success": False, "reason": "interrupted"})
+        return True
+
+    def load_dataset(self, D: int) -> Dataset:
+        """All samples of the finished trials, in order."""
+        ds = Dataset(D)
+        for f in self.trial_files():
+            with np.load(f) as data:
+                ds.ds.extend_from(data, "ds")
+                ds.ss.extend_from(data, "ss")
+        return ds
+
+    def metrics(self) -> list[dict]:
+        f = self.path / "metrics.jsonl"
+        if not f.exists():
+            return []
+        rows = []
+        for line in f.read_text().splitlines():
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                break  # a torn last line from a crash: ignore it
+        return rows
+
+    # --- writing ---------------------------------------------------------------------------------
+
+    def save_partial(self, arrays: dict[str, np.ndarray]) -> None:
+        _atomic_savez(self.trials / "partial.npz", arrays)
+
+    def save_trial(self, index: int, arrays: dict[str, np.ndarray], metrics: dict) -> Path:
+        path = self.trials / f"trial_{index:04d}.npz"
+        _atomic_savez(path, arrays)
+        partial = self.trials / "partial.npz"
+        if partial.exists():
+            partial.unlink()
+        self.append_metrics({"trial": index, **metrics})
+        return path
+
+    def append_metrics(self, row: dict) -> None:
+        with open(self.path / "metrics.jsonl", "a") as fh:
+            fh.write(json.dumps(row) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+
+    def save_models(self, models: dict[str, dict[str, np.ndarray]]) -> None:
+        """``models = {"ds": arrays, "ss": arrays}`` (each from ``LGMFF.to_dict()``)."""
+        self.models.mkdir(parents=True, exist_ok=True)
+        for phase, arrays in models.items():
+            _atomic_savez(self.models / f"{phase}.npz", arrays)
+
+    def load_models(self) -> dict[str, dict[str, np.ndarray]]:
+        out = {}
+        for phase in ("ds", "ss"):
+            f = self.models / f"{phase}.npz"
+            if f.exists():
+                with np.load(f, allow_pickle=False) as data:
+                    out[phase] = {k: data[k] for k in data.files}
+        return out

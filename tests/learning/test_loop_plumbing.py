@@ -1,0 +1,130 @@
+"""The MBRL loop's plumbing: config validation, sample buffers, the run directory (atomic files,
+crash recovery, resume), termination, and a short end-to-end run."""
+
+import json
+
+import numpy as np
+import pytest
+
+from eed.learning.config import LearnConfig
+from eed.learning.dataset import Dataset, PhaseBuffer
+from eed.learning.rundir import RunDir
+from eed.learning.trial import log_arrays, termination
+
+
+def test_config_validation_and_speed_schedule():
+    with pytest.raises(ValueError):
+        LearnConfig(state="nine")
+    with pytest.raises(ValueError):
+        LearnConfig(speed="fast")
+    with pytest.raises(ValueError):
+        LearnConfig(samples_s=0)
+    c = LearnConfig(speed="alternating")
+    assert [c.speed_at(d) for d in (0.0, 4.9, 5.0, 9.9, 10.0)] == [0.3, 0.3, 0.7, 0.7, 0.3]
+    assert LearnConfig(speed="0.7").speed_at(12.0) == 0.7
+    assert LearnConfig.from_json(c.to_json()) == c
+    with pytest.raises(ValueError):
+        LearnConfig.from_json(json.dumps({"warp": 9}))
+
+
+def test_phase_buffer_shapes_and_crossing_filter():
+    b = PhaseBuffer(D=3, U=1)
+    b.add(np.zeros(3), [0.5], np.ones(3), crossed=False, trial=0)
+    b.add(np.ones(3), [0.1], np.zeros(3), crossed=True, trial=0)
+    X, U, Xn = b.arrays()
+    assert X.shape == (2, 3) and U.shape == (2, 1) and len(b) == 2
+    assert b.arrays(include_crossed=False)[0].shape == (1, 3)
+    with pytest.raises(ValueError):
+        b.add(np.zeros(2), [0.0], np.zeros(3), False, 0)
+    with pytest.raises(ValueError):
+        b.add(np.zeros(3), [np.nan], np.zeros(3), False, 0)
+    c = PhaseBuffer(D=3, U=1)
+    c.extend_from(b.to_arrays("ds"), "ds")
+    np.testing.assert_array_equal(c.arrays()[0], X)
+    assert c.crossed == [False, True]
+
+
+def test_rundir_round_trip_and_refuses_to_overwrite(tmp_path):
+    rd = RunDir(tmp_path / "run")
+    cfg = LearnConfig(samples_s=5.0)
+    rd.create(cfg)
+    with pytest.raises(FileExistsError):
+        rd.create(cfg)
+    ds = Dataset(9)
+    ds.ss.add(np.arange(9.0), [0.1, 0.2], np.arange(9.0) + 1, False, 0)
+    rd.save_trial(0, {**ds.ds.to_arrays("ds"), **ds.ss.to_arrays("ss"),
+                      **log_arrays({"t": [0.025]})}, {"samples_s": 0.025, "success": False})
+    back = rd.load_dataset(9)
+    assert len(back.ss) == 1 and len(back.ds) == 0
+    np.testing.assert_array_equal(back.ss.arrays()[2][0], np.arange(9.0) + 1)
+    assert rd.config() == cfg and rd.metrics()[0]["trial"] == 0
+    # a torn last line (a crash while appending) is ignored
+    with open(rd.path / "metrics.jsonl", "a") as fh:
+        fh.write('{"trial": 1, "samp')
+    assert len(rd.metrics()) == 1
+
+
+def test_partial_trial_is_adopted(tmp_path):
+    rd = RunDir(tmp_path / "run")
+    rd.create(LearnConfig())
+    ds = Dataset(9)
+    for i in range(3):
+        ds.ds.add(np.full(9, i), [0.0], np.full(9, i + 1.0), False, 0)
+    rd.save_partial({**ds.ds.to_arrays("ds"), **ds.ss.to_arrays("ss"), **log_arrays({"t": [0, 1, 2]})})
+    assert rd.adopt_partial() and not (rd.trials / "partial.npz").exists()
+    assert len(rd.load_dataset(9).ds) == 3 and rd.metrics()[-1]["reason"] == "interrupted"
+    assert not rd.adopt_partial()
+
+
+def test_termination_conditions_sec3d():
+    assert termination(1.0, 0.35, 0.0, 20.0) == "fall"
+    assert termination(1.0, 0.45, -0.75, 20.0) == "back"
+    assert termination(20.0, 0.45, 0.3, 20.0) == "target"
+    assert termination(5.0, 0.45, 0.3, 20.0) is None
+    assert termination(5.0, float("nan"), 0.3, 20.0) == "fall"
+
+
+def test_log_arrays_pads_ragged_records():
+    out = log_arrays({"a": [1.0, 2.0], "b": [[1.0, 2.0], [3.0]]})
+    assert out["log_a"].shape == (2,) and out["log_b"].shape == (2, 2)
+    assert np.isnan(out["log_b"][1, 1])
+
+
+class _Interrupting:
+    """Wraps the replica and raises KeyboardInterrupt (Ctrl-C) at a given step."""
+
+    def __init__(self, env, at: int):
+        self.env, self.at, self.n = env, at, 0
+
+    def reset(self, **kw):
+        return self.env.reset(**kw)
+
+    def step(self, u):
+        self.n += 1
+        if self.n == self.at:
+            raise KeyboardInterrupt
+        return self.env.step(u)
+
+    @property
+    def distance(self):
+        return self.env.distance
+
+
+@pytest.mark.smoke
+def test_short_learning_run_saves_everything_and_resumes_after_ctrl_c(tmp_path):
+    from eed.learning.mbrl import Learner, make_env
+
+    cfg = LearnConfig(samples_s=1.0, seed=3, max_trial_s=5.0)
+    out = RunDir(tmp_path / "run")
+    env = make_env(cfg)
+    learner = Learner(cfg, out, env=_Interrupting(env, at=6), progress=False)
+    with pytest.raises(KeyboardInterrupt):
+        learner.run()
+    assert (out.trials / "partial.npz").exists()
+    resumed = Learner(cfg, out, env=env, progress=False, resume=True)
+    assert len(resumed.agent.dataset) == 5          # the 5 steps before Ctrl-C were kept
+    summary = resumed.run()
+    assert summary["samples_s"] >= 1.0
+    assert len(out.trial_files()) == len(summary["trials"]) >= 2
+    assert set(summary["evaluation"]) >= {"success", "distance_m", "reason"}
+    assert (out.models / "ss.npz").exists() or (out.models / "ds.npz").exists()
