@@ -2,21 +2,25 @@
 
 Serves, at f = 40 Hz on 127.0.0.1, what a robot driver would:
 
-* each tick k (robot clock ``t_k = t_0 + k / f``): sample the replica's sensors, add noise and
+* each period k (robot clock ``t_k = t_0 + k / f``): sample the replica's sensors, add noise and
   encoder quantisation (``q = 2 pi / 2^bits`` on actuator and spring encoders), send the
-  SENSOR_FRAME after a latency of a few ms, then step the replica with the applied command;
-* applied command = the latest valid COMMAND, passed through
-  :func:`eed.actuation.clamp_actuator_velocities` (a driver enforces limits too), or zero (hold
-  position) when the e-stop is latched or when the watchdog fires: no valid command may act for
-  more than ``watchdog_timeout`` = 100 ms, i.e. the tick holds when ``t_{k+1} - t_cmd > 0.1 s``;
+  SENSOR_FRAME after a latency of a few ms; then step the replica over [t_k, t_k+1] as soon as the
+  command answering frame k arrives (the paper's ahead pMPC has the command ready at once, Sec.
+  III-D), or at the latest ``step_margin`` before t_k+1 with the last valid command;
+* applied command = that COMMAND, passed through :func:`eed.actuation.clamp_actuator_velocities`
+  (a driver enforces limits too), or zero (hold position) when the e-stop is latched or when the
+  watchdog fires: no valid command may act for more than ``watchdog_timeout`` = 100 ms, i.e. the
+  period holds when ``t_k+1 - t_cmd > 0.1 s``; a frame's ``u_applied`` is the command of the period
+  that led to it;
 * distance: the replica is sagittal, its forward hip travel x is mapped onto the boom circle,
   ``boom_angle = x / r_boom`` and the IMU reports ``psi_z = wrap(boom_angle)`` plus noise (Sec. V-B);
 * every datagram is decoded strictly and passed through a :class:`SequenceGuard`; malformed,
   stale, out-of-order and replayed packets are counted in :attr:`Emulator.rejected` and never
   acted on.
 
-The replica is ``eed.sim`` (the MuJoCo model) once it exists; until then, and whenever
-``stand_in=True``, :class:`StandInDynamics` is used, which is NOT a robot model (see there).
+The replica is the MuJoCo model :class:`eed.sim.env.WalkerEnv` (:class:`SimReplica`); with
+``stand_in=True`` (``--stand-in``), :class:`StandInDynamics` is used instead, which is NOT a robot
+model (see there) and only exercises the wire, the watchdog and the logs quickly.
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ from eed.actuation import clamp_actuator_velocities, within_joint_limits
 from eed.observation import SensorFrame
 from eed.params import DEG, RobotParams, param
 from hardware import protocol as P
-from hardware.interface import (STATUS_ESTOP, STATUS_JOINT_LIMIT, STATUS_STAND_IN,
+from hardware.interface import (STATUS_ESTOP, STATUS_FAULT, STATUS_JOINT_LIMIT, STATUS_STAND_IN,
                                 STATUS_WATCHDOG_HOLD, BoomParams, HardwareFrame, wrap_angle)
 from hardware.safety import SafetyParams
 
@@ -60,6 +64,11 @@ class EmulatorParams:
     )
     latency_in: float = param(0.001, "-", "s", "chosen here: transport delay controller -> robot")
     latency_jitter: float = param(0.0005, "-", "s", "chosen here: uniform +- jitter on both delays")
+    step_margin: float = param(
+        0.004, "-", "s",
+        "chosen here: a period's replica step starts at the latest this long before the next sample "
+        "(one WalkerEnv step takes ~1-2 ms on this machine)",
+    )
     watchdog_timeout: float = param(
         SafetyParams().watchdog_timeout, "-", "s", "issue 7: no valid command for 100 ms -> hold"
     )
@@ -132,23 +141,60 @@ class StandInDynamics:
 
 
 def forward_position(frame: SensorFrame) -> float:
-    """Forward hip travel x (m) from the replica's ground-truth extras (0 when it has none)."""
-    for key in ("P_x", "hip_x", "x"):
+    """Forward hip travel x since the reset (m), from the replica's ground truth (0 without one):
+    ``extras["distance"]`` of :class:`eed.sim.env.WalkerEnv`, ``extras["P_x"]`` of the stand-in."""
+    for key in ("distance", "P_x"):
         if key in frame.extras:
             return float(frame.extras[key])
-    hip = frame.extras.get("P_C", frame.extras.get("hip"))
-    return float(np.asarray(hip)[0]) if hip is not None else 0.0
+    return 0.0
+
+
+def terrain_height_range(name: str) -> float:
+    """Terrain name of a RESET -> maximum ground height h_max (m): "flat" -> 0, "roughNN" -> NN mm
+    (Sec. V-A3 uses 0-10 mm and 0-15 mm)."""
+    if name == "flat":
+        return 0.0
+    if name.startswith("rough") and name[5:].isdigit():
+        return int(name[5:]) * 1e-3
+    raise ValueError(f"unknown terrain {name!r} (flat, rough10, rough15, ...)")
+
+
+class SimReplica:
+    """The MuJoCo replica (:class:`eed.sim.env.WalkerEnv`) behind the emulator; one compiled env per
+    terrain, chosen by each RESET."""
+
+    is_stand_in = False
+
+    def __init__(self, robot: RobotParams = RobotParams()) -> None:
+        self.robot = robot
+        self._envs: dict[str, object] = {}
+        self.env = self._get("flat")
+
+    def _get(self, terrain: str):
+        if terrain not in self._envs:
+            from eed.sim.env import WalkerEnv
+            from eed.sim.terrain import TerrainParams
+
+            self._envs[terrain] = WalkerEnv(robot=self.robot,
+                                            terrain=TerrainParams(h_max=terrain_height_range(terrain)))
+        return self._envs[terrain]
+
+    def reset(self, seed: int | None = None, terrain: str = "flat") -> SensorFrame:
+        self.env = self._get(terrain)
+        return self.env.reset(seed=0 if seed is None else int(seed))
+
+    def step(self, u: np.ndarray) -> SensorFrame:
+        return self.env.step(u)
 
 
 def make_replica(stand_in: bool = False, robot: RobotParams = RobotParams()):
-    """The MuJoCo replica from ``eed.sim`` when it is available, else :class:`StandInDynamics`."""
+    """The MuJoCo replica (:class:`SimReplica`), or :class:`StandInDynamics` when asked for or when
+    ``eed.sim`` cannot be imported."""
     if not stand_in:
         try:
-            from eed.sim import make_env  # type: ignore[attr-defined]
+            return SimReplica(robot)
         except ImportError:
-            make_env = None
-        if make_env is not None:
-            return make_env()
+            pass
     return StandInDynamics(robot)
 
 
@@ -177,14 +223,20 @@ class Emulator:
         self.trial = 0
         self.seq = 0
         self.estopped = False
+        self.fault = False
+        """The replica failed (diverged): hold, report STATUS_FAULT until the next RESET."""
         self.u_cmd = np.zeros(4)
         self.cmd_seq = 0
         self.t_cmd = -math.inf
         self.holds = 0
         self.clamped = 0
         self.ticks = 0
+        self.cmd_answers = 0
         self.stand_in = bool(getattr(self.replica, "is_stand_in", False))
         self._sensor = self.replica.reset(seed=seed)
+        self._t_sample = -math.inf
+        self._last_u, self._last_status = np.zeros(4), 0
+        self.step_pending = False
 
     # --- receive path ---------------------------------------------------------------------------
     def receive(self, data: bytes, addr, now: float) -> str | None:
@@ -203,38 +255,49 @@ class Emulator:
         self.accepted[P.TYPE_NAMES[msg.header.type]] += 1
         if isinstance(msg, P.Command):
             self.u_cmd, self.cmd_seq, self.t_cmd = msg.u.copy(), msg.header.seq, now
+            self.cmd_answers = msg.sensor_seq
         elif isinstance(msg, P.EStop):
             self.estopped = True
         elif isinstance(msg, P.Reset):
-            self._sensor = self.replica.reset(seed=msg.seed, terrain=msg.terrain)
+            try:
+                self._sensor = self.replica.reset(seed=msg.seed, terrain=msg.terrain)
+            except ValueError:  # e.g. an unknown terrain name: refuse, keep the current trial
+                self.accepted["RESET"] -= 1
+                return self._reject("bad_reset")
             self.trial += 1
-            self.estopped = False
+            self.estopped = self.fault = False
             self.u_cmd, self.t_cmd = np.zeros(4), -math.inf
+            self._last_u, self._last_status = np.zeros(4), 0
+            self.step_pending = False
         return None
 
     def _reject(self, reason: str) -> str:
         self.rejected[reason] += 1
         return reason
 
-    # --- 40 Hz tick -----------------------------------------------------------------------------
-    def applied_command(self, now: float) -> tuple[np.ndarray, int]:
-        """Command for the tick at ``now`` and its status bits (watchdog / e-stop hold)."""
-        status = 0
+    # --- 40 Hz period: sample at t_k, then one replica step for [t_k, t_k+1] ------------------------
+    def applied_command(self, t_sample: float) -> tuple[np.ndarray, int]:
+        """Command for the period that starts at ``t_sample`` and its status bits. Watchdog: it is
+        applied only if it will not have acted past ``t_cmd + watchdog_timeout``, i.e. when
+        ``t_sample + dt - t_cmd <= 0.1 s``; otherwise zero velocity (hold position)."""
+        if self.fault:
+            return np.zeros(4), STATUS_FAULT
         if self.estopped:
             return np.zeros(4), STATUS_ESTOP
-        if now + self.robot.dt - self.t_cmd > self.params.watchdog_timeout:
+        if t_sample + self.robot.dt - self.t_cmd > self.params.watchdog_timeout:
             return np.zeros(4), STATUS_WATCHDOG_HOLD
         u = clamp_actuator_velocities(self.u_cmd, self._sensor.theta, self.robot)
         if not np.array_equal(u, self.u_cmd):
             self.clamped += 1
-        return u, status
+        return u, 0
 
-    def tick(self, now: float) -> tuple[HardwareFrame, bytes]:
-        """Sample, decide the command, step the replica; returns the frame and its datagram."""
+    def sample(self, now: float) -> tuple[HardwareFrame, bytes]:
+        """Sample the sensors at ``now`` = t_k; returns the frame and its SENSOR_FRAME datagram.
+        ``u_applied`` and the hold bits describe the period that led to this state."""
+        if self.step_pending:  # the previous period was never stepped (only if driven by hand)
+            self.advance()
         s = self._sensor
-        u, status = self.applied_command(now)
-        if status & STATUS_WATCHDOG_HOLD:
-            self.holds += 1
+        status = self._last_status
         if not within_joint_limits(s.theta, self.robot):
             status |= STATUS_JOINT_LIMIT
         if self.stand_in:
@@ -242,11 +305,44 @@ class Emulator:
         self.seq += 1
         frame = HardwareFrame(seq=self.seq, stamp=now, sensor=self.measure(s),
                               imu_yaw=self._imu_yaw(s), boom_angle=forward_position(s) / self.boom.radius,
-                              u_applied=u, status=status, trial=self.trial, cmd_seq=self.cmd_seq,
+                              u_applied=self._last_u, status=status, trial=self.trial, cmd_seq=self.cmd_seq,
                               cmd_age=now - self.t_cmd)
-        self._sensor = self.replica.step(u)
+        self._t_sample = now
+        self.step_pending = True
         self.ticks += 1
         return frame, P.encode_sensor_frame(frame, session=self.session)
+
+    @property
+    def answered(self) -> bool:
+        """True once a valid command answering the latest frame (its ``sensor_seq``) has arrived."""
+        return self.cmd_answers == self.seq
+
+    def advance(self) -> None:
+        """Step the replica over the period sampled last, with :meth:`applied_command`.
+
+        # Deviation: a command that arrives a few ms into its period (latency + the controller's
+        # compute) acts from the period's start: MuJoCo's 25 ms step is one call of eed.sim and is
+        # not split here. A command later than ``step_deadline`` acts only from the next period.
+        """
+        u, status = self.applied_command(self._t_sample)
+        if status & STATUS_WATCHDOG_HOLD:
+            self.holds += 1
+        if not self.fault:
+            try:
+                self._sensor = self.replica.step(u)
+            except FloatingPointError:  # the simulation diverged: a fault, as a driver would report
+                self.fault = True
+                status, u = STATUS_FAULT, np.zeros(4)
+        self._last_u, self._last_status = u, status
+        self.step_pending = False
+        self.last_period = {"seq": self.seq, "t_start": self._t_sample, "t_cmd": self.t_cmd,
+                            "cmd_seq": self.cmd_seq, "answered": self.answered, "u": u, "status": status}
+
+    def tick(self, now: float) -> tuple[HardwareFrame, bytes]:
+        """:meth:`sample` then :meth:`advance` at once (commands must have been received before)."""
+        out = self.sample(now)
+        self.advance()
+        return out
 
     def measure(self, s: SensorFrame) -> SensorFrame:
         """What the sensors report: 14-bit encoders, noisy rates, IMU and load cells."""
@@ -266,7 +362,7 @@ class Emulator:
         return max(0.0, mean + self.rng.uniform(-1, 1) * self.params.latency_jitter)
 
     def report(self) -> dict:
-        return {"ticks": self.ticks, "trial": self.trial, "watchdog_hold_ticks": self.holds,
+        return {"ticks": self.ticks, "trial": self.trial, "watchdog_hold_ticks": self.holds, "fault": self.fault,
                 "robot_side_clamps": self.clamped, "estop": self.estopped, "stand_in": self.stand_in,
                 "accepted": dict(self.accepted), "rejected": dict(self.rejected),
                 "rejected_total": sum(self.rejected.values())}
@@ -277,9 +373,12 @@ def serve(emulator: Emulator, host: str = "127.0.0.1", port: int = 0, max_second
     """Run ``emulator`` on a UDP socket at 40 Hz until ``max_seconds`` (robot clock) have passed.
 
     ``ready(port)`` is called once the socket is bound; ``log`` (a :class:`hardware.log.TrialLog`)
-    records every frame as sent, the robot-side black box. Inbound datagrams become visible to the
+    records every frame as sent and every period as stepped (``period`` records), the robot-side
+    black box. Inbound datagrams become visible to the
     emulator ``latency_in`` after arrival, outbound frames leave ``latency_out`` after sampling.
-    Returns :meth:`Emulator.report` plus the tick overruns.
+    After a sample the replica is stepped as soon as the command answering that frame arrives, or at
+    ``step_deadline = t_k + dt - step_margin`` with the last valid command (watchdog permitting).
+    Returns :meth:`Emulator.report` plus the tick overruns and the periods stepped without an answer.
     """
     dt = emulator.robot.dt
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -293,11 +392,17 @@ def serve(emulator: Emulator, host: str = "127.0.0.1", port: int = 0, max_second
     events: list = []  # heap of (time, order, kind, data, addr)
     order = 0
     due_in = due_out = -math.inf  # jittered delays never reorder a link (each direction is FIFO)
+    step_deadline = -math.inf
+    late_commands = 0
     try:
         while max_seconds is None or clock() - t0 < max_seconds:
             now = clock()
-            timeout = max(0.0, min([next_tick] + [e[0] for e in events[:1]]) - now)
-            readable, _, _ = select.select([sock], [], [], timeout)
+            wake = [next_tick]
+            if events:
+                wake.append(events[0][0])
+            if emulator.step_pending:
+                wake.append(step_deadline)
+            readable, _, _ = select.select([sock], [], [], max(0.0, min(wake) - now))
             if readable:
                 while True:
                     try:
@@ -317,8 +422,14 @@ def serve(emulator: Emulator, host: str = "127.0.0.1", port: int = 0, max_second
                         sock.sendto(data, addr)
                     except OSError:
                         emulator.rejected["send_failed"] += 1
+            if emulator.step_pending and (emulator.answered or now >= step_deadline):
+                late_commands += not emulator.answered
+                emulator.advance()
+                if log is not None:
+                    log.append({"kind": "period", **emulator.last_period})
             if now >= next_tick:
-                frame, datagram = emulator.tick(now)
+                frame, datagram = emulator.sample(now)
+                step_deadline = now + dt - emulator.params.step_margin
                 if log is not None:
                     log.sensor(frame)
                 order += 1
@@ -330,4 +441,4 @@ def serve(emulator: Emulator, host: str = "127.0.0.1", port: int = 0, max_second
                     next_tick = clock() + dt
     finally:
         sock.close()
-    return {**emulator.report(), "tick_overruns": overruns}
+    return {**emulator.report(), "tick_overruns": overruns, "periods_without_answer": late_commands}

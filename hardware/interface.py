@@ -95,11 +95,14 @@ STATUS_JOINT_LIMIT = 1 << 2
 """A joint is outside its hardware range (Sec. III-D)."""
 STATUS_STAND_IN = 1 << 3
 """The frame comes from the stand-in dynamics of the emulator, not from a robot model."""
+STATUS_FAULT = 1 << 4
+"""The robot (or the emulator's replica) reports a fault and holds until a new trial."""
 STATUS_NAMES = {
     STATUS_WATCHDOG_HOLD: "watchdog_hold",
     STATUS_ESTOP: "estop",
     STATUS_JOINT_LIMIT: "joint_limit",
     STATUS_STAND_IN: "stand_in",
+    STATUS_FAULT: "fault",
 }
 
 

@@ -39,9 +39,11 @@ class UdpRobot:
     controller -> robot messages, a :class:`SequenceGuard` on the robot's frames."""
 
     def __init__(self, host: str = "127.0.0.1", port: int = 9740, timeout: float = 1.0,
-                 session: int | None = None, clock=time.monotonic) -> None:
+                 session: int | None = None, clock=time.monotonic, reset_timeout: float = 10.0) -> None:
         self.address = (host, port)
         self.timeout = timeout
+        self.reset_timeout = reset_timeout
+        """How long :meth:`start_trial` waits for the robot (a loaded machine, or an operator)."""
         self.session = session if session is not None else random.SystemRandom().randrange(1, 2**32)
         self.clock = clock
         self.seq = 0
@@ -125,13 +127,13 @@ class UdpRobot:
                                       reason=P.ESTOP_CONTROLLER))
 
     def start_trial(self, seed: int | None = None, terrain: str = "flat") -> HardwareFrame:
-        """Send RESET until a frame of a newer trial arrives (resent every 0.2 s, up to timeout)."""
+        """Send RESET until a frame of a newer trial arrives (resent every 0.2 s, up to reset_timeout)."""
         if self.sock is None:
             raise RuntimeError("UdpRobot is not connected")
         if self.last_frame is None:
             self.read()  # learn the robot's current trial number first
         previous = self.last_frame.trial
-        deadline = self.clock() + max(self.timeout, 0.5)
+        deadline = self.clock() + self.reset_timeout
         while self.clock() < deadline:
             self._send(P.encode_reset(session=self.session, seq=self._next_seq(), stamp=self.clock(),
                                       seed=seed, terrain=terrain))

@@ -10,7 +10,8 @@ from hypothesis import given, strategies as st
 
 from eed.params import RobotParams
 from hardware import protocol as P
-from hardware.emulator import Emulator, EmulatorParams, StandInDynamics, quantise, standing_pose
+from hardware.emulator import (Emulator, EmulatorParams, StandInDynamics, quantise, standing_pose,
+                               terrain_height_range)
 from hardware.interface import STATUS_ESTOP, STATUS_STAND_IN, STATUS_WATCHDOG_HOLD
 
 DT = RobotParams().dt
@@ -32,35 +33,50 @@ def frames_of(em, times):
 def test_watchdog_never_lets_a_command_act_past_100_ms():
     em = emulator()
     em.receive(command([1.0, 0, 0, 0], seq=1), ADDR, now=0.0)
-    frames = frames_of(em, [k * DT for k in range(8)])
-    applied = [f.u_applied[0] for f in frames]
-    # ticks at 0, 25, 50, 75 ms act until 25..100 ms <= 100 ms; the tick at 100 ms would act until
-    # 125 ms, so it and all later ones hold
+    frames = frames_of(em, [k * DT for k in range(9)])
+    # frame k reports the period [t_k-1, t_k]: the periods starting at 0, 25, 50, 75 ms end by
+    # 100 ms and apply the command; the one starting at 100 ms would end at 125 ms, so it and all
+    # later ones hold
+    applied = [f.u_applied[0] for f in frames[1:]]
     assert applied == [1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0]
-    assert [f.has(STATUS_WATCHDOG_HOLD) for f in frames] == [False] * 4 + [True] * 4
+    assert [f.has(STATUS_WATCHDOG_HOLD) for f in frames[1:]] == [False] * 4 + [True] * 4
     assert all(f.has(STATUS_STAND_IN) for f in frames)
     assert [round(f.cmd_age, 6) for f in frames[:5]] == [0.0, 0.025, 0.05, 0.075, 0.1]
-    em.receive(command([2.0, 0, 0, 0], seq=2), ADDR, now=8 * DT)
-    assert frames_of(em, [8 * DT])[0].u_applied[0] == 2.0  # a fresh command ends the hold
+    em.receive(command([2.0, 0, 0, 0], seq=2), ADDR, now=9 * DT)
+    assert frames_of(em, [9 * DT, 10 * DT])[1].u_applied[0] == 2.0  # a fresh command ends the hold
 
 
 def test_no_command_yet_means_hold():
     em = emulator()
-    f = frames_of(em, [0.0])[0]
+    f = frames_of(em, [0.0, DT])[1]
     assert f.has(STATUS_WATCHDOG_HOLD) and f.u_applied.tolist() == [0.0] * 4 and f.cmd_seq == 0
+
+
+def test_a_command_acts_in_the_period_of_the_frame_it_answers():
+    em = emulator()
+    frame, _ = em.sample(0.0)
+    assert em.step_pending and not em.answered
+    em.receive(P.encode_command(np.array([0.5, 0, 0, 0]), session=11, seq=1, stamp=0.0,
+                                sensor_seq=frame.seq), ADDR, now=0.004)
+    assert em.answered
+    em.advance()
+    nxt, _ = em.sample(DT)
+    assert nxt.u_applied[0] == 0.5 and nxt.cmd_seq == 1
+    # the stand-in servo (tau 20 ms) moved during that period
+    assert nxt.sensor.theta_act_dot[0] > 0.2
 
 
 def test_robot_side_clamp_and_estop_latch():
     em = emulator()
     em.receive(command([9.0, -9.0, 0.5, 0], seq=1), ADDR, now=0.0)
-    assert frames_of(em, [0.0])[0].u_applied.tolist() == [6.0, -6.0, 0.5, 0.0]
-    assert em.clamped == 1
-    em.receive(P.encode_estop(session=11, seq=2, stamp=0.0), ADDR, now=0.01)
-    em.receive(command([1.0, 1.0, 1.0, 1.0], seq=3), ADDR, now=0.02)
-    f = frames_of(em, [0.025])[0]
+    assert frames_of(em, [0.0, DT])[1].u_applied.tolist() == [6.0, -6.0, 0.5, 0.0]
+    assert em.clamped >= 1
+    em.receive(P.encode_estop(session=11, seq=2, stamp=0.0), ADDR, now=0.03)
+    em.receive(command([1.0, 1.0, 1.0, 1.0], seq=3), ADDR, now=0.04)
+    f = frames_of(em, [2 * DT, 3 * DT])[1]
     assert f.has(STATUS_ESTOP) and f.u_applied.tolist() == [0.0] * 4
-    em.receive(P.encode_reset(session=11, seq=4, stamp=0.0, seed=3), ADDR, now=0.03)
-    f = frames_of(em, [0.05])[0]
+    em.receive(P.encode_reset(session=11, seq=4, stamp=0.0, seed=3), ADDR, now=0.08)
+    f = frames_of(em, [4 * DT, 5 * DT])[1]
     assert not f.has(STATUS_ESTOP) and f.trial == 1 and f.has(STATUS_WATCHDOG_HOLD)
 
 
@@ -108,7 +124,7 @@ def test_fuzzed_packets_never_crash_the_receive_path_and_are_all_counted(items):
         assert reason is not None
     assert sum(em.rejected.values()) == sent
     assert sum(em.accepted.values()) == 0
-    f = frames_of(em, [0.1])[0]
+    f = frames_of(em, [0.1, 0.125])[1]
     assert f.u_applied.tolist() == [0.0] * 4 and f.trial == 0 and not f.has(STATUS_ESTOP)
 
 
@@ -129,6 +145,29 @@ def test_encoders_are_14_bit_quantised_and_other_sensors_noisy():
     pitch = [P.decode(em2.tick(k * DT)[1]).frame.sensor.theta_T for k in range(400)]
     assert 0.0015 < np.std(pitch) < 0.0025
     assert np.allclose(quantise([0.0, q * 0.49, q * 0.51], q), [0.0, 0.0, q])
+
+
+def test_terrain_names_of_a_reset():
+    assert terrain_height_range("flat") == 0.0
+    assert terrain_height_range("rough10") == pytest.approx(0.010)
+    assert terrain_height_range("rough15") == pytest.approx(0.015)
+    with pytest.raises(ValueError):
+        terrain_height_range("lava")
+
+
+class RefusingReplica(StandInDynamics):
+    def reset(self, seed=None, terrain="flat"):
+        terrain_height_range(terrain)
+        return super().reset(seed, terrain)
+
+
+def test_a_reset_the_replica_refuses_is_counted_and_keeps_the_trial():
+    em = Emulator(RefusingReplica(), seed=0)
+    assert em.receive(P.encode_reset(session=11, seq=1, stamp=0.0, terrain="lava"), ADDR, now=0.0) \
+        == "bad_reset"
+    assert em.trial == 0 and em.rejected == {"bad_reset": 1} and em.accepted["RESET"] == 0
+    assert em.receive(P.encode_reset(session=11, seq=2, stamp=0.0, terrain="rough10"), ADDR, now=0.0) is None
+    assert em.trial == 1
 
 
 def test_stand_in_servo_tracks_velocity_and_starts_in_the_stand():

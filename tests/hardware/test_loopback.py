@@ -131,21 +131,23 @@ def test_watchdog_holds_within_100_ms_after_the_controller_is_killed(tmp_path):
     finally:
         ctrl.kill()
         emu.kill()
-    frames = [f for f in read_log(log_path).frames() if f.trial == 1]
-    moving = [f for f in frames if np.any(f.u_applied != 0.0)]
+    log = read_log(log_path)
+    frames = [f for f in log.frames() if f.trial == 1]
+    periods = [r for r in log.of_kind("period") if r["t_start"] >= frames[0].stamp]
+    moving = [r for r in periods if np.any(r["u"] != 0.0)]
     assert len(moving) > 40                                    # the controller really drove it
-    # the rule: a command is applied only if it will have acted for <= 100 ms when the next tick comes
-    assert max(f.cmd_age for f in moving) + DT <= 0.100 + 1e-9
+    # the rule: a command acts in a period only if the period ends <= 100 ms after it arrived
+    assert max(r["t_start"] + DT - r["t_cmd"] for r in moving) <= 0.100 + 1e-9
+    assert sum(r["answered"] for r in moving) >= 0.8 * len(moving)  # most commands made their period
     last = moving[-1]
-    t_last_cmd = last.stamp - last.cmd_age                     # robot clock, arrival of the last command
-    after = [f for f in frames if f.stamp > last.stamp]
-    assert len(after) >= 10 and all(f.has(STATUS_WATCHDOG_HOLD) and not np.any(f.u_applied) for f in after)
-    hold_delay = after[0].stamp - t_last_cmd
-    scheduled_late = after[0].stamp - last.stamp - DT         # how late this VM ran the hold tick
+    after = [r for r in periods if r["t_start"] > last["t_start"]]
+    assert len(after) >= 10 and all(r["status"] & STATUS_WATCHDOG_HOLD and not np.any(r["u"]) for r in after)
+    hold_delay = after[0]["t_start"] - last["t_cmd"]        # last command -> zero velocity in force
+    scheduled_late = after[0]["t_start"] - last["t_start"] - DT  # how late this VM ran that period
     assert hold_delay <= 0.100 + max(scheduled_late, 0.0) + 1e-9
     assert hold_delay < 0.2
     # the velocity servo of the stand-in actually stops (tau = 20 ms): by 100 ms after the hold
-    later = [f for f in after if f.stamp - after[0].stamp >= 0.1]
+    later = [f for f in frames if f.stamp - after[0]["t_start"] >= 0.1]
     assert np.all(np.abs(later[0].sensor.theta_act_dot) < 0.1)
     assert report["watchdog_hold_ticks"] >= len(after)
     print(json.dumps({"hold_delay_ms": 1e3 * hold_delay, "hold_tick_late_ms": 1e3 * scheduled_late}))

@@ -1,0 +1,123 @@
+"""The learning loop on a robot: the replica's step interface over any :class:`Robot` (Sec. III-D, V-B).
+
+``eed learn --robot HOST:PORT`` calls :func:`robot_env`, which returns a :class:`HardwareEnv`.
+It offers what :func:`eed.learning.trial.run_trial` asks of the MuJoCo replica, so the loop runs
+unchanged:
+
+* ``reset(seed) -> SensorFrame``: start a trial on the robot (RESET; on hardware the operator has
+  placed the robot), first frame;
+* ``step(u) -> SensorFrame``: send four actuator velocities through the safety layer, then block for
+  the robot's next 40 Hz frame (the robot is the clock; the agent's compute between two steps is
+  what the 25 ms deadline counts);
+* ``distance``: the distance walked along the boom, d = r_boom * accumulated IMU z-rotation (Sec. V-B);
+* ``trial_end``: None, or why the safety layer ended the trial on hardware (``"joint_limit"``,
+  ``"estop"``; Sec. III-D) -- the loop should stop the trial when it is set.
+
+Every frame, command and timing is appended to a :class:`hardware.log.TrialLog` as it happens.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from eed.observation import SensorFrame
+from hardware.interface import BoomParams, HardwareFrame, YawAccumulator, distance_walked
+from hardware.log import TrialLog
+from hardware.safety import SafeRobot
+
+
+class HardwareEnv:
+    """A :class:`SafeRobot` with the replica's ``reset/step/distance`` interface."""
+
+    def __init__(self, robot: SafeRobot, log: TrialLog | None = None, boom: BoomParams = BoomParams(),
+                 terrain: str = "flat") -> None:
+        if not isinstance(robot, SafeRobot):
+            raise TypeError("HardwareEnv needs the robot behind the safety layer (hardware.safety.SafeRobot)")
+        self.robot = robot
+        self.log = log
+        self.boom = boom
+        self.terrain = terrain
+        self.yaw = YawAccumulator()
+        self.frame: HardwareFrame | None = None
+        self.trial = 0
+        self._end_logged = False
+        self._t_step = time.monotonic()
+
+    def _sensor(self, frame: HardwareFrame) -> SensorFrame:
+        """The frame for the learner, with the hardware-only readings in ``extras``."""
+        extras = {"imu_yaw": frame.imu_yaw, "boom_angle": frame.boom_angle, "status": frame.status,
+                  "seq": frame.seq, "stamp": frame.stamp, "distance": self.distance,
+                  "u_applied": frame.u_applied}
+        return dataclasses.replace(frame.sensor, extras=extras)
+
+    def reset(self, seed: int = 0, **kwargs) -> SensorFrame:
+        """Start a trial. The replica's optional ``initial_pose`` / ``initial_speed`` do not exist on
+        hardware and are refused if given non-default values."""
+        for key, value in kwargs.items():
+            if value not in (None, 0.0):
+                raise ValueError(f"a robot cannot be reset with {key}={value!r}")
+        frame = self.robot.start_trial(seed=seed, terrain=self.terrain)
+        self.trial = frame.trial
+        self._end_logged = False
+        self.yaw.reset()
+        self.yaw.update(frame.imu_yaw)
+        self.frame = frame
+        if self.log is not None:
+            self.log.trial_start(frame.trial, seed=seed, terrain=self.terrain)
+            self.log.sensor(frame)
+        self._t_step = time.monotonic()
+        return self._sensor(frame)
+
+    def step(self, u_act) -> SensorFrame:
+        t0 = time.monotonic()
+        misses = self.robot.deadline_misses
+        sent = self.robot.send(u_act)
+        t1 = time.monotonic()
+        frame = self.robot.read()
+        t2 = time.monotonic()
+        self.yaw.update(frame.imu_yaw)
+        if self.log is not None:
+            self.log.command(frame.seq, u_act, sent, answered=self.frame.seq,
+                             deadline_miss=self.robot.deadline_misses > misses)
+            self.log.sensor(frame)
+            self.log.timing(frame.seq, compute=t0 - self._t_step, send=t1 - t0, wait=t2 - t1)
+            if self.robot.trial_end is not None and not self._end_logged:
+                self.log.event(self.robot.trial_end, trial=self.trial)
+                self._end_logged = True
+        self.frame = frame
+        self._t_step = t2
+        return self._sensor(frame)
+
+    @property
+    def distance(self) -> float:
+        """Distance walked since the trial started, m: r_boom * accumulated IMU z-rotation."""
+        return distance_walked(self.yaw.total, self.boom)
+
+    @property
+    def trial_end(self) -> str | None:
+        return self.robot.trial_end
+
+    def end_trial(self, reason: str) -> None:
+        """Record the end of a trial and hold the robot (zero velocity) until the next reset."""
+        self.robot.send(np.zeros(4))
+        if self.log is not None:
+            self.log.trial_end(self.trial, reason, distance=self.distance, **self.robot.report())
+
+    def close(self) -> None:
+        try:
+            self.robot.close()
+        finally:
+            if self.log is not None:
+                self.log.close()
+
+
+def robot_env(address: str, log_path: str | None = None, timeout: float = 1.0) -> HardwareEnv:
+    """Connect to the robot at HOST:PORT behind the safety layer; log to ``log_path`` if given."""
+    from hardware.udp_robot import open_robot
+
+    robot = open_robot(address, timeout=timeout)
+    log = TrialLog(log_path, meta={"source": "robot", "address": address}) if log_path else None
+    return HardwareEnv(robot, log=log)
