@@ -5,7 +5,8 @@ One control step = the one clamp + 25 physics steps of 1 ms in one ``mj_step`` c
 :meth:`eed.sim.env.WalkerEnv.step`. Variants run side by side in one process, so their ratios are
 meaningful on a noisy machine: flat, 0-10 mm and 0-15 mm terrain (Sec. V-A3), each with zero commands
 ("stand") and a 1 Hz squat of both legs ("squat", contacts loaded and moving), plus the bare physics
-of the same squat without observations ("physics only"). Resets are not timed.
+of the same squat without observations ("physics only"). Resets are not timed. Wall-clock rates
+(the target) and process-CPU rates (less sensitive to other load on the machine) are both printed.
 """
 
 from __future__ import annotations
@@ -30,12 +31,12 @@ def _squat(n: int, robot) -> np.ndarray:
     return np.stack([a, b, a, b], axis=1)
 
 
-def _time_once(env, commands, seed: int, physics_only: bool) -> float:
-    """Seconds for ``commands`` after a reset (the reset is not timed)."""
+def _time_once(env, commands, seed: int, physics_only: bool) -> tuple[float, float]:
+    """(wall, process CPU) seconds for ``commands`` after a reset (the reset is not timed)."""
     import mujoco
     env.reset(seed)
     m, d, n = env.model, env.data, env.n_substeps
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     if physics_only:
         for u in commands:
             d.ctrl[:] = u
@@ -43,7 +44,7 @@ def _time_once(env, commands, seed: int, physics_only: bool) -> float:
     else:
         for u in commands:
             env.step(u)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def run(args) -> int:
@@ -59,14 +60,18 @@ def run(args) -> int:
                                   ("squat physics only", squat, True)):
             cases.append((tname, vname, env, cmds, phys))
     best = [float("inf")] * len(cases)
+    best_cpu = [float("inf")] * len(cases)
     for r in range(args.repeats):          # interleaved rounds: machine load hits all variants alike
         for i, (_, _, env, cmds, phys) in enumerate(cases):
-            best[i] = min(best[i], _time_once(env, cmds, r, phys))
+            wall, cpu = _time_once(env, cmds, r, phys)
+            best[i], best_cpu[i] = min(best[i], wall), min(best_cpu[i], cpu)
     results = []
-    for (tname, vname, env, cmds, _), t in zip(cases, best):
+    for (tname, vname, env, cmds, _), t, c in zip(cases, best, best_cpu):
         sps = len(cmds) / t
         results.append({"terrain": tname, "variant": vname, "control_steps_per_s": round(sps, 1),
-                        "real_time_factor": round(sps * env.robot.dt, 2), "steps": len(cmds)})
+                        "real_time_factor": round(sps * env.robot.dt, 2),
+                        "control_steps_per_cpu_s": round(len(cmds) / max(c, 1e-9), 1),
+                        "steps": len(cmds)})
     ref = next(r for r in results if r["terrain"] == "flat" and r["variant"] == "squat")
     for r in results:
         r["ratio_to_flat_squat"] = round(r["control_steps_per_s"] / ref["control_steps_per_s"], 3)
@@ -76,8 +81,12 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(out, indent=2))
     else:
-        print(f"{'terrain':<12} {'variant':<20} {'steps/s':>9} {'x real time':>11} {'ratio':>6}")
+        print(f"{'terrain':<12} {'variant':<20} {'steps/s':>9} {'x real time':>11} {'ratio':>6} "
+              f"{'steps/cpu-s':>11}")
         for r in results:
             print(f"{r['terrain']:<12} {r['variant']:<20} {r['control_steps_per_s']:9.0f} "
-                  f"{r['real_time_factor']:11.1f} {r['ratio_to_flat_squat']:6.2f}")
+                  f"{r['real_time_factor']:11.1f} {r['ratio_to_flat_squat']:6.2f} "
+                  f"{r['control_steps_per_cpu_s']:11.0f}")
+        print(f"load average {out['load_average_1min']} on {out['cpus']} CPUs; target >= 1000 steps/s: "
+              f"{'met' if out['meets_target'] else 'NOT met'}")
     return 0

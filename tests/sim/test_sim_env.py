@@ -119,14 +119,19 @@ def test_non_finite_or_misshaped_commands_raise(env):
 
 
 def test_joint_limit_command_is_zeroed_by_the_one_clamp(env):
-    """theta1 at its upper hardware limit: a positive command is not passed on."""
-    pose = InitialPose(phi=(14 * DEG, 14 * DEG), psi_w=(14 * DEG, -14 * DEG))
-    env.reset(0, pose)
-    env.frame.theta[0]  # noqa: B018
-    env._theta = env.frame.theta.copy()
-    env._theta[0] = R.theta1_max
-    env.step([3.0, 0.0, 0.0, 0.0])
-    assert env.data.ctrl[0] == 0.0
+    """Drive theta1 (right) onto its lower hardware limit; once there, a command further out is not
+    passed on (ctrl = 0) while a command back in is."""
+    env.reset(0)
+    u = np.array([0.0, 0.0, -6.0, -6.0])
+    for _ in range(40):
+        f = env.step(u)
+        if f.theta[2] <= R.theta1_min:
+            break
+    assert f.theta[2] <= R.theta1_min
+    env.step(u)
+    assert env.data.ctrl[2] == 0.0 and env.data.ctrl[3] == -6.0
+    env.step([0.0, 0.0, 2.0, 0.0])
+    assert env.data.ctrl[2] == 2.0
 
 
 def test_deterministic_for_a_seed():
