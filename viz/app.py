@@ -303,7 +303,7 @@ class ViewerApp:
             return
         self.last_frame = frame
         if frame.qpos is not None:
-            com = self.scene.show_qpos(frame.qpos)
+            com = self.scene.show_qpos(frame.qpos, frame.mocap_pos)
         elif frame.body_xpos is not None:
             com = self.scene.show_poses(frame.body_xpos, frame.body_xquat)
         else:

@@ -1,7 +1,9 @@
 """``eed view``: the live browser view (viser) of a saved run or of a demo producer.
 
 * ``eed view --replay DIR`` plays a run saved in the ``eed-replay-1`` format (:mod:`viz.sources`).
-* ``eed view --demo`` runs a stand-in producer (:mod:`viz.toy`) in its own thread at 40 Hz.
+* ``eed view --demo [--walker toy|replica-stand|replica-scripted]`` runs a producer in its own
+  thread at 40 Hz: the MuJoCo replica of :mod:`eed.sim` standing (default) or running the No-pMPC
+  theoretical controls (:mod:`viz.replica`), or the toy of :mod:`viz.toy`.
 
 Binds 127.0.0.1 unless ``--host`` says otherwise (with a warning), prints the URL, takes ``--port``
 (a busy port moves to the next free one: the printed URL is the real one) and ``--max-seconds``.
@@ -30,7 +32,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     what = parser.add_mutually_exclusive_group(required=True)
     what.add_argument("--replay", type=Path, metavar="DIR", help="a run directory (eed-replay-1)")
     what.add_argument("--demo", action="store_true",
-                      help="a stand-in producer: the toy walker of viz.toy stepped at 40 Hz")
+                      help="a producer stepped at 40 Hz in its own thread (see --walker)")
+    parser.add_argument("--walker", default="replica-stand",
+                        choices=("toy", "replica-stand", "replica-scripted"),
+                        help="--demo: the toy of viz.toy, or the MuJoCo replica (eed.sim) standing "
+                             "or running the No-pMPC theoretical controls (Sec. V-A2); default %(default)s")
     parser.add_argument("--speed", type=float, default=1.0, help="replay speed (x real time)")
     parser.add_argument("--loop", action="store_true", help="replay: start over at the end")
     add_server_arguments(parser)
@@ -64,7 +70,13 @@ def run(args: argparse.Namespace) -> int:
 def run_demo(args: argparse.Namespace) -> int:
     from viz.toy import start_demo
 
-    demo = start_demo(host=args.host, port=args.port, verbose=True)
+    if args.walker == "toy":
+        walker, name = None, "demo (toy walker)"
+    else:
+        from viz.replica import ReplicaWalker
+        mode = args.walker.split("-", 1)[1]
+        walker, name = ReplicaWalker(mode), f"demo (replica, {mode})"
+    demo = start_demo(host=args.host, port=args.port, verbose=True, walker=walker, name=name)
     try:
         code = demo.app.run(args.max_seconds)
     finally:

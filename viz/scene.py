@@ -83,7 +83,7 @@ def mesh_geom(model: mujoco.MjModel, mesh_id: int) -> tuple[np.ndarray, np.ndarr
 def robot_root_body(model: mujoco.MjModel) -> int:
     """The first child of the world body that has joints (the robot), else body 1 (or 0)."""
     for b in range(1, model.nbody):
-        if model.body_parentid[b] == 0 and (model.body_jntnum[b] > 0 or model.body_weldid[b] != 0):
+        if model.body_parentid[b] == 0 and model.body_jntnum[b] > 0:
             return b
     return 1 if model.nbody > 1 else 0
 
@@ -108,6 +108,8 @@ class MujocoScene:
         self.footprints = RingBuffer(footprints, 3)
         self._in_contact: set[int] = set()
         self._build()
+        self._sent_xpos = self.data.xpos.copy()
+        self._sent_xquat = self.data.xquat.copy()
 
     # -- construction --------------------------------------------------------------------------
     def _geom_visible(self, g: int) -> bool:
@@ -192,14 +194,19 @@ class MujocoScene:
             geoms.append(g2 if b1 == 0 else g1)
         return (np.array(points).reshape(-1, 3), geoms)
 
-    def show_qpos(self, qpos: np.ndarray) -> np.ndarray:
-        """Pose the model at ``qpos`` (forward kinematics on the scene's own MjData) and draw it.
-        Returns the CoM drawn."""
+    def show_qpos(self, qpos: np.ndarray, mocap_pos: np.ndarray | None = None) -> np.ndarray:
+        """Pose the model at ``qpos`` (and ``mocap_pos``, if given) by forward kinematics on the
+        scene's own MjData and draw it. Returns the CoM drawn."""
         qpos = np.asarray(qpos, dtype=float)
         if qpos.shape != (self.model.nq,):
             raise ValueError(f"qpos must have shape ({self.model.nq},), got {qpos.shape}")
+        if mocap_pos is not None and np.shape(mocap_pos) != (self.model.nmocap, 3):
+            raise ValueError(f"mocap_pos must have shape ({self.model.nmocap}, 3), "
+                             f"got {np.shape(mocap_pos)}")
         with self.lock:
             self.data.qpos[:] = qpos
+            if mocap_pos is not None:
+                self.data.mocap_pos[:] = mocap_pos
             mujoco.mj_fwdPosition(self.model, self.data)
             contacts, geoms = self.ground_contacts()
             return self._draw(self.data.xpos, self.data.xquat,
@@ -224,10 +231,16 @@ class MujocoScene:
             if g in onsets:
                 self.footprints.push(p)
         self._in_contact = set(contact_geoms)
+        # send only the bodies that moved (terrain tiles and a resting robot cost nothing)
+        moved = (np.abs(xpos - self._sent_xpos).max(axis=1) > 1e-6) | (
+            np.abs(xquat - self._sent_xquat).max(axis=1) > 1e-7)
         with self.server.atomic():
-            for b, handle in self.body_frames.items():
+            for b in np.flatnonzero(moved[1:]) + 1:
+                handle = self.body_frames[b]
                 handle.position = xpos[b]
                 handle.wxyz = xquat[b]
+            self._sent_xpos[moved] = xpos[moved]
+            self._sent_xquat[moved] = xquat[moved]
             if new_trail and len(self.trail) >= 2:
                 pts = self.trail.view().astype(np.float32)
                 self.trail_handle.points = np.stack((pts[:-1], pts[1:]), axis=1)

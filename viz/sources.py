@@ -42,6 +42,7 @@ A run directory ``DIR`` holds
   ``pred_std``   (N, H, 4)   optional: its standard deviation, J
   ``pred_dt``    () float    optional: time between rollout points, s (default ``dt``)
   ``F_foot``     (N, 2)      optional: ground reaction force per foot (left, right), N
+  ``mocap_pos``  (N, k, 3)   optional: MuJoCo ``mocap_pos`` (e.g. the replica's terrain tiles), m
   ============== =========== ====================================================================
 
   Rollout point ``k`` (0-based) of step ``i`` predicts time ``t[i] + (k + 1) * pred_dt``.
@@ -98,6 +99,9 @@ class ViewFrame:
     pred_dt: float = 0.025
     F_foot: np.ndarray | None = None
     """Ground reaction force per foot (left, right), N (optional)."""
+    mocap_pos: np.ndarray | None = None
+    """MuJoCo ``mocap_pos`` (nmocap, 3), m: bodies moved outside qpos, e.g. the replica's terrain
+    tiles (optional; with ``qpos`` only)."""
     extras: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -108,7 +112,7 @@ class ViewFrame:
             raise ValueError(f"ViewFrame.energies lacks {missing}; needs {(*ENERGY_KEYS, 'E_star')}")
         if self.phase not in PHASES:
             raise ValueError(f"ViewFrame.phase must be one of {PHASES}, got {self.phase!r}")
-        for name in ("qpos", "body_xpos", "body_xquat", "pred_mean", "pred_std", "F_foot"):
+        for name in ("qpos", "body_xpos", "body_xquat", "pred_mean", "pred_std", "F_foot", "mocap_pos"):
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, np.array(value, dtype=float))  # a private copy
@@ -141,6 +145,8 @@ class ViewFrame:
         """A frame from a live ``mujoco.MjData``: copies ``qpos`` (so the simulator may step on at
         once) and uses ``data.time`` unless ``t`` is given. ``E`` is the Eq. (18) 4-vector."""
         kwargs.setdefault("t", float(data.time))
+        if data.mocap_pos.size:
+            kwargs.setdefault("mocap_pos", np.array(data.mocap_pos))
         return cls(energies=energies_dict(E, E_star), qpos=np.array(data.qpos), **kwargs)
 
 
@@ -292,6 +298,7 @@ class Trial:
     pred_std: np.ndarray | None = None
     pred_dt: float = 0.025
     F_foot: np.ndarray | None = None
+    mocap_pos: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.t)
@@ -305,6 +312,7 @@ class Trial:
             pred_mean=None if self.pred_mean is None else self.pred_mean[i],
             pred_std=None if self.pred_std is None else self.pred_std[i],
             pred_dt=self.pred_dt, F_foot=None if self.F_foot is None else self.F_foot[i],
+            mocap_pos=None if self.mocap_pos is None else self.mocap_pos[i],
         )
 
 
@@ -326,7 +334,7 @@ def load_trial(path: str | Path, dt: float = 0.025) -> Trial:
     bad = set(np.unique(arrays["phase"]).tolist()) - set(PHASES)
     if bad:
         raise ValueError(f"{path}: phase values {sorted(bad)} are not in {PHASES}")
-    for key in ("qpos", "F_foot", "pred_mean", "pred_std"):
+    for key in ("qpos", "F_foot", "pred_mean", "pred_std", "mocap_pos"):
         if key in arrays and len(arrays[key]) != n:
             raise ValueError(f"{path}: {key} has {len(arrays[key])} rows, t has {n}")
     return Trial(
@@ -335,6 +343,7 @@ def load_trial(path: str | Path, dt: float = 0.025) -> Trial:
         distance=arrays["distance"].astype(float), samples_s=arrays["samples_s"].astype(float),
         qpos=arrays.get("qpos"), pred_mean=arrays.get("pred_mean"), pred_std=arrays.get("pred_std"),
         pred_dt=float(arrays.get("pred_dt", dt)), F_foot=arrays.get("F_foot"),
+        mocap_pos=arrays.get("mocap_pos"),
     )
 
 
@@ -386,7 +395,7 @@ class ReplayWriter:
             "distance": np.array([f.distance for f in frames]),
             "samples_s": np.array([f.samples_s for f in frames]),
         }
-        for key in ("qpos", "F_foot", "pred_mean", "pred_std"):
+        for key in ("qpos", "F_foot", "pred_mean", "pred_std", "mocap_pos"):
             values = [getattr(f, key) for f in frames]
             if all(v is not None for v in values):
                 out[key] = np.stack(values)

@@ -241,12 +241,13 @@ class Demo:
 
 
 def start_demo(*, host: str = "127.0.0.1", port: int = 0, start_producer: bool = True,
-               verbose: bool = False, name: str = "demo (toy walker)") -> Demo:
-    """Start a :class:`viz.app.ViewerApp` on the toy, its producer pushing 40 Hz frames."""
+               verbose: bool = False, walker=None, name: str = "demo (toy walker)") -> Demo:
+    """Start a :class:`viz.app.ViewerApp` on ``walker`` (default: the toy), its producer pushing
+    40 Hz frames (anything with ``step()``, ``frame()``, ``set_speed(v_p)``, ``dt``, ``model``)."""
     from viz.app import ViewerApp
     from viz.sources import QueueSource
 
-    walker = ToyWalker()
+    walker = ToyWalker() if walker is None else walker
     source = QueueSource(name)
     producer = Producer(walker, source.push)
     demo = Demo(app=None, source=source, producer=producer, walker=walker)
