@@ -74,7 +74,10 @@ For reference, the scratch prototype of ``walking-notes.md`` measured, with its 
 0.3 N m s/rad (zeta ~0.04) -> 0/20 walks; 1.0 (zeta ~0.14) -> 0/20; 1.5 (zeta ~0.21) -> 17/20 with
 modified PD gains; 3.0 (zeta ~0.43) -> 0/20 with the paper's gains, 16-20/20 with modified gains;
 10 -> Euler at 1 ms diverges. The default (1.41 N m s/rad) sits at that transition: any walking
-result on this replica must be reported together with this value, and ablations over it."""
+result on this replica must be reported together with this value, and ablations over it.
+Measured on the replica (``tests/sim/test_sim_env.py``): the standing double-support bounce is a
+6.9 Hz mode with damping ratio 0.26 (Coulomb friction off; knee and rotor damping add to the
+springs'); with 0.3 N m s/rad it is ~0.08."""
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ from eed.observation import LEFT, RIGHT, SensorFrame
 from eed.params import DEG, GaitParams, RobotParams, TerminationParams
 from eed.sim.demo import retraction_command, stand_then_retract
 from eed.sim.env import InitialPose, WalkerEnv, termination_reason
+from eed.sim.robot import ReplicaParams
 
 R = RobotParams()
 G = GaitParams()
@@ -226,3 +227,53 @@ def test_hardware_limit_on_theta1_holds(env):
     th = [env.step(u).theta[2] for _ in range(40)]
     assert min(th) > R.theta1_min - 0.2 * DEG
     assert min(th) < R.theta1_min + 0.5 * DEG
+
+
+def _bounce_damping_ratio(spring_damping: float) -> tuple[float, float]:
+    """Standing robot, torso kicked down at 0.3 m/s, Coulomb friction off: (frequency in Hz,
+    damping ratio from the logarithmic decrement of the first two troughs of the hip height)."""
+    import mujoco
+    rep = ReplicaParams(spring_damping=spring_damping, spring_frictionloss=0.0, knee_frictionloss=0.0,
+                        rotor_frictionloss=0.0)
+    env = WalkerEnv(replica=rep)
+    env.reset(0)
+    env.data.qvel[1] = -0.3
+    z = np.empty(400)
+    for k in range(400):
+        mujoco.mj_step(env.model, env.data)
+        z[k] = env.data.qpos[1]
+    z -= z[-50:].mean()
+    troughs = [i for i in range(1, 399) if z[i] < z[i - 1] and z[i] <= z[i + 1] and z[i] < 0][:2]
+    delta = math.log(z[troughs[0]] / z[troughs[1]])
+    return 1.0 / ((troughs[1] - troughs[0]) * env.replica.timestep), delta / math.hypot(2 * math.pi, delta)
+
+
+def test_standing_bounce_mode_has_the_designed_damping():
+    """The default spring damping was chosen for zeta = 0.2 of one stance leg's radial mode
+    (6.8 Hz). Standing on both legs, the vertical bounce measures 6.9 Hz and zeta 0.26 (knee and
+    rotor damping add to the springs'); the walking notes' 0.3 N m s/rad gives only ~0.08."""
+    f, zeta = _bounce_damping_ratio(ReplicaParams().spring_damping)
+    assert 6.0 < f < 8.0
+    assert 0.15 < zeta < 0.35
+    _, zeta_light = _bounce_damping_ratio(0.3)
+    assert zeta_light < 0.5 * zeta
+
+
+def test_foot_force_sensor_equals_the_contact_forces(env):
+    """The contact sensor (found force, netforce) equals the sum of mj_contactForce per foot,
+    in stance and with one foot lifted (mujoco-model.md: they agreed to 0.1 N)."""
+    import mujoco
+    env.reset(0)
+    for u in (np.zeros(4), retraction_command(RIGHT, 6.0), retraction_command(RIGHT, 6.0)):
+        f = env.step(u)
+        m, d = env.model, env.data
+        total = np.zeros((2, 3))
+        for i in range(d.ncon):
+            c = d.contact[i]
+            fr = np.zeros(6)
+            mujoco.mj_contactForce(m, d, i, fr)
+            world = c.frame.reshape(3, 3).T @ fr[:3]
+            for leg, name in enumerate(("left", "right")):
+                if m.geom(c.geom1).name == f"foot_{name}" or m.geom(c.geom2).name == f"foot_{name}":
+                    total[leg] += world
+        assert f.F_foot == pytest.approx(np.linalg.norm(total, axis=1), abs=0.1)
