@@ -13,7 +13,10 @@
 
 The holds are proportional position loops around the velocity-controlled actuators,
 ``q_dot = K (q* - q)`` (gain K in 1/s): the servo's own velocity loop supplies the damping a PD
-position loop would add on a torque-driven joint (interpretation, deviation row G2).
+position loop would add on a torque-driven joint (interpretation, deviation row G2). The leg-length
+holds measure the actuator-side inner angle by default (``HoldGains.length_hold``, deviation row
+G10): holding the spring-inclusive phi closes a loop around the stance spring mode and takes away
+most of its damping.
 
 Torso loop sign (deviation row G3). The paper writes ``psi_sup = (-5 deg - theta_T)``. With the
 support foot planted, ``psi_sup^w`` is set by where the hip is over the foot (slow pendulum motion),
@@ -44,9 +47,13 @@ _R = RobotParams()
 _G = GaitParams()
 
 
+LENGTH_HOLDS = ("actuator", "joint")
+"""What the leg-length holds measure: the actuator-side or the spring-inclusive inner angle phi."""
+
+
 @dataclass(frozen=True)
 class HoldGains:
-    """Proportional gains of the PD holds of Sec. IV-C3 (velocity command per rad of error).
+    """Gains (velocity command per rad of error) and hold variable of the PD holds of Sec. IV-C3.
 
     Shared by every variant (state formulation, control space, terrain, speed): never tuned per
     ablation. The walking notes' scripted prototype recorded: paper-like 20/s on every hold failed
@@ -70,12 +77,22 @@ class HoldGains:
         "responds through the hip springs, whose leg/torso modes lie at ~7-12 Hz per the walking "
         "notes), which adds phase lag to the loop; halving the bandwidth keeps margin. Torso hold via "
         "psi_sup in SS")
+    length_hold: str = param(
+        "actuator", "-", "-",
+        "chosen here (interpretation G10): the leg-length holds act on the actuator-side inner angle "
+        "(Eq. 34 of theta_act), so each leg is a passive spring of rest length L_stan. A hold on the "
+        "spring-inclusive phi ('joint') closes an integrating loop around the stance spring mode: in a "
+        "1-D stance model (torso mass m on the radial spring, 40 Hz zero-order hold) it cuts that "
+        "mode's damping ratio from 0.20 to 0.07 at K_phi = 10/s and makes it unstable at 20/s; the "
+        "actuator-side hold leaves 0.20 (tests/gait/test_controller.py). 'joint' is kept as an option")
 
     def __post_init__(self) -> None:
         for name in ("K_length", "K_orient", "K_torso"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0.0):
                 raise ValueError(f"HoldGains.{name} must be finite and >= 0, got {value!r}")
+        if self.length_hold not in LENGTH_HOLDS:
+            raise ValueError(f"HoldGains.length_hold must be one of {LENGTH_HOLDS}, got {self.length_hold!r}")
 
 
 @dataclass(frozen=True)
@@ -90,7 +107,8 @@ class TaskCommand:
 
 def ds_holds(phi_swg, psi_swg, psi_sup, theta_T, gains: HoldGains = HoldGains(),
              robot: RobotParams = _R, gait: GaitParams = _G):
-    """PD holds during DS (interpretation G2): ``phi_swg_dot = K_phi (phi_min - phi_swg)``,
+    """PD holds during DS (interpretation G2): ``phi_swg_dot = K_phi (phi_min - phi_swg)`` (phi_swg
+    actuator-side or spring-inclusive, per ``HoldGains.length_hold``),
     ``psi_swg_dot = K_psi ((-0.5 theta_stride - theta_T) - psi_swg)``,
     ``psi_sup_dot = K_psi ((+0.5 theta_stride - theta_T) - psi_sup)``.
     Returns ``(phi_swg_dot, psi_swg_dot, psi_sup_dot)``."""
@@ -112,23 +130,43 @@ def ss_holds(phi_sup, theta_T, gains: HoldGains = HoldGains(), gait: GaitParams 
             gains.K_torso * (np.asarray(theta_T, dtype=float) - gait.theta_T_ss))
 
 
+def actuator_inner_angles(frame: SensorFrame, robot: RobotParams = _R) -> np.ndarray:
+    """Eq. (34) on the actuator encoders only, ``0.5 (theta_knee - theta1^act + theta2^act)`` per leg
+    (LEFT, RIGHT): the inner angle the leg would have with relaxed springs. Returns (2,)."""
+    phi, _ = kinematics.task_from_local(frame.theta_act[[0, 2]], frame.theta_act[[1, 3]], robot.theta_knee)
+    return np.asarray(phi)
+
+
 def task_command(gait_phase: GaitPhase, m: Measurements, u, gains: HoldGains = HoldGains(),
-                 robot: RobotParams = _R, gait: GaitParams = _G) -> TaskCommand:
+                 robot: RobotParams = _R, gait: GaitParams = _G, phi_act=None) -> TaskCommand:
     """Combine the planner control ``u`` (Eq. 20 in DS: ``[phi_sup_dot]``; Eq. 22 in SS:
-    ``[phi_swg_dot, psi_swg_dot]``) with the holds of the current phase."""
+    ``[phi_swg_dot, psi_swg_dot]``) with the holds of the current phase.
+
+    ``phi_act`` (2,): actuator-side inner angles per leg (LEFT, RIGHT), :func:`actuator_inner_angles`;
+    required when ``gains.length_hold == "actuator"`` (the default), where the leg-length holds use
+    them instead of the spring-inclusive ``m.swg.phi`` / ``m.sup.phi``."""
     u = np.atleast_1d(np.asarray(u, dtype=float))
     if not np.all(np.isfinite(u)):
         raise ValueError(f"planner control is not finite: {u.tolist()}")
+    if gains.length_hold == "actuator":
+        if phi_act is None:
+            raise ValueError("length_hold='actuator' needs phi_act, the actuator-side inner angles "
+                             "(actuator_inner_angles(frame))")
+        phi_act = np.asarray(phi_act, dtype=float)
+        # Deviation: G10 -- leg-length holds on the actuator-side phi (passive spring leg).
+        phi_swg, phi_sup = float(phi_act[gait_phase.swing]), float(phi_act[gait_phase.support])
+    else:
+        phi_swg, phi_sup = m.swg.phi, m.sup.phi
     if gait_phase.phase == DS:
         if u.shape != (1,):
             raise ValueError(f"DS control is [phi_sup_dot] (Eq. 20), got shape {u.shape}")
-        phi_swg_dot, psi_swg_dot, psi_sup_dot = ds_holds(m.swg.phi, m.swg.psi, m.sup.psi, m.theta_T,
+        phi_swg_dot, psi_swg_dot, psi_sup_dot = ds_holds(phi_swg, m.swg.psi, m.sup.psi, m.theta_T,
                                                          gains, robot, gait)
         return TaskCommand(float(phi_swg_dot), float(psi_swg_dot), float(u[0]), float(psi_sup_dot))
     if gait_phase.phase == SS:
         if u.shape != (2,):
             raise ValueError(f"SS control is [phi_swg_dot, psi_swg_dot] (Eq. 22), got shape {u.shape}")
-        phi_sup_dot, psi_sup_dot = ss_holds(m.sup.phi, m.theta_T, gains, gait)
+        phi_sup_dot, psi_sup_dot = ss_holds(phi_sup, m.theta_T, gains, gait)
         return TaskCommand(float(u[0]), float(u[1]), float(phi_sup_dot), float(psi_sup_dot))
     raise ValueError(f"unknown phase {gait_phase.phase!r}")  # pragma: no cover - GaitPhase validates
 
@@ -155,5 +193,5 @@ def control(frame: SensorFrame, gait_phase: GaitPhase, u, gains: HoldGains = Hol
     """One control step: measure (:func:`eed.states.measure`), add the holds to ``u``, map to the
     actuators and clamp. Returns the four safe actuator velocity commands, rad/s."""
     m = measure(frame, gait_phase.support, robot)
-    return actuator_commands(task_command(gait_phase, m, u, gains, robot, gait), gait_phase.support,
-                             frame.theta, robot)
+    cmd = task_command(gait_phase, m, u, gains, robot, gait, phi_act=actuator_inner_angles(frame, robot))
+    return actuator_commands(cmd, gait_phase.support, frame.theta, robot)

@@ -86,18 +86,70 @@ def test_ds_holds_by_hand():
 
 def test_task_command_uses_u_for_the_controlled_joint_and_holds_the_rest():
     m = measure(frame_from_task([16 * DEG, 18 * DEG], [12 * DEG, -10 * DEG], -4 * DEG), LEFT)
-    ds = ctl.task_command(GaitPhase("DS", LEFT), m, [-3.0])
+    joint = ctl.HoldGains(length_hold="joint")
+    ds = ctl.task_command(GaitPhase("DS", LEFT), m, [-3.0], joint)
     assert ds.phi_sup_dot == -3.0
     np.testing.assert_allclose([ds.phi_swg_dot, ds.psi_swg_dot, ds.psi_sup_dot],
                                ctl.ds_holds(m.swg.phi, m.swg.psi, m.sup.psi, m.theta_T), atol=1e-12)
-    ss = ctl.task_command(GaitPhase("SS", LEFT), m, [2.0, -1.0])
+    ss = ctl.task_command(GaitPhase("SS", LEFT), m, [2.0, -1.0], joint)
     assert (ss.phi_swg_dot, ss.psi_swg_dot) == (2.0, -1.0)
     assert ss.phi_sup_dot == pytest.approx(10.0 * (14 - 16) * DEG)
     assert ss.psi_sup_dot == pytest.approx(5.0 * (-4 + 5) * DEG)
+    # default: leg-length holds on the actuator-side phi (here 15 deg left = support, 17 deg right)
+    act = ctl.task_command(GaitPhase("SS", LEFT), m, [2.0, -1.0], phi_act=[15 * DEG, 17 * DEG])
+    assert act.phi_sup_dot == pytest.approx(10.0 * (14 - 15) * DEG)
+    assert act.psi_sup_dot == ss.psi_sup_dot
+    act = ctl.task_command(GaitPhase("DS", LEFT), m, [-3.0], phi_act=[15 * DEG, 17 * DEG])
+    assert act.phi_swg_dot == pytest.approx(10.0 * (14 - 17) * DEG)
+    with pytest.raises(ValueError, match="phi_act"):
+        ctl.task_command(GaitPhase("SS", LEFT), m, [2.0, -1.0])
     with pytest.raises(ValueError):
-        ctl.task_command(GaitPhase("SS", LEFT), m, [1.0])
+        ctl.task_command(GaitPhase("SS", LEFT), m, [1.0], joint)
     with pytest.raises(ValueError):
-        ctl.task_command(GaitPhase("DS", LEFT), m, [np.inf])
+        ctl.task_command(GaitPhase("DS", LEFT), m, [np.inf], joint)
+
+
+def test_actuator_inner_angles_ignore_the_springs():
+    frame = frame_from_task([16 * DEG, 20 * DEG], [5 * DEG, -5 * DEG], 0.0)
+    np.testing.assert_allclose(ctl.actuator_inner_angles(frame), [16 * DEG, 20 * DEG], atol=1e-12)
+    # deflect the springs: the joint phi changes, the actuator-side phi does not
+    spr = np.array([0.02, -0.03, 0.0, 0.01])
+    loaded = SensorFrame(t=0.0, theta_act=frame.theta_act - spr, theta_spr=spr,
+                         theta_act_dot=np.zeros(4), theta_spr_dot=np.zeros(4), theta_T=0.0,
+                         theta_T_dot=0.0, F_foot=np.array([100.0, 100.0]))
+    want = kinematics.task_from_local(loaded.theta_act[[0, 2]], loaded.theta_act[[1, 3]])[0]
+    np.testing.assert_allclose(ctl.actuator_inner_angles(loaded), want, atol=1e-12)
+    assert ctl.actuator_inner_angles(loaded)[0] != pytest.approx(measure(loaded, LEFT).sup.phi)
+
+
+def _stance_mode_damping(K, hold, spring_damping=1.405, delay=False):
+    """Damping ratio of the stance spring mode of a 1-D model: torso mass m on the radial spring
+    k_r = 2 k / a^2 with damper c_r = 2 c / a^2 (a = l_leg sin 14 deg), in series with the actuator
+    position x_a, commanded x_a_dot = -K (measured length) every 25 ms (zero-order hold)."""
+    import scipy.linalg
+
+    a = R.l_leg * np.sin(14 * DEG)
+    kr, cr = 2 * R.k_thigh / a**2, 2 * spring_damping / a**2
+    A = np.array([[0, 1, 0], [-kr / R.m, -cr / R.m, kr / R.m], [0, 0, 0]])
+    B = np.array([[0], [cr / R.m], [1]])
+    M = scipy.linalg.expm(np.block([[A, B], [np.zeros((1, 4))]]) * R.dt)
+    Ad, Bd = M[:3, :3], M[:3, 3:]
+    C = np.array([[1.0, 0, 0]]) if hold == "joint" else np.array([[0, 0, 1.0]])
+    Acl = np.block([[Ad, Bd], [-K * C, np.zeros((1, 1))]]) if delay else Ad - K * Bd @ C
+    s = np.log(np.linalg.eigvals(Acl).astype(complex)) / R.dt
+    mode = max((x for x in s if abs(x.imag) > 1.0), key=lambda x: x.real)
+    return -mode.real / abs(mode)
+
+
+def test_length_hold_choice_rationale_stance_mode_damping():
+    """The claim in HoldGains.length_hold: holding the spring-inclusive length takes the stance
+    mode's damping from 0.20 to ~0.07 at 10/s and below 0 at 20/s; the actuator-side hold keeps it."""
+    assert _stance_mode_damping(0.0, "joint") == pytest.approx(0.20, abs=0.005)
+    assert _stance_mode_damping(GAINS.K_length, "actuator") == pytest.approx(0.20, abs=0.005)
+    assert _stance_mode_damping(GAINS.K_length, "actuator", delay=True) == pytest.approx(0.20, abs=0.005)
+    assert _stance_mode_damping(GAINS.K_length, "joint") == pytest.approx(0.074, abs=0.005)
+    assert _stance_mode_damping(GAINS.K_length, "joint", delay=True) < 0.15
+    assert _stance_mode_damping(20.0, "joint") < 0.0
 
 
 def test_actuator_mapping_by_hand_and_round_trip():
@@ -145,3 +197,5 @@ def test_commands_at_a_joint_limit_never_push_further():
 def test_gains_validate():
     with pytest.raises(ValueError):
         ctl.HoldGains(K_torso=-1.0)
+    with pytest.raises(ValueError):
+        ctl.HoldGains(length_hold="spring")
