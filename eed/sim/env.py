@@ -161,6 +161,7 @@ class WalkerEnv:
         self._t0 = 0.0
         self._x0 = 0.0
         self._theta = np.zeros(4)
+        self._lever_offset = robot.theta_knee if replica.linkage == "massless" else 0.0
         self.frame: SensorFrame | None = None
         self.set_actuation(not limp)
 
@@ -202,6 +203,9 @@ class WalkerEnv:
         if np.any(phi < m.phi_stop) or np.any(phi > r.phi_max_stop):
             raise ValueError(f"initial phi must lie in [{m.phi_stop}, {r.phi_max_stop}] rad, got {phi}")
         qpos[self.ix.knee_q] = 2.0 * phi                     # q_knee = theta2 + theta_knee - theta1 = 2 phi
+        if r.linkage == "explicit":                          # rod parallel to the thigh: theta1 - theta2
+            for leg, name in enumerate(LEG_NAMES):
+                qpos[self.model.jnt_qposadr[self.model.joint(f"rod_{name}").id]] = theta[2 * leg] - theta[2 * leg + 1]
         feet = foot_position_world((pose.hip_x, 0.0), theta[[0, 2]], theta[[1, 3]], pose.theta_T, m)
         rest = ball_centre_height(self.terrain, self._heights, feet[:, 0], r.foot_radius)
         qpos[self.ROOT_Z] = float(np.max(rest + r.clearance - feet[:, 1]))
@@ -282,7 +286,7 @@ class WalkerEnv:
         theta_spr = np.empty(4)
         theta_spr[0::2] = qpos[ix.spr_q]
         theta_spr[1::2] = d.ten_length[ix.lever_tendon]
-        theta_spr[1::2] -= self.robot.theta_knee        # Eq. (38): tendon = theta2^spr + theta_knee
+        theta_spr[1::2] -= self._lever_offset            # Eq. (38): tendon = theta2^spr + theta_knee
         theta_spr_dot = np.empty(4)
         theta_spr_dot[0::2] = qvel[ix.spr_v]
         theta_spr_dot[1::2] = d.ten_velocity[ix.lever_tendon]

@@ -30,8 +30,10 @@ Structure (generated as MJCF text by :func:`replica_mjcf`; radians throughout):
   ``q_knee = theta2 + theta_knee - theta1 = 2 phi`` (Eq. 34), the foot is at
   ``l_thigh u(theta1) + l_shin u(theta2 + theta_knee)`` and ``L = (l_thigh + l_shin) cos phi``
   (Eq. 36). The knee stop ``phi >= phi_stop`` is the lower limit of the knee joint.
-  # Deviation (R1): the lever and rod are massless (their mass is counted in m_thigh); the design
-  # note measured 0.4 mm / 0.15 deg against an explicit linkage with 1 g links over 0.6 s.
+  # Deviation (R1): the lever and rod are massless (their mass is counted in m_thigh). Against the
+  # explicit variant (``ReplicaParams(linkage="explicit")``: 1 g lever and rod bodies, connect
+  # equality) the replica differs by <= 0.40 mm and 0.09 deg over 0.5 s of a leg retraction
+  # (tests/sim/test_sim_linkage.py).
 """
 
 from __future__ import annotations
@@ -153,6 +155,18 @@ class ReplicaParams:
         "chosen here: 0.5 mm static penetration at m g (default solref: 2 mm static, 6 mm peak)")
     foot_solimp: tuple[float, float, float] = param(
         (0.95, 0.99, 0.001), "-", "-", "chosen here: with foot_solref, mujoco-model.md")
+    # --- linkage variant ------------------------------------------------------------------------
+    linkage: str = param(
+        "massless", "-", "-",
+        "chosen here: 'massless' (lever spring as a fixed tendon; fastest, exact Appendix A geometry) "
+        "for all use; 'explicit' (lever and rod bodies closed by a connect equality) only to validate "
+        "it: it needs timestep 5e-5 s and linkage_solref (1e-4, 1), it diverges at 1 ms")
+    m_linkage_link: float = param(
+        0.001, "m_lever, m_rod", "kg", "chosen here: 1 g lever and rod links of the explicit variant")
+    linkage_solref: tuple[float, float] = param(
+        (0.002, 1.0), "-", "(s, -)", "chosen here: stiff loop closure (mujoco-model.md: ~2 dt)")
+    linkage_solimp: tuple[float, float, float] = param(
+        (0.9999, 0.9999, 0.0001), "-", "-", "chosen here: stiff loop closure (mujoco-model.md)")
     # --- numerics -------------------------------------------------------------------------------
     timestep: float = param(
         0.001, "h", "s",
@@ -183,6 +197,8 @@ class ReplicaParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"ReplicaParams.{name} must be finite and >= 0, got {v!r}")
+        if self.linkage not in ("massless", "explicit"):
+            raise ValueError(f"linkage must be 'massless' or 'explicit', got {self.linkage!r}")
         if self.integrator not in ("Euler", "implicitfast", "implicit", "RK4"):
             raise ValueError(f"unknown MuJoCo integrator {self.integrator!r}")
 
@@ -194,8 +210,10 @@ class ReplicaParams:
         return n
 
     def torso_mass(self, robot: RobotParams = RobotParams()) -> float:
-        """Torso mass so that the whole model weighs m: ``m - 2 (m_thigh + m_shin + 2 m_rotor)``."""
-        mt = robot.m - 2.0 * (self.m_thigh + self.m_shin + 2.0 * self.m_rotor)
+        """Torso mass so that the whole model weighs m: ``m - 2 (m_thigh + m_shin + 2 m_rotor)``
+        (and the two 1 g links per leg of the explicit linkage)."""
+        links = 2.0 * self.m_linkage_link if self.linkage == "explicit" else 0.0
+        mt = robot.m - 2.0 * (self.m_thigh + self.m_shin + 2.0 * self.m_rotor + links)
         if mt <= 0.0:
             raise ValueError("the legs are heavier than the whole robot")
         return mt
@@ -239,14 +257,42 @@ def _leg_mjcf(leg: str, y: float, robot: RobotParams, rep: ReplicaParams) -> str
     <body name="lever_rotor_{leg}" pos="0 {y:.6g} 0">
       <joint name="theta2_act_{leg}" class="rotor"/>
       <inertial pos="0 0 0" mass="{rep.m_rotor}" diaginertia="{rI} {rI} {rI}"/>
-      <geom name="lever_rotor_{leg}" class="link" fromto="0 0 0 {-robot.l_lever} 0 0" size="0.008"/>
+      {_explicit_lever(leg, robot, rep) if rep.linkage == "explicit" else
+       f'<geom name="lever_rotor_{leg}" class="link" fromto="0 0 0 {-robot.l_lever} 0 0" size="0.008"/>'}
     </body>"""
+
+
+def _explicit_lever(leg: str, robot: RobotParams, rep: ReplicaParams) -> str:
+    """Explicit variant: lever body on the lever spring hinge, rod body hinged at the lever tip; the
+    rod's far end is tied to the knee link's end (``rod_end`` site) by a connect equality."""
+    ll, lr, mk = robot.l_lever, robot.l_rod, rep.m_linkage_link
+    return f"""<body name="lever_{leg}">
+        <joint name="theta2_spr_{leg}" class="spring" stiffness="{robot.k_lever}"/>
+        <inertial pos="{-ll / 2} 0 0" mass="{mk}" diaginertia="1e-8 {mk * ll * ll / 12:.6g} {mk * ll * ll / 12:.6g}"/>
+        <geom name="lever_{leg}" class="link" fromto="0 0 0 {-ll} 0 0" size="0.008"/>
+        <body name="rod_{leg}" pos="{-ll} 0 0">
+          <joint name="rod_{leg}" limited="false"/>
+          <inertial pos="{-lr / 2} 0 0" mass="{mk}" diaginertia="1e-8 {mk * lr * lr / 12:.6g} {mk * lr * lr / 12:.6g}"/>
+          <geom name="rod_{leg}" class="link" fromto="0 0 0 {-lr} 0 0" size="0.006"/>
+          <site name="rod_tip_{leg}" pos="{-lr} 0 0"/>
+        </body>
+      </body>"""
 
 
 def _leg_tendons(leg: str, robot: RobotParams, rep: ReplicaParams) -> str:
     """Fixed tendons of one leg: theta1 (hardware limit), theta2 (+ theta_knee; hardware limit) and
     the lever spring ``theta2^spr + theta_knee`` (stiffness k_lever, rest length theta_knee)."""
     tk = robot.theta_knee
+    if rep.linkage == "explicit":
+        # theta2 = theta2_act + theta2_spr directly; "lever_spring" only measures theta2^spr here
+        return f"""
+    <fixed name="theta1_{leg}" limited="true" range="{robot.theta1_min:.10g} {robot.theta1_max:.10g}">
+      <joint joint="theta1_act_{leg}" coef="1"/><joint joint="theta1_spr_{leg}" coef="1"/>
+    </fixed>
+    <fixed name="theta2_{leg}" limited="true" range="{robot.theta2_min:.10g} {robot.theta2_max:.10g}">
+      <joint joint="theta2_act_{leg}" coef="1"/><joint joint="theta2_spr_{leg}" coef="1"/>
+    </fixed>
+    <fixed name="lever_spring_{leg}"><joint joint="theta2_spr_{leg}" coef="1"/></fixed>"""
     return f"""
     <fixed name="theta1_{leg}" limited="true" range="{robot.theta1_min:.10g} {robot.theta1_max:.10g}">
       <joint joint="theta1_act_{leg}" coef="1"/><joint joint="theta1_spr_{leg}" coef="1"/>
@@ -277,6 +323,12 @@ def replica_mjcf(robot: RobotParams = RobotParams(), replica: ReplicaParams = Re
     legs = "".join(_leg_mjcf(leg, y, robot, rep)
                    for leg, y in zip(LEG_NAMES, (0.5 * rep.hip_width, -0.5 * rep.hip_width)))
     tendons = "".join(_leg_tendons(leg, robot, rep) for leg in LEG_NAMES)
+    equality = ""
+    if rep.linkage == "explicit":
+        equality = "\n  <equality>" + "".join(
+            f'\n    <connect name="linkage_{leg}" site1="rod_tip_{leg}" site2="rod_end_{leg}" '
+            f'solref="{_v(rep.linkage_solref)}" solimp="{_v(rep.linkage_solimp)}"/>'
+            for leg in LEG_NAMES) + "\n  </equality>"
     acts = []
     for leg in LEG_NAMES:
         for j, (lo, hi) in (("theta1", (lo1, hi1)), ("theta2", (lo2, hi2))):
@@ -334,7 +386,7 @@ def replica_mjcf(robot: RobotParams = RobotParams(), replica: ReplicaParams = Re
     </body>
   </worldbody>
   <tendon>{tendons}
-  </tendon>
+  </tendon>{equality}
   <actuator>
     {chr(10).join('    ' + a for a in acts).lstrip()}
   </actuator>
