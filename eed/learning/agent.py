@@ -27,13 +27,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from eed import energy, kinematics
-from eed.gait import controller, losses
-from eed.gait.control_space import ds_control_space, ss_control_space
+from eed.gait import controller
 from eed.gait.phases import DS, SS, GaitPhase, PhaseTracker
+from eed.gait.problem import step_problem
 from eed.learning.config import LearnConfig
 from eed.learning.dataset import Dataset
 from eed.model.transition import TransitionModel
-from eed.observation import SensorFrame
+from eed.observation import SensorFrame, leg_slice
 from eed.params import GaitParams, PlannerParams, RobotParams
 from eed.planner.losses import SaturatingLoss
 from eed.planner.pmpc import PMPC, PMPCOptions
@@ -54,27 +54,6 @@ class _Pending:
     hit_bound: bool
     evaluations: int
     elapsed: float
-
-
-def quantities(layout, x) -> dict[str, float]:
-    """The gait quantities the control space and losses need, read from a state vector of any
-    formulation: task angles, theta_T, E_g, signed E_T, and the support leg's world rate
-    ``psi^w_sup_dot = P_T_dot / L_sup`` (Sec. IV-B; P_T_dot from the signed E_T when the state holds
-    energies, else from the standard state's P_T_dot)."""
-    names = layout.names()
-    v = dict(zip(names, np.asarray(x, dtype=float)))
-    r = RobotParams()
-    if "E_g" in v:
-        E_g, E_T = v["E_g"], v["E_T"]
-        P_T_dot = np.sign(E_T) * np.sqrt(2.0 * abs(E_T) / r.m)
-    else:
-        E_g = float(energy.gravitational_energy(v["P_z"], r.m, r.g))
-        P_T_dot = v["P_T_dot"]
-        E_T = float(energy.signed_tangential_energy(energy.kinetic_energy(P_T_dot, r.m), P_T_dot))
-    L_sup = float(kinematics.leg_length(v["phi_sup"], r.l_leg))
-    return {"phi_swg": v["phi_swg"], "psi_swg": v["psi_swg"], "phi_sup": v["phi_sup"],
-            "psi_sup": v["psi_sup"], "theta_T": v["theta_T"], "E_g": E_g, "E_T": E_T,
-            "psi_sup_w_dot": float(P_T_dot / max(L_sup, 1e-6))}
 
 
 class WalkingAgent:
@@ -131,31 +110,11 @@ class WalkingAgent:
         m = measure(frame, support, self.robot)
         return m.P_z, m.P_x_dot
 
-    def _box(self, phase: str, q: dict[str, float], mode: str, first_step: int):
-        """Control space (Eq. 24-30) and loss (Eq. 21 / 23) of a plan starting from quantities q."""
-        H = self.options.H
-        gait = self.gait
-        E_star = energy.target_energy(self.robot, gait)
-        if phase == DS:
-            _, _, psi_sup_dot_hold = controller.ds_holds(q["phi_swg"], q["psi_swg"], q["psi_sup"],
-                                                         q["theta_T"], robot=self.robot, gait=gait)
-            box = ds_control_space(q["E_g"], q["E_T"], q["phi_sup"], float(psi_sup_dot_hold), E_star,
-                                   H, mode=mode, delta=self.delta, robot=self.robot)
-            return box, None, E_star
-        psi_sup_w = q["psi_sup"] + q["theta_T"]
-        seq = losses.extrapolate_support_orientation(psi_sup_w, q["psi_sup_w_dot"], H,
-                                                     self.robot.dt, first_step=first_step)
-        targets = losses.ss_targets(seq, self.robot, gait)
-        box = ss_control_space(q["phi_swg"], q["psi_swg"] + q["theta_T"], targets[:, 0], targets[:, 1],
-                               H, mode=mode, delta=self.delta, robot=self.robot)
-        return box, seq, E_star
-
-    def _loss(self, phase: str, seq, E_star: float, x_lin) -> SaturatingLoss:
-        if phase == DS:
-            spec = losses.ds_loss_spec(self.layout, self.options.H, E_star, x_lin=x_lin, robot=self.robot)
-        else:
-            spec = losses.ss_loss_spec(self.layout, seq, self.robot, self.gait)
-        return SaturatingLoss(spec.weights, spec.C, spec.a)
+    def _problem(self, phase: str, x, rate: float, mode: str, H: int, phi_sup_act=None):
+        """Loss (Eq. 21 / 23) and control space (Eq. 24-30) of a plan starting from state x."""
+        return step_problem(phase, x, self.layout, rate, H=H, mode=mode, delta=self.delta,
+                            robot=self.robot, gait=self.gait, planner=self.planner_params,
+                            phi_sup_act=phi_sup_act)
 
     def act(self, frame: SensorFrame) -> np.ndarray:
         assert self.tracker is not None, "begin_trial() first"
@@ -163,10 +122,14 @@ class WalkingAgent:
         gp: GaitPhase = self.tracker.state
         m = measure(frame, gp.support, self.robot)
         x = self.state_vector(m)
-        q = quantities(self.layout, x)
         mode = self.config.control_space
-        # the box of this step, from the measured state (first row: this step's control)
-        box_now, _, _ = self._box(gp.phase, q, "state-aware" if mode == "none" else mode, first_step=1)
+        # the support leg's world rotation rate forecasts the SS references (deviation G5)
+        rate = m.sup.psi_dot + frame.theta_T_dot
+        phi_act = float(kinematics.task_from_local(*frame.theta_act[leg_slice(gp.support)],
+                                                   self.robot.theta_knee)[0])
+        # this step's box, from the measured state (its first row bounds this step's control)
+        box_now = self._problem(gp.phase, x, rate, "state-aware" if mode == "none" else mode, 1,
+                                phi_act).box
         lo, hi = box_now.lo[0], box_now.hi[0]
         u_star = np.clip(box_now.u_star[0], lo, hi)
         pending = self._pending
@@ -182,7 +145,7 @@ class WalkingAgent:
         command = controller.control(frame, gp, u, robot=self.robot, gait=self.gait)
         # the control actually commanded, after the clamp, in task space (what the model learns from)
         u_real = self._realised(command, gp)
-        self._pending = self._plan_ahead(gp, x, u_real, mode) if model is not None and mode != "none" else None
+        self._pending = self._plan_ahead(gp, x, u_real, mode, rate) if model is not None and mode != "none" else None
         self._last = {"x": x, "u": u_real, "phase": gp.phase, "support": gp.support, "E": m.E.copy(),
                       "source": source, "pending": pending}
         return command
@@ -196,20 +159,17 @@ class WalkingAgent:
             return np.array([phi_sup_dot])
         return np.array([phi_swg_dot, psi_swg_dot])
 
-    def _plan_ahead(self, gp: GaitPhase, x, u, mode: str) -> _Pending | None:
-        """Sec. III-D: predict p(x_{t+1}) under u_t and plan the controls from it."""
+    def _plan_ahead(self, gp: GaitPhase, x, u, mode: str, rate: float) -> _Pending | None:
+        """Sec. III-D: predict p(x_{t+1}) under u_t (Eq. 1) and solve Eq. (2) from it."""
         t0 = time.perf_counter()
         model = self.models[gp.phase]
         try:
             mu1, S1 = model.step(x, np.zeros((x.size, x.size)), u)
-        except (ValueError, np.linalg.LinAlgError, FloatingPointError):
-            return None
-        if not (np.all(np.isfinite(mu1)) and np.all(np.isfinite(S1))):
-            return None
-        q1 = quantities(self.layout, mu1)
-        box, seq, E_star = self._box(gp.phase, q1, mode, first_step=2)
-        loss = self._loss(gp.phase, seq, E_star, mu1)
-        plan = self.planners[gp.phase].plan(mu1, S1, loss, box.lo, box.hi)
+            problem = self._problem(gp.phase, mu1, rate, mode, self.options.H)
+        except (ValueError, KeyError, np.linalg.LinAlgError, FloatingPointError):
+            return None  # a prediction outside the state's valid range: no plan, u* next step
+        loss = SaturatingLoss(problem.loss.weights, problem.loss.C, problem.loss.a)
+        plan = self.planners[gp.phase].plan(mu1, S1, loss, problem.box.lo, problem.box.hi)
         return _Pending(phase=gp.phase, support=gp.support, u=plan.u[0].copy(), means=plan.means,
                         covs=plan.covs, hit_bound=bool(np.any(plan.hit_bound[0])),
                         evaluations=plan.evaluations, elapsed=time.perf_counter() - t0)

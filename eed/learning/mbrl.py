@@ -46,6 +46,23 @@ def make_env(config: LearnConfig):
     return WalkerEnv(replica=replica, terrain=TerrainParams(h_max=h_max))
 
 
+def nominal_entry_speed(config: LearnConfig) -> float:
+    """Interpretation L1: the forward speed at which the DS stance (rear leg at psi^w = +14 deg,
+    phi = 14 deg) holds the target energy, ``sqrt(2 (E* - m g L_stan cos 14 deg) / m)``."""
+    from eed import energy
+    from eed.params import GaitParams, RobotParams
+
+    r, g = RobotParams(), GaitParams().with_speed(config.speed_at(0.0))
+    E_g_stance = float(energy.gravitational_energy(energy.stance_length(r, g) * np.cos(0.5 * g.theta_stride),
+                                                   r.m, r.g))
+    return float(np.sqrt(max(2.0 * (energy.target_energy(r, g) - E_g_stance) / r.m, 0.0)))
+
+
+def reset_kwargs(config: LearnConfig) -> dict:
+    speed = nominal_entry_speed(config) if config.initial_speed is None else config.initial_speed
+    return {"initial_speed": speed}
+
+
 def fit_models(dataset: Dataset, config: LearnConfig) -> dict[str, TransitionModel]:
     """DS and SS models on every sample so far (Sec. III-D: "updated using samples collected from
     all previous trials")."""
@@ -129,7 +146,7 @@ class Learner:
         result = run_trial(self.env, self.agent, trial=index, seed=trial_seed(self.config, index),
                            target_distance=self.config.target_distance,
                            max_steps=max(1, min(self._max_steps(), remaining)),
-                           on_step=self.on_step,
+                           on_step=self.on_step, reset_kwargs=reset_kwargs(self.config),
                            on_flush=lambda log: self.out.save_partial(arrays(log)))
         if result.reason == "timeout" and result.steps == remaining:
             result.reason = "budget"  # the sample budget ended the trial
@@ -172,7 +189,7 @@ def evaluate_models(config: LearnConfig, models: dict, env, n: int = 1, seed_off
     for i in range(n):
         r = run_trial(env, agent, trial=seed_offset + i, seed=trial_seed(config, seed_offset + i),
                       target_distance=config.target_distance, max_steps=int(config.max_trial_s * 40),
-                      on_step=on_step)
+                      on_step=on_step, reset_kwargs=reset_kwargs(config))
         results.append(r)
     first = results[0]
     out = {"success": first.success, "distance_m": round(first.distance_m, 4), "reason": first.reason}

@@ -123,6 +123,12 @@ def _steps(robot, agent, frame, trial, target_distance, max_steps, on_step, on_f
         if on_flush is not None and steps % flush_every == 0:
             on_flush(log)
         frame = next_frame
+        # Interpretation L2: a simulator judges falling from the true hip state (the experimenter's
+        # view); a robot without one uses the CoM from the support leg (Table I).
+        truth = getattr(robot, "hip_state", None)
+        if callable(truth):
+            hip = truth()
+            P_z, P_x_dot = hip.z, hip.x_dot  # hip height above the floor z = 0 (terrain <= 15 mm)
         why = termination(distance, P_z, P_x_dot, target_distance)
         if why is not None:
             reason = why
