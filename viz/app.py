@@ -94,6 +94,8 @@ class ViewerApp:
         self.tick_times: list[float] = []
         self.server = None
         self._stop = threading.Event()
+        self._stop_lock = threading.Lock()
+        self._stopped = False
         self._thread: threading.Thread | None = None
         self._follow_x: float | None = None
         self._plot_dirty = True
@@ -155,6 +157,11 @@ class ViewerApp:
         return 1 if self.errors else 0
 
     def stop(self) -> None:
+        """Stop the viewer thread, then the server (idempotent)."""
+        with self._stop_lock:
+            if self._stopped:
+                return
+            self._stopped = True
         self._stop.set()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
@@ -208,7 +215,9 @@ class ViewerApp:
         return f"source **{self.source_name}**: **{state}**"
 
     def _estar_text(self) -> str:
-        return f"target E* = {target_energy_at(self.v_p):.3f} J (Eq. 19, v_p = {self.v_p:.2f} m/s)"
+        note = "" if self.on_gait_speed is not None else " (display only: this source takes no speed)"
+        return (f"target E* = {target_energy_at(self.v_p):.3f} J (Eq. 19, v_p = {self.v_p:.2f} m/s)"
+                + note)
 
     def _configure_scrub(self) -> None:
         src = self.source

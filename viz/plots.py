@@ -70,7 +70,8 @@ class RingBuffer:
 class EnergyHistory:
     """The plotted numbers, separate from viser so they can be tested: per step
     ``[t, E_g, E_R, E_T_signed, E_S, E_star, pred_mean(4), pred_std(4)]``, where ``pred_*`` is the
-    rollout point that predicted *this* step, issued ``lead`` steps earlier (NaN if none did).
+    prediction of *this* step: the frame's own ``E_pred_mean`` if it has one, else the rollout point
+    of the frame ``lead`` steps earlier that lands on this step (NaN if none did).
 
     With the paper's ahead scheme (Sec. IV-C, H = 3) ``lead = 1`` is the predictive state
     ``x_hat_{t+1}`` of Eq. (1) that the pMPC plans from.
@@ -97,7 +98,10 @@ class EnergyHistory:
         row[self.T] = frame.t
         row[self.E] = frame.E
         row[self.E_STAR] = frame.E_star
-        if len(self._recent) == self.lead:
+        if frame.E_pred_mean is not None:  # the producer aligned it already
+            row[self.P_MEAN] = frame.E_pred_mean
+            row[self.P_STD] = frame.E_pred_std
+        elif len(self._recent) == self.lead:
             old = self._recent[0]
             if (old.pred_mean is not None and len(old.pred_mean) >= self.lead
                     and abs(old.t + self.lead * old.pred_dt - frame.t) <= 0.5 * old.pred_dt):

@@ -41,6 +41,9 @@ A run directory ``DIR`` holds
   ``pred_mean``  (N, H, 4)   optional: pMPC rollout mean of E issued at that step, J
   ``pred_std``   (N, H, 4)   optional: its standard deviation, J
   ``pred_dt``    () float    optional: time between rollout points, s (default ``dt``)
+  ``E_pred_mean`` (N, 4)     optional: the model's prediction of this step's E made one step
+                             earlier (Fig. 6), J; NaN rows where there was none
+  ``E_pred_std`` (N, 4)      optional: its standard deviation, J
   ``F_foot``     (N, 2)      optional: ground reaction force per foot (left, right), N
   ``mocap_pos``  (N, k, 3)   optional: MuJoCo ``mocap_pos`` (e.g. the replica's terrain tiles), m
   ============== =========== ====================================================================
@@ -97,6 +100,12 @@ class ViewFrame:
     pred_std: np.ndarray | None = None
     """Its standard deviation, (H, 4) J."""
     pred_dt: float = 0.025
+    E_pred_mean: np.ndarray | None = None
+    """The model's prediction of *this* step's E (4,), made one step earlier (Fig. 6), J. Give it
+    when the producer has it aligned; otherwise the viewer aligns ``pred_mean[0]`` of the previous
+    frame itself."""
+    E_pred_std: np.ndarray | None = None
+    """Its standard deviation (4,), J."""
     F_foot: np.ndarray | None = None
     """Ground reaction force per foot (left, right), N (optional)."""
     mocap_pos: np.ndarray | None = None
@@ -112,7 +121,8 @@ class ViewFrame:
             raise ValueError(f"ViewFrame.energies lacks {missing}; needs {(*ENERGY_KEYS, 'E_star')}")
         if self.phase not in PHASES:
             raise ValueError(f"ViewFrame.phase must be one of {PHASES}, got {self.phase!r}")
-        for name in ("qpos", "body_xpos", "body_xquat", "pred_mean", "pred_std", "F_foot", "mocap_pos"):
+        for name in ("qpos", "body_xpos", "body_xquat", "pred_mean", "pred_std", "E_pred_mean",
+                     "E_pred_std", "F_foot", "mocap_pos"):
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, np.array(value, dtype=float))  # a private copy
@@ -128,6 +138,12 @@ class ViewFrame:
                 raise ValueError(f"pred_mean and pred_std must both be (H, 4), got "
                                  f"{self.pred_mean.shape} and {std.shape}")
             object.__setattr__(self, "pred_std", std)
+        if self.E_pred_mean is not None:
+            std = self.E_pred_std if self.E_pred_std is not None else np.zeros(4)
+            if self.E_pred_mean.shape != (4,) or std.shape != (4,):
+                raise ValueError(f"E_pred_mean and E_pred_std must be (4,), got "
+                                 f"{self.E_pred_mean.shape} and {std.shape}")
+            object.__setattr__(self, "E_pred_std", std)
         if not self.pred_dt > 0:
             raise ValueError(f"pred_dt must be positive, got {self.pred_dt!r}")
 
@@ -299,6 +315,8 @@ class Trial:
     pred_dt: float = 0.025
     F_foot: np.ndarray | None = None
     mocap_pos: np.ndarray | None = None
+    E_pred_mean: np.ndarray | None = None
+    E_pred_std: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.t)
@@ -313,7 +331,15 @@ class Trial:
             pred_std=None if self.pred_std is None else self.pred_std[i],
             pred_dt=self.pred_dt, F_foot=None if self.F_foot is None else self.F_foot[i],
             mocap_pos=None if self.mocap_pos is None else self.mocap_pos[i],
+            E_pred_mean=_finite_row(self.E_pred_mean, i), E_pred_std=_finite_row(self.E_pred_std, i),
         )
+
+
+def _finite_row(arr: np.ndarray | None, i: int) -> np.ndarray | None:
+    """Row i of an optional per-step array, None where it is absent or NaN (no prediction)."""
+    if arr is None or not np.all(np.isfinite(arr[i])):
+        return None
+    return arr[i]
 
 
 def load_trial(path: str | Path, dt: float = 0.025) -> Trial:
@@ -334,7 +360,7 @@ def load_trial(path: str | Path, dt: float = 0.025) -> Trial:
     bad = set(np.unique(arrays["phase"]).tolist()) - set(PHASES)
     if bad:
         raise ValueError(f"{path}: phase values {sorted(bad)} are not in {PHASES}")
-    for key in ("qpos", "F_foot", "pred_mean", "pred_std", "mocap_pos"):
+    for key in ("qpos", "F_foot", "pred_mean", "pred_std", "mocap_pos", "E_pred_mean", "E_pred_std"):
         if key in arrays and len(arrays[key]) != n:
             raise ValueError(f"{path}: {key} has {len(arrays[key])} rows, t has {n}")
     return Trial(
@@ -343,7 +369,8 @@ def load_trial(path: str | Path, dt: float = 0.025) -> Trial:
         distance=arrays["distance"].astype(float), samples_s=arrays["samples_s"].astype(float),
         qpos=arrays.get("qpos"), pred_mean=arrays.get("pred_mean"), pred_std=arrays.get("pred_std"),
         pred_dt=float(arrays.get("pred_dt", dt)), F_foot=arrays.get("F_foot"),
-        mocap_pos=arrays.get("mocap_pos"),
+        mocap_pos=arrays.get("mocap_pos"), E_pred_mean=arrays.get("E_pred_mean"),
+        E_pred_std=arrays.get("E_pred_std"),
     )
 
 
@@ -401,6 +428,10 @@ class ReplayWriter:
                 out[key] = np.stack(values)
         if "pred_mean" in out:
             out["pred_dt"] = np.array(frames[0].pred_dt)
+        for key in ("E_pred_mean", "E_pred_std"):  # sparse: NaN rows where a step had none
+            if any(getattr(f, key) is not None for f in frames):
+                out[key] = np.stack([np.full(4, np.nan) if getattr(f, key) is None
+                                     else getattr(f, key) for f in frames])
         path = self.run_dir / f"trial_{frames[0].trial:04d}.npz"
         np.savez_compressed(path, **out)
         return path

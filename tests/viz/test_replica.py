@@ -36,13 +36,17 @@ def test_standing_replica_frames():
         ReplicaWalker("dance")
 
 
-def test_scripted_replica_starts_new_trials_when_it_falls():
-    walker = ReplicaWalker("scripted")
-    trials = set()
-    for _ in range(120):                      # 3 s: the No-pMPC baseline falls within ~1 s
+def test_scripted_replica_switches_phases_and_starts_new_trials():
+    walker = ReplicaWalker("scripted", max_trial_s=1.0)
+    trials, phases = set(), set()
+    for _ in range(100):                      # 2.5 s: at least two trials of at most 1 s
         walker.step()
-        trials.add(walker.frame().trial)
-    assert len(trials) >= 2 and walker.last_termination is not None
+        f = walker.frame()
+        trials.add(f.trial)
+        phases.add(f.phase)
+        assert np.all(np.isfinite(f.E)) and f.t <= 1.0 + 1e-9
+    assert phases == {"DS", "SS"}             # the No-pMPC controls lift a leg (DS -> SS)
+    assert len(trials) >= 2 and walker.last_termination in ("time", "fall", "back", "target")
 
 
 def test_scene_draws_the_replica_on_rough_terrain(server, tmp_path):

@@ -1,0 +1,116 @@
+"""The live view of a learning run (``eed learn --view``): the MBRL loop of Fig. 4 pushes one record
+per 40 Hz step, the viewer shows the walker, the energy-state of Eq. (18) against E* of Eq. (19) and
+the model's predicted energy (Fig. 6).
+
+The control loop calls :meth:`LiveView.push` from its own thread. It never blocks (a bounded queue
+that drops the oldest frame) and never raises: a record it cannot convert is counted in
+``bad_records`` and its first errors are kept in ``errors``.
+
+``push`` takes a :class:`viz.sources.ViewFrame` or the learning loop's step record (a dict, see
+:func:`frame_from_record`).
+"""
+
+from __future__ import annotations
+
+import threading
+import traceback
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from viz.sources import PHASES, QueueSource, ViewFrame, energies_dict
+
+
+def _optional(record: Mapping, key: str, shape: tuple[int, ...]) -> np.ndarray | None:
+    value = record.get(key)
+    if value is None:
+        return None
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != shape or not np.all(np.isfinite(arr)):
+        return None  # the loop logs NaN when it made no prediction
+    return arr
+
+
+def frame_from_record(record: Mapping, *, samples_s: float) -> ViewFrame:
+    """A :class:`ViewFrame` from a learning-loop step record with keys
+
+    ``t`` (s), ``E`` (4: Eq. 18), ``E_star`` (J), ``phase`` (0 = DS, 1 = SS, or the string),
+    ``trial``, ``distance`` (m), optional ``qpos``, and optional ``pred_E_mean`` / ``pred_E_std``
+    (4: the model's prediction of *this* record's ``E``, made one step earlier; NaN = none)."""
+    phase = record.get("phase", 0)
+    phase = phase if isinstance(phase, str) else PHASES[int(phase)]
+    qpos = record.get("qpos")
+    return ViewFrame(
+        t=float(record["t"]), energies=energies_dict(record["E"], float(record["E_star"])),
+        phase=phase, trial=int(record.get("trial", 0)), distance=float(record.get("distance", 0.0)),
+        samples_s=samples_s, qpos=None if qpos is None else np.asarray(qpos, dtype=float),
+        E_pred_mean=_optional(record, "pred_E_mean", (4,)),
+        E_pred_std=_optional(record, "pred_E_std", (4,)),
+    )
+
+
+class LiveView:
+    """A :class:`viz.app.ViewerApp` fed from the control loop. ``env`` is the robot the loop steps
+    (its ``model`` is drawn); without one, a default replica :class:`eed.sim.WalkerEnv` is created
+    and exposed as ``self.env`` (pass your own to get your terrain and parameters)."""
+
+    def __init__(self, env=None, *, host: str = "127.0.0.1", port: int = 8080,
+                 max_seconds: float | None = None,
+                 on_gait_speed: Callable[[float], None] | None = None, dt: float = 0.025,
+                 maxlen: int = 256, verbose: bool = True) -> None:
+        from viz.app import ViewerApp
+
+        if env is None:
+            from eed.sim import WalkerEnv
+            env = WalkerEnv()
+        self.env = env
+        model = getattr(env, "model", None)
+        if model is None:  # a robot without a MuJoCo model (hardware): draw the replica's
+            from eed.sim import WalkerEnv
+            model = WalkerEnv().model
+        self.dt = dt
+        self.source = QueueSource("live learning", maxlen=maxlen)
+        self.app = ViewerApp(model, self.source, host=host, port=port, on_gait_speed=on_gait_speed,
+                             verbose=verbose).start()
+        self.pushed = 0
+        self.bad_records = 0
+        self.errors: list[str] = []
+        self.expired = False
+        self._timer = None
+        if max_seconds is not None:
+            self._timer = threading.Timer(max_seconds, self._expire)
+            self._timer.daemon = True
+            self._timer.start()
+
+    @property
+    def url(self) -> str:
+        return self.app.url
+
+    def _expire(self) -> None:
+        self.expired = True
+        self.app.stop()
+
+    def push(self, record) -> None:
+        """Hand one step to the viewer; never blocks, never raises."""
+        if self.expired:
+            return
+        try:
+            frame = record if isinstance(record, ViewFrame) else frame_from_record(
+                record, samples_s=self.pushed * self.dt)
+            self.source.push(frame)
+            self.pushed += 1
+        except Exception:
+            self.bad_records += 1
+            if len(self.errors) < 5:
+                self.errors.append(traceback.format_exc())
+
+    def stop(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+        self.app.stop()
+
+
+def start_live_view(host: str = "127.0.0.1", port: int = 8080, max_seconds: float | None = None,
+                    env=None, **kwargs) -> LiveView:
+    """Start the live view (the entry point ``eed learn --view`` uses)."""
+    return LiveView(env, host=host, port=port, max_seconds=max_seconds, **kwargs)
