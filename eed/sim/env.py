@@ -141,7 +141,10 @@ class WalkerEnv:
     ``reset(seed, initial_pose=None, initial_speed=0.0) -> SensorFrame`` and
     ``step(u_act) -> SensorFrame`` with ``u_act`` the four actuator velocity commands (rad/s) in
     joint order (theta1 L, theta2 L, theta1 R, theta2 R). Deterministic for a seed (the seed draws
-    the terrain heights; nothing else is random)."""
+    the terrain heights; nothing else is random).
+
+    ``limp=True`` switches the servos off from the start, so the reset's settling already collapses
+    the robot; to watch a fall from standing, reset and then call ``set_actuation(False)``."""
 
     ROOT_X, ROOT_Z, ROOT_PITCH = 0, 1, 2
 
@@ -236,6 +239,8 @@ class WalkerEnv:
         feet at rest). Returns the first frame (t = 0)."""
         if not math.isfinite(initial_speed):
             raise ValueError(f"initial_speed must be finite, got {initial_speed!r}")
+        if initial_speed != 0.0 and self.replica.linkage != "massless":
+            raise ValueError("initial_speed is implemented for the massless linkage only")
         m, d = self.model, self.data
         pose = InitialPose() if initial_pose is None else initial_pose
         mujoco.mj_resetData(m, d)
