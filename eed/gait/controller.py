@@ -85,6 +85,11 @@ class HoldGains:
         "1-D stance model (torso mass m on the radial spring, 40 Hz zero-order hold) it cuts that "
         "mode's damping ratio from 0.20 to 0.07 at K_phi = 10/s and makes it unstable at 20/s; the "
         "actuator-side hold leaves 0.20 (tests/gait/test_controller.py). 'joint' is kept as an option")
+    torso_feedforward: bool = param(
+        False, "-", "-",
+        "option beyond the paper (deviation G11), off by default (paper: P hold only): add the "
+        "support leg's world rotation rate psi_sup^w_dot = P_T_dot / L_sup to the torso hold, which "
+        "removes the steady lag psi_sup^w_dot / K_T (0.2 rad = 11.5 deg at 1 rad/s) of a P hold")
 
     def __post_init__(self) -> None:
         for name in ("K_length", "K_orient", "K_torso"):
@@ -120,14 +125,19 @@ def ds_holds(phi_swg, psi_swg, psi_sup, theta_T, gains: HoldGains = HoldGains(),
             gains.K_orient * (kinematics.torso_relative_orientation(req.psi_sup_w, theta_T) - psi_sup))
 
 
-def ss_holds(phi_sup, theta_T, gains: HoldGains = HoldGains(), gait: GaitParams = _G):
+def ss_holds(phi_sup, theta_T, gains: HoldGains = HoldGains(), gait: GaitParams = _G,
+             psi_sup_w_dot=0.0):
     """PD holds during SS: ``phi_sup_dot = K_phi (phi_min - phi_sup)`` (``R^SS``) and the torso
     loop ``psi_sup_dot = K_T (theta_T - theta_T*)`` with ``theta_T* = -5 deg`` (sign: see the module
-    docstring, deviation G3). Returns ``(phi_sup_dot, psi_sup_dot)``."""
+    docstring, deviation G3), plus ``psi_sup_w_dot`` when ``gains.torso_feedforward`` (G11).
+    Returns ``(phi_sup_dot, psi_sup_dot)``."""
     # Deviation: G3 -- the paper's "psi_sup = (-5 deg - theta_T)" taken with the sign that makes the
     # torso loop stable under Eq. (33) with a planted foot (theta_T = psi_sup^w - psi_sup).
-    return (gains.K_length * (gait.phi_min - np.asarray(phi_sup, dtype=float)),
-            gains.K_torso * (np.asarray(theta_T, dtype=float) - gait.theta_T_ss))
+    psi_sup_dot = gains.K_torso * (np.asarray(theta_T, dtype=float) - gait.theta_T_ss)
+    if gains.torso_feedforward:
+        # Deviation: G11 -- optional feedforward of the support leg's rotation (not in the paper).
+        psi_sup_dot = psi_sup_dot + psi_sup_w_dot
+    return gains.K_length * (gait.phi_min - np.asarray(phi_sup, dtype=float)), psi_sup_dot
 
 
 def actuator_inner_angles(frame: SensorFrame, robot: RobotParams = _R) -> np.ndarray:
@@ -166,7 +176,8 @@ def task_command(gait_phase: GaitPhase, m: Measurements, u, gains: HoldGains = H
     if gait_phase.phase == SS:
         if u.shape != (2,):
             raise ValueError(f"SS control is [phi_swg_dot, psi_swg_dot] (Eq. 22), got shape {u.shape}")
-        phi_sup_dot, psi_sup_dot = ss_holds(phi_sup, m.theta_T, gains, gait)
+        phi_sup_dot, psi_sup_dot = ss_holds(phi_sup, m.theta_T, gains, gait,
+                                            psi_sup_w_dot=m.P_T_dot / m.sup.L)
         return TaskCommand(float(u[0]), float(u[1]), float(phi_sup_dot), float(psi_sup_dot))
     raise ValueError(f"unknown phase {gait_phase.phase!r}")  # pragma: no cover - GaitPhase validates
 

@@ -94,15 +94,18 @@ def main(argv=None) -> int:
                         help="draw controls uniformly from the state-aware box of this delta instead of u*")
     parser.add_argument("--length-hold", choices=ctl.LENGTH_HOLDS, default=ctl.HoldGains().length_hold,
                         help="leg-length holds on the actuator-side or the spring-inclusive phi")
+    parser.add_argument("--torso-feedforward", action="store_true",
+                        help="feed the support leg's rotation rate forward in the torso hold (G11)")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
     replica = ReplicaParams() if args.damping is None else ReplicaParams(spring_damping=args.damping)
     env = WalkerEnv(replica=replica)
-    gains = ctl.HoldGains(length_hold=args.length_hold)
+    gains = ctl.HoldGains(length_hold=args.length_hold, torso_feedforward=args.torso_feedforward)
     rows = [run_trial(env, seed, float(v), args.max_time, gains=gains, act_guard=not args.measured_guard,
                       explore=args.explore, explore_seed=seed)
             for seed in range(args.seeds) for v in args.speeds.split(",")]
-    summary = {"spring_damping": replica.spring_damping, "length_hold": args.length_hold, "trials": rows,
+    summary = {"spring_damping": replica.spring_damping, "length_hold": args.length_hold,
+               "torso_feedforward": args.torso_feedforward, "trials": rows,
                "reached_20m": sum(r["reason"] == "target" for r in rows), "n": len(rows)}
     if args.json:
         print(json.dumps(summary))

@@ -65,6 +65,22 @@ def test_torso_loop_settles_with_a_moving_pendulum_and_one_step_delay():
     assert abs(errs[-1] - errs[-2]) < 1e-4
 
 
+def test_torso_feedforward_option_removes_the_lag():
+    """Same kinematic model, option torso_feedforward: the support rotation rate is fed forward and
+    the torso settles at -5 deg instead of 0.2 rad off."""
+    ff = ctl.HoldGains(torso_feedforward=True)
+    psi_w, theta_T, rate = -14 * DEG, 5 * DEG, 1.0
+    psi_sup = psi_w - theta_T
+    for _ in range(60):
+        _, cmd = ctl.ss_holds(G.phi_min, theta_T, ff, G, psi_sup_w_dot=rate)
+        psi_sup += R.dt * cmd
+        psi_w += R.dt * rate
+        theta_T = psi_w - psi_sup
+    assert theta_T == pytest.approx(G.theta_T_ss, abs=1e-3)
+    # off by default: the rate is ignored
+    assert ctl.ss_holds(G.phi_min, 0.0, GAINS, G, psi_sup_w_dot=rate)[1] == ctl.ss_holds(G.phi_min, 0.0)[1]
+
+
 def test_gain_choice_rationale_delayed_loop_roots():
     """e_{k+1} = e_k - K dt e_{k-1}: real roots iff K dt <= 1/4 (K <= 10/s at 40 Hz)."""
     for K, real in ((GAINS.K_length, True), (GAINS.K_torso, True), (20.0, False)):
