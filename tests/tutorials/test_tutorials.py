@@ -3,7 +3,8 @@
 Every ``tutorials/[0-9][0-9]_*.py`` (jupytext percent format) is
 
 * run as a plain script in a subprocess, in a temporary directory, with ``EED_FAST=1`` (shortened
-  simulations) and ``MPLBACKEND=Agg``; a failure shows the script's stderr;
+  simulations) and ``MPLBACKEND=Agg`` (all tutorials once per module, one per CPU at a time, each
+  with a timeout); a failure shows the script's stderr; wall and CPU seconds are recorded;
 * required to write at least one PNG figure (under ``EED_FAST`` the figures go to the working
   directory, see ``tutorials/_figures.py``), a non-trivial one (> 5 kB);
 * read by ``jupytext.read`` into a notebook with a markdown title cell, markdown and code cells,
@@ -15,12 +16,14 @@ Every ``tutorials/[0-9][0-9]_*.py`` (jupytext percent format) is
 from __future__ import annotations
 
 import ast
+import functools
 import os
 import re
-import resource
 import subprocess
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -37,7 +40,8 @@ report of issue 8, not asserted here: speed is checked by benchmarks, not by tim
 ids = [p.stem for p in TUTORIALS]
 
 
-def _package_definitions() -> set[str]:
+@functools.lru_cache(maxsize=1)
+def _package_definitions() -> frozenset[str]:
     """Names of the top-level functions and classes defined anywhere in the ``eed`` package."""
     names: set[str] = set()
     for path in (ROOT / "eed").rglob("*.py"):
@@ -46,7 +50,7 @@ def _package_definitions() -> set[str]:
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
                 if not node.name.startswith("_"):
                     names.add(node.name)
-    return names
+    return frozenset(names)
 
 
 def test_the_series_exists_and_is_numbered_in_order():
@@ -58,27 +62,64 @@ def test_the_series_exists_and_is_numbered_in_order():
         assert p.name in readme, f"tutorials/README.md does not list {p.name}"
 
 
-@pytest.mark.parametrize("path", TUTORIALS, ids=ids)
-def test_tutorial_runs_as_a_script(path: Path, tmp_path: Path, record_property):
+@dataclass
+class Run:
+    """Outcome of one tutorial run in its own working directory."""
+
+    workdir: Path
+    returncode: int | None     # None: killed at the timeout
+    wall: float
+    cpu: float
+    stdout: str
+    stderr: str
+
+
+def _run_tutorial(path: Path, workdir: Path) -> Run:
+    """Run ``path`` as a script in ``workdir`` with EED_FAST=1 and MPLBACKEND=Agg; wall and CPU seconds
+    of that child alone (``os.wait4``), so that runs can proceed in parallel."""
     env = dict(os.environ, EED_FAST="1", MPLBACKEND="Agg", OMP_NUM_THREADS="1",
                OPENBLAS_NUM_THREADS="1", PYTHONHASHSEED="0")
+    out_path, err_path = workdir / "stdout.txt", workdir / "stderr.txt"
     start = time.perf_counter()
-    cpu_before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    try:
-        proc = subprocess.run([sys.executable, str(path)], cwd=tmp_path, env=env,
-                              capture_output=True, text=True, timeout=TIMEOUT_S)
-    except subprocess.TimeoutExpired as exc:
-        pytest.fail(f"{path.name} did not finish within {TIMEOUT_S} s\n--- stderr ---\n{exc.stderr}")
-    elapsed = time.perf_counter() - start
-    cpu_after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (cpu_after.ru_utime - cpu_before.ru_utime) + (cpu_after.ru_stime - cpu_before.ru_stime)
-    record_property("wall_seconds", round(elapsed, 2))
-    record_property("cpu_seconds", round(cpu, 2))
-    print(f"{path.name}: {elapsed:.1f} s wall, {cpu:.1f} s CPU")
-    assert proc.returncode == 0, (
-        f"{path.name} failed (exit {proc.returncode}) after {elapsed:.1f} s\n"
-        f"--- stderr ---\n{proc.stderr[-6000:]}\n--- stdout (tail) ---\n{proc.stdout[-2000:]}")
-    pngs = sorted(tmp_path.glob("*.png"))
+    with open(out_path, "w") as out, open(err_path, "w") as err:
+        proc = subprocess.Popen([sys.executable, str(path)], cwd=workdir, env=env, stdout=out, stderr=err)
+        code = None
+        while True:
+            pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+            if pid:
+                code = os.waitstatus_to_exitcode(status)
+                break
+            if time.perf_counter() - start > TIMEOUT_S:
+                proc.kill()
+                _, status, usage = os.wait4(proc.pid, 0)
+                break
+            time.sleep(0.05)
+        proc.returncode = code if code is not None else -9      # reaped here: Popen must not wait again
+    return Run(workdir, code, time.perf_counter() - start, usage.ru_utime + usage.ru_stime,
+               out_path.read_text(), err_path.read_text())
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory) -> dict[str, Run]:
+    """Every tutorial run once, up to one per CPU at a time (each is single-threaded)."""
+    jobs = {p.name: tmp_path_factory.mktemp(p.stem) for p in TUTORIALS}
+    with ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1)) as pool:
+        futures = {name: pool.submit(_run_tutorial, TUTORIALS_DIR / name, wd) for name, wd in jobs.items()}
+        return {name: f.result() for name, f in futures.items()}
+
+
+@pytest.mark.parametrize("path", TUTORIALS, ids=ids)
+def test_tutorial_runs_as_a_script(path: Path, runs, record_property):
+    run = runs[path.name]
+    record_property("wall_seconds", round(run.wall, 2))
+    record_property("cpu_seconds", round(run.cpu, 2))
+    print(f"{path.name}: {run.wall:.1f} s wall, {run.cpu:.1f} s CPU")
+    assert run.returncode is not None, (
+        f"{path.name} did not finish within {TIMEOUT_S} s\n--- stderr ---\n{run.stderr[-6000:]}")
+    assert run.returncode == 0, (
+        f"{path.name} failed (exit {run.returncode}) after {run.wall:.1f} s\n"
+        f"--- stderr ---\n{run.stderr[-6000:]}\n--- stdout (tail) ---\n{run.stdout[-2000:]}")
+    pngs = sorted(run.workdir.glob("*.png"))
     assert pngs, f"{path.name} saved no figure (expected *.png in its working directory)"
     assert all(p.stat().st_size > 5_000 for p in pngs), {p.name: p.stat().st_size for p in pngs}
 
