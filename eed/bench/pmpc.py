@@ -5,7 +5,9 @@ time on 19 200 samples (Sec. II, Table II).
 
 The robot data do not exist yet, so the models are fitted to synthetic smooth dynamics
 ``x' = x + 0.05 tanh(A x + B u + sin(x)) + noise`` with random A, B (seeded). Timings are medians over
-interleaved repetitions (fast, numpy, fast, numpy, ...), so both paths see the same machine load.
+interleaved blocks of repetitions (10 fast, 10 numpy, ...), so both paths run warm and see the
+same machine load; wall-clock and CPU (thread) times are both reported, because this machine is
+shared and wall-clock medians swing with its load.
 BLAS is pinned to one thread (the process re-executes itself with OPENBLAS_NUM_THREADS=1 if needed):
 threaded BLAS slows these small matrices down.
 """
@@ -29,6 +31,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--repeats", type=int, default=200, help="interleaved timing repetitions")
     parser.add_argument("--plans", type=int, default=60, help="plans along a synthetic trajectory")
     parser.add_argument("--quick", action="store_true", help="few repetitions (a smoke run)")
+    parser.add_argument("--sweep-M", default="25,50,100,150",
+                        help="M values for the accuracy-vs-cost sweep on the energy-state data ('' skips it)")
     parser.add_argument("--no-reexec", action="store_true", help=argparse_suppress())
 
 
@@ -37,11 +41,14 @@ def argparse_suppress():
     return argparse.SUPPRESS
 
 
-def _synthetic(D: int, U: int, N: int, seed: int):
+def _synthetic(D: int, U: int, N: int, seed: int, sample_seed: int | None = None):
+    """N samples of the synthetic dynamics number ``seed`` (A, B), the trajectory drawn from ``sample_seed``."""
     import numpy as np
     rng = np.random.default_rng(seed)
     A = rng.standard_normal((D, D)) / np.sqrt(D)
     B = rng.standard_normal((D, U))
+    if sample_seed is not None:
+        rng = np.random.default_rng([seed, sample_seed])
     X = np.empty((N, D))
     Uc = rng.uniform(-1.0, 1.0, (N, U))
     x = np.zeros(D)
@@ -70,38 +77,47 @@ def _timings(model, loss, H: int, repeats: int, plans: int, rng, numpy_too: bool
     a = model.arrays
     packed = fast.pack(a, D)
     S0 = 1e-4 * np.eye(D)
-    t_fast, t_numpy = [], []
-    for _ in range(repeats):
-        mu = 0.3 * rng.standard_normal(D)
-        u = rng.uniform(-1, 1, (H, U))
-        t = time.perf_counter()
-        fast.value_and_grad(packed, model.delta, mu, S0, u, loss)
-        t_fast.append(time.perf_counter() - t)
+    t_fast, t_numpy, c_fast, c_numpy = [], [], [], []
+    block = 10     # alternate blocks of 10 calls: both paths run warm (as inside one plan), same load
+    for _ in range(max(1, repeats // block)):
+        cases = [(0.3 * rng.standard_normal(D), rng.uniform(-1, 1, (H, U))) for _ in range(block)]
+        for mu, u in cases:
+            c, t = time.thread_time(), time.perf_counter()
+            fast.value_and_grad(packed, model.delta, mu, S0, u, loss)
+            t_fast.append(time.perf_counter() - t)
+            c_fast.append(time.thread_time() - c)
         if numpy_too:
-            t = time.perf_counter()
-            objective_numpy(a, model.delta, mu, S0, u, loss)
-            t_numpy.append(time.perf_counter() - t)
+            for mu, u in cases:
+                c, t = time.thread_time(), time.perf_counter()
+                objective_numpy(a, model.delta, mu, S0, u, loss)
+                t_numpy.append(time.perf_counter() - t)
+                c_numpy.append(time.thread_time() - c)
     lo, hi = -np.ones((H, U)), np.ones((H, U))
     planner = PMPC(model, PMPCOptions(H=H, deadline=1.0))
     forced = PMPC(model, PMPCOptions(H=H, deadline=1.0, max_evaluations=20, pgtol=0.0))
-    plan_t, plan_n, p20_t, p20_n = [], [], [], []
+    plan_t, plan_n, p20_t, p20_n, p20_c = [], [], [], [], []
     mu = np.zeros(D)
     for _ in range(plans):
         r = planner.plan(mu, S0, loss, lo, hi)      # warm-started, as in the 40 Hz loop
         plan_t.append(r.elapsed)
         plan_n.append(r.evaluations)
         forced.reset()
+        c = time.thread_time()
         r20 = forced.plan(mu, S0, loss, lo, hi)      # cold start, run to 20 evaluations
+        p20_c.append(time.thread_time() - c)
         p20_t.append(r20.elapsed)
         p20_n.append(r20.evaluations)
         mu, _ = model.step(mu, S0, r.u[0])
         mu = mu + 0.05 * rng.standard_normal(D)
-    med = lambda v: float(np.median(v))
+    med = lambda v: float(np.median(v)) if len(v) else float("nan")
     out = {"iteration_us": 1e6 * med(t_fast), "plan_ms": 1e3 * med(plan_t), "evaluations": med(plan_n),
-           "plan20_ms": 1e3 * med(p20_t), "plan20_evaluations": med(p20_n)}
+           "plan20_ms": 1e3 * med(p20_t), "plan20_evaluations": med(p20_n),
+           "iteration_cpu_us": 1e6 * med(c_fast), "plan20_cpu_ms": 1e3 * med(p20_c)}
     if numpy_too:
         out["numpy_iteration_us"] = 1e6 * med(t_numpy)
         out["speedup"] = out["numpy_iteration_us"] / out["iteration_us"]
+        out["numpy_iteration_cpu_us"] = 1e6 * med(c_numpy)
+        out["speedup_cpu"] = out["numpy_iteration_cpu_us"] / out["iteration_cpu_us"]
     return out
 
 
@@ -109,7 +125,7 @@ def run(args) -> int:
     if not args.no_reexec and any(os.environ.get(v) != "1" for v in _THREAD_VARS):
         env = dict(os.environ, **{v: "1" for v in _THREAD_VARS})
         argv = [f"--M={args.M}", f"--H={args.H}", f"--N={args.N}", f"--repeats={args.repeats}",
-                f"--plans={args.plans}", "--no-reexec"] + ["--json"] * args.json + ["--quick"] * args.quick
+                f"--plans={args.plans}", f"--sweep-M={args.sweep_M}", "--no-reexec"] + ["--json"] * args.json + ["--quick"] * args.quick
         sys.stdout.flush()
         os.execve(sys.executable, [sys.executable, "-m", "eed.bench.pmpc", *argv], env)
     import numpy as np
@@ -143,23 +159,42 @@ def run(args) -> int:
     loss = _loss(9, H, target=float(np.mean(Xn[:, -4:].sum(1))) + 0.2)
     for N, model in models.items():
         by_n[N] = _timings(model, loss, H, args.repeats, args.plans, rng, numpy_too=False)
-    # refit on 19 200 samples x E = 11 (D = 9, U = 2), cold and warm-started (as after each trial)
+    # refit on 19 200 samples x E = 11 (D = 9, U = 2): a fresh model (cold), and a model fitted on the
+    # first 14 400 samples refitted on all 19 200 (warm-started hyperparameters, as after each trial)
     X, Uc, Xn = _synthetic(9, U, 19200, seed=1)
-    model = TransitionModel(args.M, seed=0)
-    t = time.perf_counter()
+    c, t = time.thread_time(), time.perf_counter()
+    TransitionModel(args.M, seed=0).fit(X, Uc, Xn)
+    fit_cold, fit_cold_cpu = time.perf_counter() - t, time.thread_time() - c
+    model = TransitionModel(args.M, seed=0).fit(X[:14400], Uc[:14400], Xn[:14400])
+    c, t = time.thread_time(), time.perf_counter()
     model.fit(X, Uc, Xn)
-    fit_cold = time.perf_counter() - t
-    X2, U2, Xn2 = _synthetic(9, U, 19200, seed=2)
-    t = time.perf_counter()
-    model.fit(X2, U2, Xn2)
-    fit_warm = time.perf_counter() - t
+    fit_warm, fit_warm_cpu = time.perf_counter() - t, time.thread_time() - c
+    # accuracy vs cost: held-out one-step error of the energy-state model and iteration time against M
+    sweep = []
+    if args.sweep_M:
+        X, Uc, Xn = _synthetic(9, U, 6000, seed=9)
+        Xt, Ut, Xnt = _synthetic(9, U, 2000, seed=9, sample_seed=1)
+        loss = _loss(9, H, target=float(np.mean(Xn[:, -4:].sum(1))) + 0.2)
+        for M in (int(v) for v in args.sweep_M.split(",")):
+            c = time.thread_time()
+            model = TransitionModel(M, seed=0).fit(X, Uc, Xn)
+            fit_cpu = time.thread_time() - c
+            mean, var = model.predict(Xt, Ut)
+            err = (Xnt - mean) / (Xnt - Xt).std(0)
+            t = _timings(model, loss, H, max(20, args.repeats // 4), 0, rng, numpy_too=False)
+            sweep.append({"M": M, "heldout_nrmse_delta": float(np.sqrt(np.mean(err ** 2))),
+                          "heldout_mean_z2": float(np.mean((Xnt - mean) ** 2 / var)),
+                          "iteration_cpu_us": t["iteration_cpu_us"], "fit_cpu_s": fit_cpu})
+            say(json.dumps(sweep[-1]))
     doc = {
         "results": results,
         "ratio_16_over_9_iteration": it["standard"] / it["energy"],
         "samples": {str(N): {k: v for k, v in r.items()} for N, r in by_n.items()},
         "ratio_N20000_over_N1000_iteration": by_n[20000]["iteration_us"] / by_n[1000]["iteration_us"],
         "ratio_N20000_over_N1000_plan": by_n[20000]["plan_ms"] / by_n[1000]["plan_ms"],
-        "refit_19200_s": {"cold": fit_cold, "warm": fit_warm},
+        "refit_19200_s": {"cold": fit_cold, "warm": fit_warm, "cold_cpu": fit_cold_cpu, "warm_cpu": fit_warm_cpu},
+        "M_sweep": sweep,
+        "load_average": os.getloadavg()[0],
         "settings": {"N": args.N, "repeats": args.repeats, "plans": args.plans,
                      "threads": {v: os.environ.get(v) for v in _THREAD_VARS}},
     }

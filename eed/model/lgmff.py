@@ -15,7 +15,7 @@ y in R^D), ``f_a(z) = w_a^T phi(z)`` with ``phi(z) = [cos(Omega z); sin(Omega z)
   ``NLML_a = (y_a'y_a - b_a'm_a)/(2 sn_a^2) + 1/2 log|A| - M log lam + N/2 log(2 pi sn_a^2)``
   with analytic gradients and L-BFGS-B.
 
-``# Deviation:`` (from the design note, not from the paper, which does not say) the ratio
+Interpretation (deviations.md M2; the design note has one ratio per output, the paper does not say): the ratio
 ``lam = M sn_a^2 / sf_a^2`` is shared by all outputs (``sf_a`` and ``sn_a`` are still per output: the
 matrix-normal Bayesian multivariate regression). Then ``A`` is one matrix instead of D, the
 uncertainty term ``tr(A^-1 Q)`` of the moments is computed once per step instead of D times (a D-fold
@@ -162,6 +162,7 @@ class LGMFF:
         self.Xi = np.random.default_rng(self.seed).standard_normal((self.M, E))
         if not warm:
             self.log_l = np.full(E, math.log(math.sqrt(E)))
+            # Interpretation (deviations.md M2): one lam = M sn_a^2 / sf_a^2 shared by all outputs.
             self.log_lam = math.log(self.M * 1e-2)
         self._search_lengthscales(Zn, Yn)
         Phi, _ = _features(Zn, self._Omega_n())
@@ -177,6 +178,8 @@ class LGMFF:
         return self.Xi / np.exp(self.log_l)[None, :]
 
     def _search_lengthscales(self, Zn, Yn) -> None:
+        # Interpretation (deviations.md M3): the lengthscales are searched on a subsample, a bounded
+        # number of L-BFGS-B iterations, so that a refit on 19 200 samples stays within ~2 s.
         N = Zn.shape[0]
         if N > self.n_search:
             rows = np.random.default_rng(self.seed + 1).choice(N, self.n_search, replace=False)

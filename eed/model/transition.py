@@ -148,6 +148,7 @@ class TransitionModel:
     (the H predicted states after each control, without the initial one).
     """
 
+    # Interpretation (deviations.md M1): Sec. II-A's targets are x_{t+1}; we default to deltas.
     def __init__(self, n_frequencies: int = 100, seed: int = 0, target: str = "delta", **lgmff_options):
         if target not in TARGETS:
             raise ValueError(f"target must be one of {TARGETS}, got {target!r}")

@@ -93,22 +93,135 @@ def _loss_step(weights, C, a_k, mu, S, g_mu, g_S):
     return value
 
 
+_KK_MIN = 1e-120
+"""Below this kappa_i kappa_j the pair pass switches to libm exponentials (cosh P could overflow)."""
+_R_MAX = 0.27
+"""Largest |argument| of the Taylor series in :func:`_pairs_forward` (truncation error < 1e-17)."""
+
+
+@numba.njit(cache=True, fastmath=_FLAGS)
+def _pairs_forward(P, kap, dmax, c, s, Bcc, Bss, Bsc, Ap, Am):
+    """``Ap = (Em + Ep)/2 = kappa_i kappa_j cosh P_ij``, ``Am = (Em - Ep)/2 = kappa_i kappa_j sinh P_ij``
+    and ``tau = tr(A^-1 Q)``, with no libm call or division so that the loops vectorise.
+
+    ``|P_ij| <= (d_i + d_j)/2 <= dmax``: cosh, sinh by their Taylor series (degree 13) at
+    ``P / 2^n`` (``dmax / 2^n <= 0.27``), then n doublings ``cosh 2y = cosh^2 y + sinh^2 y``,
+    ``sinh 2y = 2 sinh y cosh y`` (relative error ~ 2^n eps). Needs ``kappa_i kappa_j > _KK_MIN``.
+    """
+    M = P.shape[0]
+    n = 0
+    scale = 1.0
+    while dmax * scale > _R_MAX:
+        n += 1
+        scale *= 0.5
+    for i in range(M):
+        for j in range(M):
+            r = P[i, j] * scale
+            r2 = r * r
+            Ap[i, j] = 1.0 + r2 * (1.0 / 2.0 + r2 * (1.0 / 24.0 + r2 * (1.0 / 720.0 + r2 * (
+                1.0 / 40320.0 + r2 * (1.0 / 3628800.0 + r2 * (1.0 / 479001600.0))))))
+            Am[i, j] = r * (1.0 + r2 * (1.0 / 6.0 + r2 * (1.0 / 120.0 + r2 * (1.0 / 5040.0 + r2 * (
+                1.0 / 362880.0 + r2 * (1.0 / 39916800.0 + r2 * (1.0 / 6227020800.0)))))))
+    for _ in range(n):
+        for i in range(M):
+            for j in range(M):
+                ch = Ap[i, j]
+                sh = Am[i, j]
+                Ap[i, j] = ch * ch + sh * sh
+                Am[i, j] = 2.0 * sh * ch
+    tau = 0.0
+    for i in range(M):
+        ki = kap[i]
+        ci = c[i]
+        si = s[i]
+        for j in range(M):
+            kk = ki * kap[j]
+            ap = kk * Ap[i, j]
+            am = kk * Am[i, j]
+            Ap[i, j] = ap
+            Am[i, j] = am
+            cj = c[j]
+            sj = s[j]
+            tau += ap * (ci * cj * Bcc[i, j] + si * sj * Bss[i, j] + 2.0 * si * cj * Bsc[i, j]) \
+                + am * (si * sj * Bcc[i, j] + ci * cj * Bss[i, j] - 2.0 * ci * sj * Bsc[i, j])
+    return tau
+
+
+@numba.njit(cache=True, fastmath=_FLAGS)
+def _pairs_forward_safe(P, d, c, s, Bcc, Bss, Bsc, Ap, Am):
+    """As :func:`_pairs_forward` with ``Em = exp(P - (d_i + d_j)/2)``, ``Ep = exp(-P - (d_i + d_j)/2)``
+    by libm (for very uncertain inputs, where kappa_i kappa_j underflows)."""
+    M = P.shape[0]
+    tau = 0.0
+    for i in range(M):
+        ci = c[i]
+        si = s[i]
+        for j in range(M):
+            h = 0.5 * (d[i] + d[j])
+            em = math.exp(P[i, j] - h)
+            ep = math.exp(-P[i, j] - h)
+            ap = 0.5 * (em + ep)
+            am = 0.5 * (em - ep)
+            Ap[i, j] = ap
+            Am[i, j] = am
+            cj = c[j]
+            sj = s[j]
+            tau += ap * (ci * cj * Bcc[i, j] + si * sj * Bss[i, j] + 2.0 * si * cj * Bsc[i, j]) \
+                + am * (si * sj * Bcc[i, j] + ci * cj * Bss[i, j] - 2.0 * ci * sj * Bsc[i, j])
+    return tau
+
+
+@numba.njit(cache=True, fastmath=_FLAGS)
+def _pairs_backward(g_Ap, g_Am, g_tau, Ap, Am, c, s, Bcc, Bss, Bsc, BscT, g_P, g_c, g_s, g_d):
+    """Adjoint of the pair pass: adds the trace terms to g_Ap, g_Am, then through ``Em = Ap + Am``,
+    ``Ep = Ap - Am`` (``dEm/dP = Em``, ``dEp/dP = -Ep``, both ``-1/2`` per d_i, d_j): writes g_P and adds
+    into g_c, g_s, g_d."""
+    M = Ap.shape[0]
+    two_gt = 2.0 * g_tau
+    for i in range(M):
+        ci = c[i]
+        si = s[i]
+        gci = 0.0
+        gsi = 0.0
+        gdi = 0.0
+        for j in range(M):
+            cj = c[j]
+            sj = s[j]
+            bcc = Bcc[i, j]
+            bss = Bss[i, j]
+            bsc = Bsc[i, j]
+            bcs = BscT[i, j]
+            ap = Ap[i, j]
+            am = Am[i, j]
+            gap = g_Ap[i, j] + g_tau * (ci * cj * bcc + si * sj * bss + 2.0 * si * cj * bsc)
+            gam = g_Am[i, j] + g_tau * (si * sj * bcc + ci * cj * bss - 2.0 * ci * sj * bsc)
+            gci += ap * (cj * bcc + sj * bcs) + am * (cj * bss - sj * bsc)
+            gsi += ap * (sj * bss + cj * bsc) + am * (sj * bcc - cj * bcs)
+            gem = 0.5 * (gap + gam) * (ap + am)
+            gep = 0.5 * (gap - gam) * (ap - am)
+            g_P[i, j] = gem - gep
+            hd = 0.5 * (gem + gep)
+            gdi -= hd
+            g_d[j] -= hd
+        g_c[i] += two_gt * gci
+        g_s[i] += two_gt * gsi
+        g_d[i] += gdi
+
+
 @numba.njit(cache=True, fastmath=_FLAGS)
 def _value_and_grad(Ox, Ou, b, Wc, Ws, y_mean, noise_var, Bcc, Bss, Bsc, BscT, delta,
-                    mu0, S0, U_seq, weights, C, A_targets):
+                    mu0, S0, U_seq, weights, C, A_targets, Ap_, Am_, g_P):
     M, D = Ox.shape
     H, U = U_seq.shape
     means = np.empty((H + 1, D))
     covs = np.empty((H + 1, D, D))
     means[0] = mu0
     covs[0] = S0
-    # caches per step
+    # per-step caches for the reverse pass
     T_ = np.empty((H, M, D))
     kap_ = np.empty((H, M))
     c_ = np.empty((H, M))
     s_ = np.empty((H, M))
-    Ap_ = np.empty((H, M, M))
-    Am_ = np.empty((H, M, M))
     al_ = np.empty((H, M, D))
     be_ = np.empty((H, M, D))
     Apal_ = np.empty((H, M, D))
@@ -117,70 +230,37 @@ def _value_and_grad(Ox, Ou, b, Wc, Ws, y_mean, noise_var, Bcc, Bss, Bsc, BscT, d
     Gm_ = np.empty((H, M, D))
     lg_mu = np.zeros((H, D))
     lg_S = np.zeros((H, D, D))
-    q = np.empty(M)
     d = np.empty(M)
-    Sf = np.empty((D, D))
-    Cxf = np.empty((D, D))
     value = 0.0
     for k in range(H):
         mx = means[k]
         Sx = covs[k]
-        T = T_[k]
         kap = kap_[k]
         c = c_[k]
         s = s_[k]
         Ap = Ap_[k]
         Am = Am_[k]
+        # q = Ox mx + Ou u - b, T = Ox Sx, d = diag(T Ox^T), kappa = exp(-d/2)
+        q = np.dot(Ox, mx) + np.dot(Ou, U_seq[k]) - b
+        T = np.dot(Ox, Sx)
+        T_[k] = T
+        dmax = 0.0
+        kmin = 1.0
         for i in range(M):
-            acc = -b[i]
-            for e in range(D):
-                acc += Ox[i, e] * mx[e]
-            for e in range(U):
-                acc += Ou[i, e] * U_seq[k, e]
-            q[i] = acc
-            c[i] = math.cos(acc)
-            s[i] = math.sin(acc)
-            for e in range(D):
-                t = 0.0
-                for f in range(D):
-                    t += Ox[i, f] * Sx[f, e]
-                T[i, e] = t
             di = 0.0
             for e in range(D):
                 di += T[i, e] * Ox[i, e]
             d[i] = di
             kap[i] = math.exp(-0.5 * di)
-        # one pass over the pairs i <= j: P_ij, the exponentials, Ap, Am and tr(A^-1 Q)
-        tau = 0.0
-        for i in range(M):
-            ci = c[i]
-            si = s[i]
-            for j in range(i, M):
-                p = 0.0
-                for e in range(D):
-                    p += T[i, e] * Ox[j, e]
-                kk = kap[i] * kap[j]
-                if kk > 1e-120:                      # exp(p) <= exp((d_i + d_j)/2) < 1e277: no overflow
-                    ex = math.exp(p)
-                    em = kk * ex
-                    ep = kk / ex
-                else:
-                    h = 0.5 * (d[i] + d[j])
-                    em = math.exp(p - h)
-                    ep = math.exp(-p - h)
-                ap = 0.5 * (em + ep)
-                am = 0.5 * (em - ep)
-                Ap[i, j] = ap
-                Ap[j, i] = ap
-                Am[i, j] = am
-                Am[j, i] = am
-                cj = c[j]
-                sj = s[j]
-                bsc = Bsc[i, j]
-                bcs = BscT[i, j]
-                term = ap * (ci * cj * Bcc[i, j] + si * sj * Bss[i, j] + si * cj * bsc + sj * ci * bcs) \
-                    + am * (si * sj * Bcc[i, j] + ci * cj * Bss[i, j] - ci * sj * bsc - cj * si * bcs)
-                tau += term if j == i else 2.0 * term
+            c[i] = math.cos(q[i])
+            s[i] = math.sin(q[i])
+            dmax = max(dmax, di)
+            kmin = min(kmin, kap[i])
+        P = np.dot(T, Ox.T)
+        if kmin * kmin > _KK_MIN:
+            tau = _pairs_forward(P, kap, dmax, c, s, Bcc, Bss, Bsc, Ap, Am)
+        else:
+            tau = _pairs_forward_safe(P, d, c, s, Bcc, Bss, Bsc, Ap, Am)
         al = al_[k]
         be = be_[k]
         Gm = Gm_[k]
@@ -199,30 +279,23 @@ def _value_and_grad(Ox, Ou, b, Wc, Ws, y_mean, noise_var, Bcc, Bss, Bsc, BscT, d
         Ambe = np.dot(Am, be)
         Apal_[k] = Apal
         Ambe_[k] = Ambe
-        for a in range(D):
-            for e in range(D):
-                Sf[a, e] = 0.0
-                Cxf[a, e] = 0.0
-        for i in range(M):
-            for a in range(D):
-                x1 = al[i, a]
-                x2 = be[i, a]
-                x3 = T[i, a]
-                for e in range(D):
-                    Sf[a, e] += x1 * Apal[i, e] + x2 * Ambe[i, e]
-                    Cxf[a, e] += x3 * Gm[i, e]
+        # S_f = alpha^T Ap alpha + beta^T Am beta - m0 m0^T + diag(noise_var (1 + tau)); C = T^T Gm
+        Sf = np.dot(al.T, Apal) + np.dot(be.T, Ambe)
         mu_n = means[k + 1]
         S_n = covs[k + 1]
+        if delta:
+            Cxf = np.dot(T.T, Gm)
+            for a in range(D):
+                mu_n[a] = mx[a] + y_mean[a] + m0[a]
+                for e in range(D):
+                    S_n[a, e] = Sx[a, e] + Sf[a, e] - m0[a] * m0[e] + Cxf[a, e] + Cxf[e, a]
+        else:
+            for a in range(D):
+                mu_n[a] = y_mean[a] + m0[a]
+                for e in range(D):
+                    S_n[a, e] = Sf[a, e] - m0[a] * m0[e]
         for a in range(D):
-            mu_n[a] = y_mean[a] + m0[a] + (mx[a] if delta else 0.0)
-        for a in range(D):
-            for e in range(D):
-                val = Sf[a, e] - m0[a] * m0[e]
-                if delta:
-                    val += Sx[a, e] + Cxf[a, e] + Cxf[e, a]
-                S_n[a, e] = val
             S_n[a, a] += noise_var[a] * (1.0 + tau)
-        for a in range(D):
             for e in range(a + 1, D):
                 sym = 0.5 * (S_n[a, e] + S_n[e, a])
                 S_n[a, e] = sym
@@ -232,20 +305,12 @@ def _value_and_grad(Ox, Ou, b, Wc, Ws, y_mean, noise_var, Bcc, Bss, Bsc, BscT, d
     grad = np.zeros((H, U))
     g_mu = np.zeros(D)
     g_S = np.zeros((D, D))
-    g_mx = np.zeros(D)
-    g_Sx = np.zeros((D, D))
     g_c = np.empty(M)
     g_s = np.empty(M)
     g_kap = np.empty(M)
     g_d = np.empty(M)
     g_q = np.empty(M)
-    g_P = np.empty((M, M))
-    X = np.empty((M, D))
-    Y = np.empty((M, D))
-    g_al = np.empty((M, D))
-    g_be = np.empty((M, D))
     g_m0 = np.empty(D)
-    g_T = np.empty((M, D))
     for k in range(H - 1, -1, -1):
         for a in range(D):
             g_mu[a] += lg_mu[k, a]
@@ -264,102 +329,47 @@ def _value_and_grad(Ox, Ou, b, Wc, Ws, y_mean, noise_var, Bcc, Bss, Bsc, BscT, d
         Gm = Gm_[k]
         m0 = m0_[k]
         T = T_[k]
-        Ap = Ap_[k]
-        Am = Am_[k]
-        Apal = Apal_[k]
-        Ambe = Ambe_[k]
-        # X = alpha g_S, Y = beta g_S; g_alpha = 2 Ap alpha g_S, g_beta = 2 Am beta g_S
-        for i in range(M):
-            for e in range(D):
-                x = 0.0
-                y = 0.0
-                ga = 0.0
-                gb = 0.0
-                for a in range(D):
-                    g = g_S[a, e]
-                    x += al[i, a] * g
-                    y += be[i, a] * g
-                    ga += Apal[i, a] * g
-                    gb += Ambe[i, a] * g
-                X[i, e] = x
-                Y[i, e] = y
-                g_al[i, e] = 2.0 * ga
-                g_be[i, e] = 2.0 * gb
+        # g_alpha = 2 Ap alpha g_S, g_beta = 2 Am beta g_S, g_Ap = alpha g_S alpha^T, g_Am = beta g_S beta^T
+        g_al = np.dot(Apal_[k], g_S)
+        g_be = np.dot(Ambe_[k], g_S)
+        g_Ap = np.dot(np.dot(al, g_S), al.T)
+        g_Am = np.dot(np.dot(be, g_S), be.T)
+        g_tau = 0.0
         for a in range(D):
             acc = 0.0
             for e in range(D):
                 acc += g_S[a, e] * m0[e]
             g_m0[a] = g_mu[a] - 2.0 * acc
-        g_tau = 0.0
-        for a in range(D):
             g_tau += g_S[a, a] * noise_var[a]
         for i in range(M):
             g_c[i] = 0.0
             g_s[i] = 0.0
             g_d[i] = 0.0
-        # fused pass over the pairs i <= j: g_Ap = alpha g_S alpha^T, g_Am = beta g_S beta^T, the
-        # symmetrised adjoint of tr(A^-1 Q), then through Ap = (Em + Ep)/2, Am = (Em - Ep)/2 to P and d
-        two_gt = 2.0 * g_tau
-        for i in range(M):
-            ci = c[i]
-            si = s[i]
-            for j in range(i, M):
-                cj = c[j]
-                sj = s[j]
-                gap = 0.0
-                gam = 0.0
-                for a in range(D):
-                    gap += X[i, a] * al[j, a]
-                    gam += Y[i, a] * be[j, a]
-                bcc = Bcc[i, j]
-                bss = Bss[i, j]
-                bsc = Bsc[i, j]
-                bcs = BscT[i, j]
-                gap += g_tau * (ci * cj * bcc + si * sj * bss + si * cj * bsc + sj * ci * bcs)
-                gam += g_tau * (si * sj * bcc + ci * cj * bss - ci * sj * bsc - cj * si * bcs)
-                ap = Ap[i, j]
-                am = Am[i, j]
-                g_c[i] += two_gt * (ap * (cj * bcc + sj * bcs) + am * (cj * bss - sj * bsc))
-                g_s[i] += two_gt * (ap * (sj * bss + cj * bsc) + am * (sj * bcc - cj * bcs))
-                gem = 0.5 * (gap + gam) * (ap + am)
-                gep = 0.5 * (gap - gam) * (ap - am)
-                gpd = gem - gep
-                g_P[i, j] = gpd
-                g_P[j, i] = gpd
-                g_d[i] -= gem + gep
-                if j != i:
-                    g_d[j] -= gem + gep
-                    g_c[j] += two_gt * (ap * (ci * bcc + si * bsc) + am * (ci * bss - si * bcs))
-                    g_s[j] += two_gt * (ap * (si * bss + ci * bcs) + am * (si * bcc - ci * bsc))
+        _pairs_backward(g_Ap, g_Am, g_tau, Ap_[k], Am_[k], c, s, Bcc, Bss, Bsc, BscT, g_P, g_c, g_s, g_d)
+        # alpha = c Wc + s Ws, beta = s Wc - c Ws; m0 = Wc^T (kappa c) + Ws^T (kappa s)
         for i in range(M):
             gk = 0.0
+            gc = 0.0
+            gs = 0.0
             for a in range(D):
-                g_c[i] += g_al[i, a] * Wc[i, a] - g_be[i, a] * Ws[i, a]
-                g_s[i] += g_al[i, a] * Ws[i, a] + g_be[i, a] * Wc[i, a]
-                wgc = Wc[i, a] * g_m0[a]
-                wgs = Ws[i, a] * g_m0[a]
-                gk += c[i] * wgc + s[i] * wgs
-                g_c[i] += kap[i] * wgc
-                g_s[i] += kap[i] * wgs
+                wc = Wc[i, a]
+                ws = Ws[i, a]
+                gc += 2.0 * (g_al[i, a] * wc - g_be[i, a] * ws) + kap[i] * wc * g_m0[a]
+                gs += 2.0 * (g_al[i, a] * ws + g_be[i, a] * wc) + kap[i] * ws * g_m0[a]
+                gk += (c[i] * wc + s[i] * ws) * g_m0[a]
+            g_c[i] += gc
+            g_s[i] += gs
             g_kap[i] = gk
         if delta:
-            for a in range(D):
-                g_mx[a] = g_mu[a]
-                for e in range(D):
-                    g_Sx[a, e] = g_S[a, e]
             # C = T^T Gm enters S' as C + C^T: g_C = 2 g_S; g_T = Gm g_C^T, g_Gm = T g_C
+            g_T = 2.0 * np.dot(Gm, g_S)
+            g_Gm = np.dot(T, g_S)
             for i in range(M):
                 acc_k = 0.0
                 acc_c = 0.0
                 acc_s = 0.0
                 for a in range(D):
-                    gt = 0.0
-                    ggm = 0.0
-                    for e in range(D):
-                        gt += Gm[i, e] * g_S[a, e]
-                        ggm += T[i, e] * g_S[e, a]
-                    g_T[i, a] = 2.0 * gt
-                    ggm *= 2.0
+                    ggm = 2.0 * g_Gm[i, a]
                     acc_k += ggm * (c[i] * Ws[i, a] - s[i] * Wc[i, a])
                     acc_c += ggm * Ws[i, a]
                     acc_s += ggm * Wc[i, a]
@@ -367,48 +377,46 @@ def _value_and_grad(Ox, Ou, b, Wc, Ws, y_mean, noise_var, Bcc, Bss, Bsc, BscT, d
                 g_c[i] += kap[i] * acc_c
                 g_s[i] -= kap[i] * acc_s
         else:
-            for a in range(D):
-                g_mx[a] = 0.0
-                for e in range(D):
-                    g_Sx[a, e] = 0.0
-            for i in range(M):
-                for a in range(D):
-                    g_T[i, a] = 0.0
+            g_T = np.zeros((M, D))
+        # kappa = exp(-d/2), d = diag(P); c = cos q, s = sin q
         for i in range(M):
             g_P[i, i] += g_d[i] - 0.5 * kap[i] * g_kap[i]
             g_q[i] = -s[i] * g_c[i] + c[i] * g_s[i]
-        for a in range(D):
-            acc = 0.0
-            for i in range(M):
-                acc += Ox[i, a] * g_q[i]
-            g_mx[a] += acc
+        # q = Ox mx + Ou u - b; P = T Ox^T, T = Ox Sx
+        g_x = np.dot(Ox.T, g_q)
+        g_u = np.dot(Ou.T, g_q)
         for e in range(U):
-            acc = 0.0
-            for i in range(M):
-                acc += Ou[i, e] * g_q[i]
-            grad[k, e] = acc
+            grad[k, e] = g_u[e]
         g_T += np.dot(g_P, Ox)
+        g_loc = np.dot(Ox.T, g_T)
         for a in range(D):
+            g_mu[a] = g_x[a] + (g_mu[a] if delta else 0.0)
             for e in range(a, D):
-                acc = 0.0
-                for i in range(M):
-                    acc += Ox[i, a] * g_T[i, e] + Ox[i, e] * g_T[i, a]
-                g_Sx[a, e] += 0.5 * acc
-                if e != a:
-                    g_Sx[e, a] = g_Sx[a, e]
-        for a in range(D):
-            g_mu[a] = g_mx[a]
-            for e in range(D):
-                g_S[a, e] = g_Sx[a, e]
+                g_Sx_ae = 0.5 * (g_loc[a, e] + g_loc[e, a]) + (g_S[a, e] if delta else 0.0)
+                g_S[a, e] = g_Sx_ae
+                g_S[e, a] = g_Sx_ae
     return value, grad, means, covs
+
+
+_WORKSPACE: dict = {}
+
+
+def _workspace(M: int, H: int):
+    """The (H, M, M) buffers, allocated once per (M, H) (fresh 0.5 MB allocations per call cost page faults)."""
+    key = (M, H)
+    if key not in _WORKSPACE:
+        _WORKSPACE.clear()
+        _WORKSPACE[key] = (np.empty((H, M, M)), np.empty((H, M, M)), np.empty((M, M)))
+    return _WORKSPACE[key]
 
 
 def value_and_grad(p: Packed, delta: bool, mu0, S0, U_seq, loss):
     """``(L, dL/du (H, U), means (H+1, D), covs (H+1, D, D))``: the compiled objective of Eq. (2)."""
+    U_seq = np.ascontiguousarray(U_seq, dtype=float)
     return _value_and_grad(p.Ox, p.Ou, p.b, p.Wc, p.Ws, p.y_mean, p.noise_var, p.Bcc, p.Bss, p.Bsc, p.BscT,
                            bool(delta), np.ascontiguousarray(mu0, dtype=float),
-                           np.ascontiguousarray(S0, dtype=float), np.ascontiguousarray(U_seq, dtype=float),
-                           loss.weights, loss.C, loss.a)
+                           np.ascontiguousarray(S0, dtype=float), U_seq,
+                           loss.weights, loss.C, loss.a, *_workspace(p.Ox.shape[0], U_seq.shape[0]))
 
 
 def warm_up() -> None:
