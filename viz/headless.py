@@ -126,7 +126,26 @@ def screenshot_demo(path: str, seconds: float = 2.5) -> str:
     return path
 
 
-if __name__ == "__main__":  # python -m viz.headless docs/img/viewer.png
+def screenshot_url(url: str, path: str, seconds: float = 10.0) -> str:
+    """Open a running viewer (e.g. ``eed learn --view``) for ``seconds``, save a screenshot."""
+    import time
+
+    with HeadlessBrowser() as browser:
+        page = browser.open(url)
+        time.sleep(seconds)
+        close_notifications(page)
+        time.sleep(0.3)
+        page.screenshot(path=path)
+    return path
+
+
+if __name__ == "__main__":
+    # python -m viz.headless docs/img/viewer.png              (the toy demo)
+    # python -m viz.headless docs/img/learn.png URL [SECONDS]  (a running viewer)
     import sys
 
-    print(screenshot_demo(sys.argv[1] if len(sys.argv) > 1 else "viewer.png"))
+    out = sys.argv[1] if len(sys.argv) > 1 else "viewer.png"
+    if len(sys.argv) > 2:
+        print(screenshot_url(sys.argv[2], out, float(sys.argv[3]) if len(sys.argv) > 3 else 10.0))
+    else:
+        print(screenshot_demo(out))

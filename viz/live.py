@@ -31,19 +31,20 @@ def _optional(record: Mapping, key: str, shape: tuple[int, ...]) -> np.ndarray |
     return arr
 
 
-def frame_from_record(record: Mapping, *, samples_s: float) -> ViewFrame:
+def frame_from_record(record: Mapping, *, samples_s: float = 0.0) -> ViewFrame:
     """A :class:`ViewFrame` from a learning-loop step record with keys
 
     ``t`` (s), ``E`` (4: Eq. 18), ``E_star`` (J), ``phase`` (0 = DS, 1 = SS, or the string),
-    ``trial``, ``distance`` (m), optional ``qpos``, and optional ``pred_E_mean`` / ``pred_E_std``
-    (4: the model's prediction of *this* record's ``E``, made one step earlier; NaN = none)."""
+    ``trial``, ``distance`` (m), optional ``qpos``, optional ``samples_s`` (s; else the caller's
+    count), and optional ``pred_E_mean`` / ``pred_E_std`` (4: the model's prediction of *this*
+    record's ``E``, made one step earlier; NaN = none)."""
     phase = record.get("phase", 0)
     phase = phase if isinstance(phase, str) else PHASES[int(phase)]
     qpos = record.get("qpos")
     return ViewFrame(
         t=float(record["t"]), energies=energies_dict(record["E"], float(record["E_star"])),
         phase=phase, trial=int(record.get("trial", 0)), distance=float(record.get("distance", 0.0)),
-        samples_s=samples_s, qpos=None if qpos is None else np.asarray(qpos, dtype=float),
+        samples_s=float(record.get("samples_s", samples_s)), qpos=None if qpos is None else np.asarray(qpos, dtype=float),
         E_pred_mean=_optional(record, "pred_E_mean", (4,)),
         E_pred_std=_optional(record, "pred_E_std", (4,)),
     )

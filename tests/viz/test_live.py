@@ -74,3 +74,8 @@ def test_replay_keeps_sparse_aligned_predictions(tmp_path):
     assert src.frame_at(0).E_pred_mean is None
     np.testing.assert_allclose(src.frame_at(1).E_pred_mean, [48, 0, 0, 0])
     np.testing.assert_allclose(src.frame_at(1).E_pred_std, 0.5)
+
+
+def test_record_samples_override_the_count():
+    assert frame_from_record(record(1, samples_s=12.5), samples_s=3.0).samples_s == 12.5
+    assert frame_from_record(record(1)).samples_s == 0.0
