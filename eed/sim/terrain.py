@@ -5,7 +5,7 @@ drawn i.i.d. uniform in ``[0, h_max]``, so the steps between tiles are *true edg
 a heightfield). The course (``x_start`` to ``x_end``, 310 tiles) is shown through a window of
 ``window_tiles`` boxes on mocap bodies that follows the robot (:class:`TerrainWindow`: from
 ``window_behind`` behind the hip forward; feet and torso never leave it): MuJoCo then computes
-kinematics and collisions for 40 boxes instead of 310, and heights and positions are written into
+kinematics and collisions for 20 boxes instead of 310, and heights and positions are written into
 ``mjData.mocap_pos`` at run time, so a reset re-draws the terrain without recompiling. Outside the
 window (before ``x_start``, after ``x_end``) a plane 2 mm below zero continues the ground.
 (Static world geoms would not do: MuJoCo's midphase keeps their compile-time bounding boxes, so a
@@ -40,8 +40,11 @@ class TerrainParams:
         0.10, "-", "m", "chosen here: paper gives none; ~1/3 of a 0.28 m step, so most steps meet an edge")
     x_start: float = param(-1.0, "-", "m", "chosen here: tiles start behind the initial stance")
     x_end: float = param(30.0, "-", "m", "chosen here: beyond the 20 m target distance (Sec. III-D)")
-    window_tiles: int = param(40, "-", "-", "chosen here: 4 m of tiles simulated around the robot")
-    window_behind: float = param(1.5, "-", "m", "chosen here: the window starts this far behind the hip")
+    window_tiles: int = param(
+        20, "-", "-", "chosen here: 2 m of tiles simulated around the robot (feet stay within 0.4 m of "
+        "the hip; 40 tiles cost 23% more per physics step, 12 tiles save 8% more)")
+    window_behind: float = param(
+        0.8, "-", "m", "chosen here: the window covers at least 0.8 m behind and 1.1 m ahead of the hip")
     seed: int | None = param(
         None, "-", "-", "chosen here: None draws the heights from each reset's seed; an int fixes one terrain")
 
