@@ -98,6 +98,9 @@ class EnergyHistory:
         row[self.T] = frame.t
         row[self.E] = frame.E
         row[self.E_STAR] = frame.E_star
+        # Interpretation (V1): Fig. 6's "model-predicted trajectory" is drawn as the one-step-ahead
+        # predicted mean along the actual trajectory (the ahead scheme's x_hat_{t+1}, H = 3), with a
+        # +-2 sd band the paper does not draw.
         if frame.E_pred_mean is not None:  # the producer aligned it already
             row[self.P_MEAN] = frame.E_pred_mean
             row[self.P_STD] = frame.E_pred_std

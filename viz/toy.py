@@ -6,8 +6,8 @@ It exists so the viewer, its tests and ``eed bench view`` run before (and indepe
 MuJoCo replica in ``eed.sim``. Its legs are plain two-link legs with a spring at the knee; the hips and
 knees follow a fixed shuffling pattern through position servos. It is *not* a controller.
 
-# Deviation: the "prediction" of this toy is a persistence forecast (E stays as it is, std grows as
-# sqrt(k) * 0.3 J), only to exercise the Fig. 6 plot; the real one is the pMPC rollout (Eq. 1).
+Deviation (V2): the "prediction" of this toy is a persistence forecast (E stays as it is, std grows as
+sqrt(k) * 0.3 J), only to exercise the Fig. 6 plot; the real one is the pMPC rollout (Eq. 1).
 """
 
 from __future__ import annotations
@@ -157,6 +157,7 @@ class ToyWalker:
         F = self.foot_forces()
         E = self.energy_state(F)
         k = np.arange(1, self.horizon + 1)[:, None]
+        # Deviation (V2): a persistence forecast stands in for the pMPC rollout (toy only).
         return ViewFrame(
             t=float(self.data.time), energies=energies_dict(E, target_energy(self.robot, self.gait)),
             phase="DS" if np.all(F > 5.0) else "SS", trial=self.trial,
