@@ -160,7 +160,10 @@ class TransitionModel:
         return self.target == "delta"
 
     def _samples(self, X, U, X_next):
-        X, U, X_next = (np.atleast_2d(np.asarray(v, dtype=float)) for v in (X, U, X_next))
+        X, U, X_next = (np.asarray(v, dtype=float) for v in (X, U, X_next))
+        if X.ndim != 2 or U.ndim != 2 or X_next.ndim != 2:
+            raise ValueError(f"X, U and X_next must be 2-D arrays (N, D), (N, U), (N, D); got shapes "
+                             f"{X.shape}, {U.shape}, {X_next.shape}")
         if X.shape != X_next.shape or X.shape[0] != U.shape[0]:
             raise ValueError(f"X {X.shape}, U {U.shape} and X_next {X_next.shape} do not match")
         Y = X_next - X if self.delta else X_next

@@ -129,6 +129,14 @@ def _pairs_forward(P, kap, dmax, c, s, Bcc, Bss, Bsc, Ap, Am):
                 sh = Am[i, j]
                 Ap[i, j] = ch * ch + sh * sh
                 Am[i, j] = 2.0 * sh * ch
+    return _scale_and_trace(Ap, Am, kap, c, s, Bcc, Bss, Bsc)
+
+
+@numba.njit(cache=True, fastmath=_FLAGS)
+def _scale_and_trace(Ap, Am, kap, c, s, Bcc, Bss, Bsc):
+    """``Ap *= kappa_i kappa_j``, ``Am *= kappa_i kappa_j``; returns ``tau = tr(A^-1 Q)`` (Kp, Km of
+    ``eed.model.moments.uncertainty_trace``)."""
+    M = Ap.shape[0]
     tau = 0.0
     for i in range(M):
         ki = kap[i]
@@ -152,23 +160,14 @@ def _pairs_forward_safe(P, d, c, s, Bcc, Bss, Bsc, Ap, Am):
     """As :func:`_pairs_forward` with ``Em = exp(P - (d_i + d_j)/2)``, ``Ep = exp(-P - (d_i + d_j)/2)``
     by libm (for very uncertain inputs, where kappa_i kappa_j underflows)."""
     M = P.shape[0]
-    tau = 0.0
     for i in range(M):
-        ci = c[i]
-        si = s[i]
         for j in range(M):
             h = 0.5 * (d[i] + d[j])
             em = math.exp(P[i, j] - h)
             ep = math.exp(-P[i, j] - h)
-            ap = 0.5 * (em + ep)
-            am = 0.5 * (em - ep)
-            Ap[i, j] = ap
-            Am[i, j] = am
-            cj = c[j]
-            sj = s[j]
-            tau += ap * (ci * cj * Bcc[i, j] + si * sj * Bss[i, j] + 2.0 * si * cj * Bsc[i, j]) \
-                + am * (si * sj * Bcc[i, j] + ci * cj * Bss[i, j] - 2.0 * ci * sj * Bsc[i, j])
-    return tau
+            Ap[i, j] = 0.5 * (em + ep)
+            Am[i, j] = 0.5 * (em - ep)
+    return _scale_and_trace(Ap, Am, np.ones(M), c, s, Bcc, Bss, Bsc)
 
 
 @numba.njit(cache=True, fastmath=_FLAGS)

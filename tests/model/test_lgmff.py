@@ -129,3 +129,15 @@ def test_bad_input_raises_clear_errors():
         LGMFF(5).predict(Z)
     with pytest.raises(ValueError, match="n_frequencies"):
         LGMFF(0)
+
+
+def test_tiny_and_degenerate_data():
+    """Two samples and a constant input column are enough to fit (lam keeps A positive definite)."""
+    Z = np.array([[0.0, 1.0], [1.0, 1.0]])
+    Y = np.array([[0.0], [1.0]])
+    model = LGMFF(20, seed=1).fit(Z, Y)
+    m, v = model.predict(Z)
+    assert np.all(np.isfinite(m)) and np.all(v > 0)
+    assert model.z_std[1] == 1.0                 # the constant column is not scaled by 0
+    model.update(Z[:1], Y[:1])
+    assert model.N == 3

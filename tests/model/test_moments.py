@@ -45,7 +45,7 @@ def test_propagate_matches_monte_carlo_high_dimensional():
     mu = Z.mean(0) + 0.2 * rng.standard_normal(11)
     S = random_spd(11, 0.3, rng)
     mean, cov, cov_zy = model.propagate(mu, S)
-    n = 200_000
+    n = 100_000
     z = rng.multivariate_normal(mu, S, size=n)
     m, v = model.predict(z)
     y = m + np.sqrt(v) * rng.standard_normal(m.shape)

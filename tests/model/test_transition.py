@@ -94,5 +94,7 @@ def test_save_restore_and_errors(tmp_path):
         model.rollout(np.zeros(2), S, np.zeros(3))
     with pytest.raises(ValueError, match="positive semi-definite"):
         model.step(np.zeros(2), -S, [0.0])
+    with pytest.raises(ValueError, match="2-D"):
+        TransitionModel(5).fit(np.zeros(10), np.zeros((10, 1)), np.zeros(10))
     with pytest.raises(ValueError, match="do not match"):
         TransitionModel(5).fit(np.zeros((10, 2)), np.zeros((9, 1)), np.zeros((10, 2)))
