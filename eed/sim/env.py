@@ -20,7 +20,8 @@ Ground truth in ``SensorFrame.extras`` (for cross-checks and viewers, never for 
 ``foot_pos``
     (2, 2) world (x, z) of the foot-ball centres, left then right, m.
 ``P_z_true``
-    hip height above the lower foot centre, m (the support leg's ``L cos psi^w`` in stance).
+    hip height above the centre of the foot with the larger ground force (the lower foot if neither
+    touches), m: the support leg's ``L cos psi^w`` of Table I, measured.
 ``distance``
     hip x travelled since the reset, m.
 ``qpos``, ``qvel``
@@ -306,7 +307,7 @@ class WalkerEnv:
             "hip_pos": hip,
             "hip_vel": qvel[:2].copy(),                  # root_x, root_z: the hip site is on the root
             "foot_pos": feet,
-            "P_z_true": float(hip[1] - feet[:, 1].min()),
+            "P_z_true": float(hip[1] - feet[int(np.argmax(F)) if F.max() > 0.0 else int(np.argmin(feet[:, 1])), 1]),
             "distance": float(hip[0] - self._x0),
             "qpos": qpos.copy(),
             "qvel": qvel.copy(),
@@ -340,7 +341,7 @@ class WalkerEnv:
     def termination(self, frame: SensorFrame | None = None, P_z: float | None = None,
                     P_x_dot: float | None = None) -> str | None:
         """Sec. III-D conditions via :func:`termination_reason`. ``P_z`` and ``P_x_dot`` default to the
-        ground truth (hip above the lower foot centre, hip x velocity); pass the support-leg estimates
+        ground truth (``P_z_true``, hip x velocity); pass the support-leg estimates
         of :mod:`eed.states` to terminate exactly as the paper's robot does."""
         f = self.frame if frame is None else frame
         if f is None:

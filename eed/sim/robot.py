@@ -41,11 +41,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from eed.params import DEG, RobotParams, param
+from eed.params import DEG, GaitParams, RobotParams, param
 from eed.observation import LEG_NAMES
 
 
-def spring_damping_for_ratio(zeta: float, robot: RobotParams = RobotParams()) -> float:
+def spring_damping_for_ratio(zeta: float, robot: RobotParams = RobotParams(),
+                             gait: GaitParams = GaitParams()) -> float:
     """Joint damping c (N m s/rad, on each of the two leg springs) that gives the support leg's
     radial spring mode the damping ratio ``zeta`` at the stance length (phi = phi_min = 14 deg).
 
@@ -56,7 +57,7 @@ def spring_damping_for_ratio(zeta: float, robot: RobotParams = RobotParams()) ->
     ``zeta = c_r / (2 sqrt(k_r m))``, i.e. ``c = zeta a sqrt(2 k m)`` (k = k_thigh = k_lever)."""
     if not (math.isfinite(zeta) and zeta >= 0.0):
         raise ValueError(f"damping ratio must be finite and >= 0, got {zeta!r}")
-    a = robot.l_leg * math.sin(14.0 * DEG)
+    a = robot.l_leg * math.sin(gait.phi_min)
     k = 0.5 * (robot.k_thigh + robot.k_lever)
     return zeta * a * math.sqrt(2.0 * k * robot.m)
 
