@@ -99,13 +99,31 @@ _R_MAX = 0.27
 """Largest |argument| of the Taylor series in :func:`_pairs_forward` (truncation error < 1e-17)."""
 
 
+@numba.njit(cache=True, fastmath=_FLAGS, inline="always")
+def _cosh_sinh_taylor(r):
+    """Taylor series of (cosh r, sinh r) to degree 13 (truncation < 1e-17 for |r| <= 0.27)."""
+    r2 = r * r
+    ch = 1.0 + r2 * (1.0 / 2.0 + r2 * (1.0 / 24.0 + r2 * (1.0 / 720.0 + r2 * (
+        1.0 / 40320.0 + r2 * (1.0 / 3628800.0 + r2 * (1.0 / 479001600.0))))))
+    sh = r * (1.0 + r2 * (1.0 / 6.0 + r2 * (1.0 / 120.0 + r2 * (1.0 / 5040.0 + r2 * (
+        1.0 / 362880.0 + r2 * (1.0 / 39916800.0 + r2 * (1.0 / 6227020800.0)))))))
+    return ch, sh
+
+
+@numba.njit(cache=True, fastmath=_FLAGS, inline="always")
+def _trace_term(ap, am, ci, si, cj, sj, bcc, bss, bsc):
+    """``Ap_ij Kp_ij + Am_ij Km_ij``, the (i, j) term of tr(A^-1 Q) (``eed.model.moments.uncertainty_trace``)."""
+    return ap * (ci * cj * bcc + si * sj * bss + 2.0 * si * cj * bsc) \
+        + am * (si * sj * bcc + ci * cj * bss - 2.0 * ci * sj * bsc)
+
+
 @numba.njit(cache=True, fastmath=_FLAGS)
 def _pairs_forward(P, kap, dmax, c, s, Bcc, Bss, Bsc, Ap, Am):
     """``Ap = (Em + Ep)/2 = kappa_i kappa_j cosh P_ij``, ``Am = (Em - Ep)/2 = kappa_i kappa_j sinh P_ij``
     and ``tau = tr(A^-1 Q)``, with no libm call or division so that the loops vectorise.
 
-    ``|P_ij| <= (d_i + d_j)/2 <= dmax``: cosh, sinh by their Taylor series (degree 13) at
-    ``P / 2^n`` (``dmax / 2^n <= 0.27``), then n doublings ``cosh 2y = cosh^2 y + sinh^2 y``,
+    ``|P_ij| <= (d_i + d_j)/2 <= dmax``: cosh, sinh by their Taylor series at ``P / 2^n``
+    (``dmax / 2^n <= 0.27``), then n doublings ``cosh 2y = cosh^2 y + sinh^2 y``,
     ``sinh 2y = 2 sinh y cosh y`` (relative error ~ 2^n eps). Needs ``kappa_i kappa_j > _KK_MIN``.
     """
     M = P.shape[0]
@@ -114,14 +132,24 @@ def _pairs_forward(P, kap, dmax, c, s, Bcc, Bss, Bsc, Ap, Am):
     while dmax * scale > _R_MAX:
         n += 1
         scale *= 0.5
+    if n == 0:      # the usual case (small input uncertainty): one fused pass
+        tau = 0.0
+        for i in range(M):
+            ki = kap[i]
+            ci = c[i]
+            si = s[i]
+            for j in range(M):
+                ch, sh = _cosh_sinh_taylor(P[i, j])
+                kk = ki * kap[j]
+                ap = kk * ch
+                am = kk * sh
+                Ap[i, j] = ap
+                Am[i, j] = am
+                tau += _trace_term(ap, am, ci, si, c[j], s[j], Bcc[i, j], Bss[i, j], Bsc[i, j])
+        return tau
     for i in range(M):
         for j in range(M):
-            r = P[i, j] * scale
-            r2 = r * r
-            Ap[i, j] = 1.0 + r2 * (1.0 / 2.0 + r2 * (1.0 / 24.0 + r2 * (1.0 / 720.0 + r2 * (
-                1.0 / 40320.0 + r2 * (1.0 / 3628800.0 + r2 * (1.0 / 479001600.0))))))
-            Am[i, j] = r * (1.0 + r2 * (1.0 / 6.0 + r2 * (1.0 / 120.0 + r2 * (1.0 / 5040.0 + r2 * (
-                1.0 / 362880.0 + r2 * (1.0 / 39916800.0 + r2 * (1.0 / 6227020800.0)))))))
+            Ap[i, j], Am[i, j] = _cosh_sinh_taylor(P[i, j] * scale)
     for _ in range(n):
         for i in range(M):
             for j in range(M):
@@ -134,8 +162,7 @@ def _pairs_forward(P, kap, dmax, c, s, Bcc, Bss, Bsc, Ap, Am):
 
 @numba.njit(cache=True, fastmath=_FLAGS)
 def _scale_and_trace(Ap, Am, kap, c, s, Bcc, Bss, Bsc):
-    """``Ap *= kappa_i kappa_j``, ``Am *= kappa_i kappa_j``; returns ``tau = tr(A^-1 Q)`` (Kp, Km of
-    ``eed.model.moments.uncertainty_trace``)."""
+    """``Ap *= kappa_i kappa_j``, ``Am *= kappa_i kappa_j``; returns ``tau = tr(A^-1 Q)``."""
     M = Ap.shape[0]
     tau = 0.0
     for i in range(M):
@@ -148,10 +175,7 @@ def _scale_and_trace(Ap, Am, kap, c, s, Bcc, Bss, Bsc):
             am = kk * Am[i, j]
             Ap[i, j] = ap
             Am[i, j] = am
-            cj = c[j]
-            sj = s[j]
-            tau += ap * (ci * cj * Bcc[i, j] + si * sj * Bss[i, j] + 2.0 * si * cj * Bsc[i, j]) \
-                + am * (si * sj * Bcc[i, j] + ci * cj * Bss[i, j] - 2.0 * ci * sj * Bsc[i, j])
+            tau += _trace_term(ap, am, ci, si, c[j], s[j], Bcc[i, j], Bss[i, j], Bsc[i, j])
     return tau
 
 
