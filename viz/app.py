@@ -92,6 +92,8 @@ class ViewerApp:
         self.scene_updates = 0
         self.last_frame: ViewFrame | None = None
         self.tick_times: list[float] = []
+        self.cpu_s = 0.0
+        """CPU time the viewer thread spent in its ticks (poll, scene, plots), s."""
         self.server = None
         self._stop = threading.Event()
         self._stop_lock = threading.Lock()
@@ -269,7 +271,7 @@ class ViewerApp:
         period = 1.0 / self.scene_hz
         next_t = time.monotonic()
         while not self._stop.is_set():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             try:
                 self._tick()
             except Exception:
@@ -277,6 +279,7 @@ class ViewerApp:
                 if len(self.errors) > 20:
                     break
             self.tick_times.append(time.perf_counter() - t0)
+            self.cpu_s += time.thread_time() - c0
             next_t += period
             delay = next_t - time.monotonic()
             if delay < 0:

@@ -156,3 +156,16 @@ def test_plots_stay_hidden_until_there_is_something_to_draw():
 def test_eed_view_demo_ends_by_itself(capsys):
     assert eed_main(["view", "--demo", "--port", "0", "--max-seconds", "1"]) == 0
     assert "eed viewer: http://127.0.0.1:" in capsys.readouterr().out
+
+
+@pytest.mark.smoke
+def test_bench_view_prints_json_with_both_variants(capsys):
+    import json
+
+    assert eed_main(["bench", "view", "--walker", "toy", "--seconds", "0.4", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(report["results"]) == {"none", "viewer"}
+    for variant in report["results"].values():
+        assert variant["paced"]["steps"] >= 8 and variant["max"]["steps_per_s"] > 40
+    assert report["results"]["viewer"]["viewer_errors"] == 0
+    assert report["ratio_vs_none"]["viewer"]["paced_step_ms_mean"] > 0
