@@ -11,7 +11,12 @@ mean velocity, ``h f . (v_n + v_{n+1}) / 2``:
   frictionloss; joint limits, knee stop and tendon limits; foot/torso contacts), ``f_i (J_i v)``.
 
 The run steps the physics one substep at a time in Python (slow); it is a check, not the env's path.
-With Euler at 1 ms the balance closes to about 1 mJ over 1-2 s of falling or stepping (tests/sim).
+With Euler at 1 ms the balance closes to about 1 mJ over 1-2 s of standing, squatting, a leg
+retraction or a passive fall (``tests/sim/test_sim_energy.py``, stated tolerance 0.01 J/s). Under
+violent random commands (35-70 J/s of actuator work, as much dissipated) the residual grows with
+the throughput, up to 0.14 J in 1 s (0.12 % of sum |W_i|), and halves when the step is halved: it is
+the Euler scheme's first-order integration error, not energy created by a spring or contact
+(``tests/sim/test_sim_slow.py``).
 """
 
 from __future__ import annotations
