@@ -132,21 +132,6 @@ def _pairs_forward(P, kap, dmax, c, s, Bcc, Bss, Bsc, Ap, Am):
     while dmax * scale > _R_MAX:
         n += 1
         scale *= 0.5
-    if n == 0:      # the usual case (small input uncertainty): one fused pass
-        tau = 0.0
-        for i in range(M):
-            ki = kap[i]
-            ci = c[i]
-            si = s[i]
-            for j in range(M):
-                ch, sh = _cosh_sinh_taylor(P[i, j])
-                kk = ki * kap[j]
-                ap = kk * ch
-                am = kk * sh
-                Ap[i, j] = ap
-                Am[i, j] = am
-                tau += _trace_term(ap, am, ci, si, c[j], s[j], Bcc[i, j], Bss[i, j], Bsc[i, j])
-        return tau
     for i in range(M):
         for j in range(M):
             Ap[i, j], Am[i, j] = _cosh_sinh_taylor(P[i, j] * scale)
