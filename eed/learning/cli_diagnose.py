@@ -1,0 +1,53 @@
+"""``eed diagnose DIR``: out-of-sample one-step and H-step error of a saved run's DS and SS models
+(Eq. 1, rolled out as in Eq. 2) per state dimension, against the amount of data, in- vs out-of-sample,
+and how often the planner's first control sits on a bound of the control box (issue 5, item 9).
+The measurement itself is :mod:`eed.learning.diagnose`."""
+
+from __future__ import annotations
+
+import sys
+
+from eed.model.transition import TARGETS
+
+
+def _fractions(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--fractions must be comma-separated numbers, got {text!r}") from None
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("dir", help="run directory (eed learn --out DIR)")
+    parser.add_argument("--fractions", default="0.25,0.5,1.0",
+                        help="shares of the training trials' samples to fit on (default 0.25,0.5,1.0)")
+    parser.add_argument("--test-fraction", type=float, default=0.25,
+                        help="hold out the last trials holding this share of the samples (default 0.25)")
+    parser.add_argument("--horizon", type=int, default=3, help="H of the multi-step error (default 3)")
+    parser.add_argument("--frequencies", type=int, default=None, help="LGM-FF M (default: the run's)")
+    parser.add_argument("--target", choices=TARGETS, default="delta", help="model targets (default delta)")
+    parser.add_argument("--exclude-crossed", action="store_true",
+                        help="fit without the samples whose step ended in a phase switch")
+    parser.add_argument("--seed", type=int, default=None, help="LGM-FF frequency seed (default: the run's)")
+    parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    parser.add_argument("--plot", default=None, metavar="FILE", help="write a PNG of error vs data")
+
+
+def run(args) -> int:
+    from eed.learning import diagnose as dg
+
+    try:
+        options = dg.DiagnoseOptions(fractions=_fractions(args.fractions), test_fraction=args.test_fraction,
+                                     horizon=args.horizon, n_frequencies=args.frequencies,
+                                     target=args.target, include_crossed=not args.exclude_crossed,
+                                     seed=args.seed)
+        data = dg.load_run(args.dir)
+        result = dg.diagnose(data, options)
+    except (ValueError, FileNotFoundError, KeyError) as exc:
+        print(f"eed diagnose: {exc}", file=sys.stderr)
+        return 2
+    if args.plot:
+        dg.plot_curves(result, args.plot)
+        result["plot"] = str(args.plot)
+    print(dg.to_json(result) if args.json else dg.format_report(result))
+    return 0

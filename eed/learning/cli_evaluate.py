@@ -1,0 +1,55 @@
+"""``eed evaluate DIR``: evaluation trials (Sec. III-D: walk 20 m, no learning) with a saved run's
+final DS and SS models, under the run's config (state, control space, terrain, speed, damping)."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("dir", help="run directory (eed learn --out DIR)")
+    parser.add_argument("--trials", type=int, default=1, help="number of evaluation trials (default 1)")
+    parser.add_argument("--seed-offset", type=int, default=10_000,
+                        help="trial index of the first evaluation trial (its seed; default 10000, "
+                             "the one eed learn's closing evaluation uses)")
+    parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
+
+
+def load_models(rundir) -> dict:
+    """The saved models of a run, ``{"DS": TransitionModel, "SS": ...}`` (phases without a file are
+    absent: the agent uses u* there)."""
+    from eed.model.transition import TransitionModel
+
+    return {ph.upper(): TransitionModel.from_dict(arrays) for ph, arrays in rundir.load_models().items()}
+
+
+def run(args) -> int:
+    from eed.learning.mbrl import evaluate_models, make_env
+    from eed.learning.rundir import RunDir
+
+    if args.trials < 1:
+        print("eed evaluate: --trials must be >= 1", file=sys.stderr)
+        return 2
+    rd = RunDir(args.dir)
+    try:
+        config = rd.config()
+        models = load_models(rd)
+    except (ValueError, FileNotFoundError, KeyError) as exc:
+        print(f"eed evaluate: {exc}", file=sys.stderr)
+        return 2
+    if not models and config.control_space != "none":
+        print(f"eed evaluate: {rd.path} holds no models (models/ds.npz, ss.npz)", file=sys.stderr)
+        return 2
+    result = evaluate_models(config, models, make_env(config), n=args.trials, seed_offset=args.seed_offset)
+    result = {"run": str(rd.path), "models": sorted(models), "trials": args.trials, **result}
+    if "success_rate" not in result:
+        result["success_rate"] = float(result["success"])
+        result["distances_m"] = [result["distance_m"]]
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"{rd.path}: {args.trials} evaluation trial(s) with models {', '.join(result['models']) or 'none'}: "
+              f"success {result['success_rate']:.0%}; distances {result['distances_m']} m; "
+              f"first ended by {result['reason']}")
+    return 0
