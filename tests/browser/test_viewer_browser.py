@@ -97,7 +97,48 @@ def test_screenshot_shows_the_scene_and_plots(viewer, tmp_path):
     assert middle.std() > 10, "the 3D view is uniform"
 
 
+def test_camera_follow_toggle(viewer):
+    page, app, walker = viewer["page"], viewer["app"], viewer["producer"].walker
+    client = next(iter(app.server.get_clients().values()))
+
+    def com_x():
+        return float(walker.data.subtree_com[1, 0])
+
+    # following: the client's camera looks at the CoM's x (within the 1 cm hysteresis + one tick)
+    assert wait_for(lambda: abs(client.camera.look_at[0] - com_x()) < 0.06, timeout=5)
+    page.get_by_label("camera follow").click()
+    assert wait_for(lambda: app.follow is False, timeout=5), "the checkbox click did not arrive"
+    time.sleep(0.3)
+    frozen = float(client.camera.look_at[0])
+    x0 = com_x()
+    assert wait_for(lambda: abs(com_x() - x0) > 0.1, timeout=10), "the toy did not move"
+    assert float(client.camera.look_at[0]) == pytest.approx(frozen, abs=1e-6)
+    page.get_by_label("camera follow").click()
+    assert wait_for(lambda: app.follow, timeout=5)
+
+
+def test_replica_model_renders(viewer):
+    """The MuJoCo replica (tendons, terrain tiles on mocap bodies) in a second page."""
+    from viz.replica import ReplicaWalker
+    from viz.toy import start_demo
+
+    demo = start_demo(walker=ReplicaWalker("stand"), name="replica")
+    try:
+        page = viewer["browser"].context.new_page()
+        page.goto(demo.app.url, timeout=30_000)
+        assert wait_for(lambda: len(demo.app.server.get_clients()) == 1, timeout=40)
+        client = next(iter(demo.app.server.get_clients().values()))
+        assert wait_for(lambda: demo.app.scene_updates > 5, timeout=10)
+        image = client.get_render(240, 320, timeout=20)
+        dark = (image.astype(int).sum(axis=2) < 300).mean()
+        assert image.std() > 5.0 and dark > 0.002, f"std {image.std():.1f}, dark {dark:.4%}"
+        page.close()
+    finally:
+        demo.stop()
+
+
 def test_no_request_leaves_loopback(viewer):
+    # last in the module: covers every page load and request of the tests above
     urls = viewer["browser"].requests
     assert urls, "no request was recorded"
     for url in urls:

@@ -169,3 +169,26 @@ def test_bench_view_prints_json_with_both_variants(capsys):
         assert variant["paced"]["steps"] >= 8 and variant["max"]["steps_per_s"] > 40
     assert report["results"]["viewer"]["viewer_errors"] == 0
     assert report["ratio_vs_none"]["viewer"]["paced_step_ms_mean"] > 0
+
+
+def test_source_dropdown_and_scrub(tmp_path):
+    from types import SimpleNamespace
+
+    write_toy_run(tmp_path, steps=40)
+    live, replay = QueueSource("live"), ReplaySource(tmp_path)
+    app = ViewerApp(toy_model(), {"live": live, "replay": replay}, port=0, verbose=False).start()
+    try:
+        assert app.source is live and not app.gui_scrub.visible
+        app.gui_source.value = "replay"                # as if chosen in the browser
+        assert app.source is replay and app.gui_scrub.visible and "replay" in app.gui_state.content
+        app.gui_control.value = "Pause"
+        assert replay.paused and not live.paused
+        before = replay.position                       # paused: does not move by itself
+        app.gui_scrub.value = 30 if before != 30 else 31  # a server-side assignment is not a scrub
+        assert replay.position == before
+        app._on_scrub(SimpleNamespace(client=object()))  # a browser drag
+        assert replay.position == 30
+        assert app.last_frame.t == pytest.approx(replay.frame_at(30).t)
+        assert app.errors == []
+    finally:
+        app.stop()
