@@ -54,17 +54,16 @@ class SensorFrame:
     never read by the learning loop."""
 
     def __post_init__(self) -> None:
-        for name, shape in (("theta_act", (4,)), ("theta_spr", (4,)), ("theta_act_dot", (4,)),
-                            ("theta_spr_dot", (4,)), ("F_foot", (2,))):
+        arrays = []
+        for name, n in (("theta_act", 4), ("theta_spr", 4), ("theta_act_dot", 4),
+                        ("theta_spr_dot", 4), ("F_foot", 2)):
             arr = np.asarray(getattr(self, name), dtype=float)
-            if arr.shape != shape:
-                raise ValueError(f"SensorFrame.{name} must have shape {shape}, got {arr.shape}")
+            if arr.shape != (n,):
+                raise ValueError(f"SensorFrame.{name} must have shape ({n},), got {arr.shape}")
             object.__setattr__(self, name, arr)
-        values = [self.t, self.theta_T, self.theta_T_dot]
-        if not np.all(np.isfinite(values)) or not all(
-            np.all(np.isfinite(getattr(self, n)))
-            for n in ("theta_act", "theta_spr", "theta_act_dot", "theta_spr_dot", "F_foot")
-        ):
+            arrays.append(arr)
+        arrays.append(np.array([self.t, self.theta_T, self.theta_T_dot], dtype=float))
+        if not np.isfinite(np.concatenate(arrays)).all():
             raise ValueError("SensorFrame holds a NaN or infinite reading")
 
     @property
