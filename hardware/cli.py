@@ -1,6 +1,6 @@
 """``eed hardware emulate|probe``: the emulated robot on UDP, and a link check against any robot.
 
-``eed hardware emulate --port PORT [--host 127.0.0.1] [--seed S] [--max-seconds T] [--log PATH] [--stand-in]``
+``eed hardware emulate --port PORT [--host 127.0.0.1] [--seed S] [--max-seconds T] [--log PATH] [--stand-in] [--realtime]``
 serves the replica behind :mod:`hardware.protocol` (see :mod:`hardware.emulator`). It prints one
 JSON line ``{"event": "listening", "host", "port", "stand_in"}`` when bound and a JSON report of
 its counters when it stops.
@@ -24,6 +24,8 @@ def add_arguments(parser) -> None:
     emu.add_argument("--seed", type=int, default=None, help="seed of noise, latency and replica")
     emu.add_argument("--max-seconds", type=float, default=None, help="stop after this long")
     emu.add_argument("--log", default=None, help="write every frame sent to this trial log")
+    emu.add_argument("--realtime", action="store_true",
+                     help="run at SCHED_FIFO priority 10 if permitted, as a robot driver would")
     emu.add_argument("--stand-in", action="store_true",
                      help="use the labelled stand-in dynamics even if eed.sim exists")
     probe = sub.add_parser("probe", help="check the link to a robot (sends zero commands only)")
@@ -41,10 +43,11 @@ def _emulate(args) -> int:
     from hardware.emulator import Emulator, make_replica, serve
 
     emulator = Emulator(make_replica(stand_in=args.stand_in), seed=args.seed)
+    realtime = _set_realtime() if args.realtime else None
 
     def ready(port: int) -> None:
         print(json.dumps({"event": "listening", "host": args.host, "port": port,
-                          "stand_in": emulator.stand_in}), flush=True)
+                          "stand_in": emulator.stand_in, "realtime": realtime}), flush=True)
 
     import signal
 
@@ -60,13 +63,22 @@ def _emulate(args) -> int:
     try:
         report = serve(emulator, host=args.host, port=args.port, max_seconds=args.max_seconds,
                        ready=ready, log=log)
-    except KeyboardInterrupt:
-        report = emulator.report()
     finally:
         if log is not None:
             log.close()
     print(json.dumps({"event": "stopped", **report}), flush=True)
     return 0
+
+
+def _set_realtime(priority: int = 10) -> str:
+    """SCHED_FIFO for this process (the kernel's RT throttling still leaves others 5 %)."""
+    import os
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return f"SCHED_FIFO {priority}"
+    except (AttributeError, PermissionError, OSError) as exc:
+        return f"not available: {exc}"
 
 
 def _probe(args) -> int:

@@ -45,6 +45,7 @@ from hardware.interface import (STATUS_ESTOP, STATUS_FAULT, STATUS_JOINT_LIMIT, 
 from hardware.safety import SafetyParams
 
 
+# Deviation (deviations.md H3): the paper gives no sensor or link characteristics; these are chosen.
 @dataclass(frozen=True)
 class EmulatorParams:
     """Sensor and link imperfections of the emulated robot (none are in the paper)."""
@@ -320,7 +321,7 @@ class Emulator:
     def advance(self) -> None:
         """Step the replica over the period sampled last, with :meth:`applied_command`.
 
-        # Deviation: a command that arrives a few ms into its period (latency + the controller's
+        # Deviation (deviations.md H2): a command that arrives a few ms into its period (latency + the controller's
         # compute) acts from the period's start: MuJoCo's 25 ms step is one call of eed.sim and is
         # not split here. A command later than ``step_deadline`` acts only from the next period.
         """
@@ -439,6 +440,8 @@ def serve(emulator: Emulator, host: str = "127.0.0.1", port: int = 0, max_second
                 if clock() > next_tick:  # fell more than a period behind: skip, do not burst
                     overruns += 1
                     next_tick = clock() + dt
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM (see hardware.cli): stop and report
+        pass
     finally:
         sock.close()
     return {**emulator.report(), "tick_overruns": overruns, "periods_without_answer": late_commands}

@@ -83,6 +83,7 @@ class YawAccumulator:
 
 def distance_walked(accumulated_yaw: float, boom: BoomParams = BoomParams()) -> float:
     """Distance along the boom's circle, d = r_boom * accumulated z-rotation (m), Sec. V-B."""
+    # Interpretation (deviations.md H1): r_boom from the paper's 270 deg ~ 8.23 m equivalence.
     return boom.radius * float(accumulated_yaw)
 
 

@@ -215,11 +215,15 @@ def iter_records(data: bytes) -> Iterator[tuple[int, dict]]:
 
 def read_log(path: str | os.PathLike) -> LogContents:
     """Read every complete record of a (possibly truncated or still growing) log file."""
-    data = Path(path).read_bytes()
+    return read_log_bytes(Path(path).read_bytes(), name=str(path))
+
+
+def read_log_bytes(data: bytes, name: str = "<bytes>") -> LogContents:
+    """:func:`read_log` on the bytes of a log."""
     if not data.startswith(MAGIC):
         if MAGIC.startswith(data):  # killed before even the magic was complete
             return LogContents(truncated=bool(data), valid_bytes=0, problem="no header yet" if data else None)
-        raise ValueError(f"{path} is not an eed trial log (magic {data[:8]!r})")
+        raise ValueError(f"{name} is not an eed trial log (magic {data[:8]!r})")
     out = LogContents(valid_bytes=len(MAGIC))
     for end, rec in iter_records(data):
         out.records.append(rec)

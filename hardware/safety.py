@@ -231,6 +231,7 @@ class SafeRobot:
 
     # --- internals ----------------------------------------------------------------------------
     def _observe(self, frame: HardwareFrame) -> None:
+        # Interpretation (deviations.md H4): limits on theta = theta_act + theta_spr (Eq. 38).
         self.last_frame = frame
         self._t_read = self.clock()
         if self.trial_end is None and not within_joint_limits(frame.sensor.theta, self.robot_params):

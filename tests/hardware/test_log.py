@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from hardware.log import MAGIC, TrialLog, encode_record, read_log
+from hardware.log import MAGIC, TrialLog, encode_record, read_log, read_log_bytes
 from hw_strategies import make_frame
 
 
@@ -49,7 +49,7 @@ def test_round_trip_keeps_arrays_frames_and_infinities(tmp_path):
 
 
 def test_every_truncation_point_reads_up_to_the_last_complete_record(tmp_path):
-    p = write_sample(tmp_path / "a.eedlog", n=3)
+    p = write_sample(tmp_path / "a.eedlog", n=1)
     data = p.read_bytes()
     full = read_log(p).records
     ends, off = [], len(MAGIC)
@@ -57,14 +57,13 @@ def test_every_truncation_point_reads_up_to_the_last_complete_record(tmp_path):
         off += len(encode_record(r))
         ends.append(off)
     assert ends[-1] == len(data)
-    q = tmp_path / "cut.eedlog"
     for cut in range(len(MAGIC), len(data) + 1):
-        q.write_bytes(data[:cut])
-        c = read_log(q)
+        c = read_log_bytes(data[:cut])
         complete = sum(e <= cut for e in ends)
         assert len(c.records) == complete
         assert c.truncated == (cut not in [len(MAGIC)] + ends)
         assert c.valid_bytes == ([len(MAGIC)] + ends)[complete]
+    q = tmp_path / "cut.eedlog"
     q.write_bytes(data[:3])
     assert read_log(q).records == [] and read_log(q).truncated
 

@@ -1,0 +1,114 @@
+"""HardwareEnv: the learning loop's reset/step/distance over a Robot behind the safety layer."""
+
+import math
+
+import numpy as np
+import pytest
+
+from eed.observation import SensorFrame
+from eed.params import DEG
+from hardware import protocol as P
+from hardware.emulator import Emulator, StandInDynamics
+from hardware.interface import BoomParams
+from hardware.learning import HardwareEnv
+from hardware.local import InProcessRobot
+from hardware.log import TrialLog, read_log
+from hardware.safety import SafeRobot
+
+
+class Conveyor(StandInDynamics):
+    """Stand-in test double whose hip travels forward at a constant 2 m/s (it does not walk)."""
+
+    speed = 2.0
+
+    def step(self, u):
+        frame = super().step(u)
+        self.x += self.speed * self.robot.dt
+        return self.frame()
+
+
+class Drifter(StandInDynamics):
+    """Stand-in test double whose theta1 L creeps past its lower limit (36.5 deg) whatever it is told."""
+
+    def step(self, u):
+        super().step(u)
+        self.theta_act[0] -= 2.0 * DEG
+        return self.frame()
+
+
+def env_over(replica, log=None, seed=0):
+    return HardwareEnv(SafeRobot(InProcessRobot(Emulator(replica, seed=seed))), log=log)
+
+
+def test_distance_is_boom_radius_times_accumulated_imu_yaw_across_the_wrap():
+    env = env_over(Conveyor())
+    first = env.reset(seed=1)
+    assert isinstance(first, SensorFrame) and env.distance == 0.0
+    r = BoomParams().radius
+    crossed = False
+    for k in range(1, 171):                 # 4.25 s at 2 m/s: 8.5 m, i.e. 279 deg of boom
+        frame = env.step(np.zeros(4))
+        true_x = frame.extras["boom_angle"] * r
+        crossed |= frame.extras["imu_yaw"] < 0 < true_x   # the IMU heading wrapped past +pi
+        assert env.distance == pytest.approx(true_x, abs=0.01)  # IMU yaw noise 1 mrad -> ~2 mm
+    assert crossed
+    assert env.distance == pytest.approx(8.5, abs=0.02)
+    assert env.distance >= BoomParams().target_distance  # the 270 deg success criterion (Sec. V-B)
+
+
+def test_joint_limit_ends_the_trial_holds_and_is_logged(tmp_path):
+    log = TrialLog(tmp_path / "trial.eedlog", meta={"test": True})
+    env = env_over(Drifter(), log=log)
+    env.reset(seed=2)
+    ends = []
+    for _ in range(60):
+        env.step(np.full(4, 0.5))
+        ends.append(env.trial_end)
+    env.end_trial(env.trial_end or "timeout")
+    env.close()
+    assert ends[0] is None and ends[-1] == "joint_limit"
+    first_end = ends.index("joint_limit")
+    c = read_log(tmp_path / "trial.eedlog")
+    cmds = c.of_kind("command")
+    assert len(cmds) == 60 and len(c.of_kind("sensor")) == 61 and len(c.of_kind("timing")) == 60
+    assert all(np.all(r["u_sent"] == 0.5) for r in cmds[:first_end + 1])
+    assert all(np.all(r["u_sent"] == 0.0) for r in cmds[first_end + 1:])
+    assert [e["name"] for e in c.of_kind("event")] == ["joint_limit"]
+    assert c.of_kind("trial_end")[0]["reason"] == "joint_limit"
+
+
+def test_reset_refuses_what_a_robot_cannot_do():
+    env = env_over(StandInDynamics())
+    with pytest.raises(ValueError):
+        env.reset(seed=0, initial_speed=0.3)
+    with pytest.raises(TypeError):
+        HardwareEnv(InProcessRobot(Emulator(StandInDynamics())))  # not behind the safety layer
+
+
+def test_the_learning_loop_runs_unchanged_on_the_emulated_robot():
+    """One exploration trial of eed.learning's run_trial on (a) the replica directly and (b) the same
+    replica behind the wire format and the safety layer, with the emulator's noise switched off and
+    48-bit encoders: the loop code is the same and so are the commands, step for step."""
+    trial = pytest.importorskip("eed.learning.trial")
+    from eed.learning.agent import WalkingAgent
+    from eed.learning.config import LearnConfig
+    from eed.sim.env import WalkerEnv
+
+    from hardware.emulator import EmulatorParams, SimReplica
+
+    config = LearnConfig(samples_s=2.0, target_distance=8.23)
+    direct = trial.run_trial(WalkerEnv(), WalkingAgent(config), trial=0, seed=0,
+                             target_distance=8.23, max_steps=40)
+    ideal = EmulatorParams(encoder_bits=48, velocity_noise=0.0, imu_pitch_noise=0.0, imu_rate_noise=0.0,
+                           imu_yaw_noise=0.0, force_noise=0.0)
+    env = HardwareEnv(SafeRobot(InProcessRobot(Emulator(SimReplica(), params=ideal, seed=0))))
+    wired = trial.run_trial(env, WalkingAgent(config), trial=0, seed=0, target_distance=8.23,
+                            max_steps=40)
+    # the trials may end at different steps by design: run_trial judges a simulator's fall from its
+    # true hip state, a robot's from the support-leg CoM estimate (Table I); until then they agree
+    n = min(wired.steps, direct.steps)
+    assert n >= 10
+    np.testing.assert_allclose(np.asarray(wired.log["command"][:n]), np.asarray(direct.log["command"][:n]),
+                               atol=1e-6)
+    np.testing.assert_allclose(wired.log["distance"][:n], direct.log["distance"][:n], atol=1e-6)  # boom yaw vs hip x
+    assert env.robot.counts["zero_trial_ended"] == 0 and env.robot.trial_end is None
