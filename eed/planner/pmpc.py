@@ -48,6 +48,10 @@ class PMPCOptions:
         0.020, "-", "s",
         "chosen here: 20 ms of the 25 ms control period (40 Hz, Sec. IV-A1) for one plan")
     pgtol: float = param(1e-6, "-", "loss/(rad/s)", "chosen here: L-BFGS-B projected-gradient tolerance")
+    ftol: float = param(
+        1e-7, "-", "-",
+        "chosen here: L-BFGS-B relative-decrease tolerance; the loss is O(1) (Eq. 21, 23 terms lie in "
+        "[-1, 0]), so 1e-7 is far below what changes a control, and stops polishing early")
     fast: bool = param(True, "-", "-", "chosen here: use the compiled path (eed.planner.fast)")
 
 
@@ -180,7 +184,8 @@ class PMPC:
             res = scipy.optimize.minimize(
                 fun, u0.ravel(), jac=True, method="L-BFGS-B",
                 bounds=list(zip(lo.ravel(), hi.ravel())),
-                options={"maxfun": opt.max_evaluations, "maxiter": opt.max_evaluations, "gtol": opt.pgtol})
+                options={"maxfun": opt.max_evaluations, "maxiter": opt.max_evaluations, "gtol": opt.pgtol,
+                         "ftol": opt.ftol})
             if not res.success:
                 status = str(res.message)
         except _Stop as stop:
