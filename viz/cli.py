@@ -1,6 +1,7 @@
 """``eed view``: the live browser view (viser) of a saved run or of a demo producer.
 
-* ``eed view --replay DIR`` plays a run saved in the ``eed-replay-1`` format (:mod:`viz.sources`).
+* ``eed view --replay DIR`` plays a run saved in the ``eed-replay-1`` format (:mod:`viz.sources`)
+  or an ``eed learn --out DIR`` run directory.
 * ``eed view --demo [--walker toy|replica-stand|replica-scripted]`` runs a producer in its own
   thread at 40 Hz: the MuJoCo replica of :mod:`eed.sim` standing (default) or running the No-pMPC
   theoretical controls (:mod:`viz.replica`), or the toy of :mod:`viz.toy`.
@@ -43,10 +44,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def replay_model(source) -> mujoco.MjModel:
-    """The model a replay was recorded with (``model.xml`` in the run), else the toy's."""
+    """The model a replay was recorded with: ``model.xml`` in the run; for an ``eed learn`` run the
+    replica of its config; else the toy's."""
+    from viz.sources import LEARN_RUN_FORMAT
+
     path = source.model_xml_path
     if path is not None:
         return mujoco.MjModel.from_xml_path(str(path))
+    if source.meta["format"] == LEARN_RUN_FORMAT:
+        from eed.learning.mbrl import make_env
+        from eed.learning.rundir import RunDir
+        return make_env(RunDir(source.run_dir).config()).model
     from viz.toy import toy_model
     print("eed view: the run has no model.xml; showing the viewer's toy model", file=sys.stderr)
     return toy_model()

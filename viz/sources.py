@@ -437,8 +437,42 @@ class ReplayWriter:
         return path
 
 
+LEARN_RUN_FORMAT = "eed-learn-run"
+
+
+def is_learning_run(run_dir: str | Path) -> bool:
+    """An ``eed learn --out DIR`` directory (:mod:`eed.learning.rundir`): config.json + trials/."""
+    run_dir = Path(run_dir)
+    return (run_dir / "config.json").exists() and (run_dir / "trials").is_dir()
+
+
+def learning_run_trials(run_dir: str | Path, dt: float = 0.025) -> list[Trial]:
+    """The finished trials of an ``eed learn`` run, read from their per-step ``log_*`` arrays
+    (``log_t, log_E, log_E_star, log_phase`` 0/1, ``log_distance``, optional ``log_qpos``,
+    ``log_pred_E_mean/std``); ``samples_s`` counts the steps of the run so far."""
+    paths = sorted((Path(run_dir) / "trials").glob("trial_[0-9][0-9][0-9][0-9].npz"))
+    trials, samples = [], 0
+    for path in paths:
+        with np.load(path, allow_pickle=False) as z:
+            if "log_t" not in z.files:
+                raise ValueError(f"{path}: no log_t: not a trial of eed learn")
+            log = {k[4:]: z[k] for k in z.files if k.startswith("log_")}
+        n = len(log["t"])
+        trials.append(Trial(
+            trial=int(path.stem.split("_")[1]), t=log["t"].astype(float),
+            E=log["E"].astype(float), E_star=log["E_star"].astype(float),
+            phase=np.asarray(PHASES)[log["phase"].astype(int)], distance=log["distance"].astype(float),
+            samples_s=(samples + np.arange(n)) * dt, qpos=log.get("qpos"),
+            E_pred_mean=log.get("pred_E_mean"), E_pred_std=log.get("pred_E_std")))
+        samples += n
+    return trials
+
+
 class ReplaySource:
     """Plays a saved run (all its trials, in order) at ``speed`` times real time.
+
+    Reads the ``eed-replay-1`` format of this module, or an ``eed learn --out DIR`` run directory
+    directly (:func:`learning_run_trials`).
 
     The playback position is a global step index over the concatenated trials. ``poll`` returns the
     frames between the previous position and the one the clock has reached (at most ``max_batch``,
@@ -450,11 +484,17 @@ class ReplaySource:
                  clock: Callable[[], float] = time.monotonic, max_batch: int = 64,
                  name: str | None = None) -> None:
         self.run_dir = Path(run_dir)
-        self.meta = read_run_meta(self.run_dir)
-        paths = sorted(self.run_dir.glob("trial_*.npz"))
-        if not paths:
-            raise FileNotFoundError(f"{self.run_dir}: no trial_*.npz files (format {REPLAY_FORMAT})")
-        self.trials = [load_trial(p, self.meta["dt"]) for p in paths]
+        if is_learning_run(self.run_dir) and not (self.run_dir / "run.json").exists():
+            self.meta = {"format": LEARN_RUN_FORMAT, "dt": 0.025, "model": None,
+                         "prediction": "LGM-FF one step ahead (eed learn)"}
+            self.trials = learning_run_trials(self.run_dir, self.meta["dt"])
+        else:
+            self.meta = read_run_meta(self.run_dir)
+            self.trials = [load_trial(p, self.meta["dt"])
+                           for p in sorted(self.run_dir.glob("trial_*.npz"))]
+        if not self.trials:
+            raise FileNotFoundError(f"{self.run_dir}: no trial_*.npz files (format {REPLAY_FORMAT}, "
+                                    f"or an eed learn run with finished trials)")
         self.name = name or f"replay {self.run_dir.name}"
         self._starts = np.cumsum([0] + [len(tr) for tr in self.trials])
         self.n_steps = int(self._starts[-1])

@@ -79,3 +79,47 @@ def test_replay_keeps_sparse_aligned_predictions(tmp_path):
 def test_record_samples_override_the_count():
     assert frame_from_record(record(1, samples_s=12.5), samples_s=3.0).samples_s == 12.5
     assert frame_from_record(record(1)).samples_s == 0.0
+
+
+def test_replay_reads_the_learning_log_layout(tmp_path):
+    # the layout eed.learning.rundir writes (config.json, trials/trial_NNNN.npz with log_* arrays)
+    (tmp_path / "config.json").write_text("{}")
+    (tmp_path / "trials").mkdir()
+    for k, n in ((0, 5), (1, 3)):
+        pred = np.full((n, 4), np.nan)
+        pred[1:] = 7.0
+        np.savez(tmp_path / "trials" / f"trial_{k:04d}.npz", ds_X=np.zeros((2, 9)),
+                 log_t=0.025 * np.arange(1, n + 1), log_E=np.tile([50.0, 1, 2, 3], (n, 1)),
+                 log_E_star=np.full(n, 54.44), log_phase=np.arange(n) % 2,
+                 log_distance=0.01 * np.arange(n), log_qpos=np.zeros((n, 11)),
+                 log_pred_E_mean=pred, log_pred_E_std=pred * 0 + 0.1)
+    (tmp_path / "trials" / "partial.npz").write_bytes(b"not read")
+    src = ReplaySource(tmp_path)
+    assert src.meta["format"] == "eed-learn-run" and src.n_steps == 8
+    assert src.locate(6) == (1, 1)
+    f0, f6 = src.frame_at(0), src.frame_at(6)
+    assert f0.E_pred_mean is None and f0.phase == "DS" and f0.samples_s == 0.0
+    assert f6.trial == 1 and f6.phase == "SS" and f6.samples_s == pytest.approx(6 * 0.025)
+    np.testing.assert_allclose(f6.E_pred_mean, 7.0)
+
+
+@pytest.mark.slow
+def test_replay_reads_an_eed_learn_run_directory(tmp_path, capsys):
+    # a real run (slow: the first trial compiles the planner's numba path, ~15 s)
+    from eed.cli import main as eed_main
+    from eed.learning.config import LearnConfig
+    from eed.learning.mbrl import Learner
+    from eed.learning.rundir import RunDir
+
+    run = tmp_path / "run"
+    learner = Learner(LearnConfig(samples_s=1.0), RunDir(run), progress=False)
+    learner.run_one()                                   # one trial of 40 steps, no evaluation
+    src = ReplaySource(run)
+    assert src.meta["format"] == "eed-learn-run" and src.n_steps == 40
+    f = src.frame_at(39)
+    assert f.trial == 0 and f.t == pytest.approx(1.0) and f.samples_s == pytest.approx(39 * 0.025)
+    assert f.qpos.shape == (learner.env.model.nq,) and f.phase in ("DS", "SS")
+    with np.load(run / "trials" / "trial_0000.npz") as z:
+        np.testing.assert_allclose(f.E, z["log_E"][39])
+    assert eed_main(["view", "--replay", str(run), "--port", "0", "--max-seconds", "0.5"]) == 0
+    assert "http://127.0.0.1:" in capsys.readouterr().out
