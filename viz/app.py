@@ -174,6 +174,7 @@ class ViewerApp:
     def _record_error(self, where: str) -> None:
         text = f"{where}: {traceback.format_exc()}"
         self.errors.append(text)
+        self._plot_dirty = True  # the status line shows it at the next refresh
         print(f"eed viewer: error in {text}", file=sys.stderr)
 
     def _guard(self, where: str, fn: Callable) -> Callable:
@@ -305,6 +306,9 @@ class ViewerApp:
             if isinstance(src, ReplaySource):
                 extra = f"replay step {src.position}/{src.n_steps}"
                 self.gui_scrub.value = min(src.position, src.n_steps - 1)
+            if self.errors:
+                last = self.errors[-1].strip().splitlines()[-1]
+                extra += f"  \n**{len(self.errors)} viewer error(s)**, last: `{last[:120]}`"
             self.plots.refresh()
             self.gui_status.content = EnergyPlots.status_markdown(self.last_frame, extra)
             self._last_plot = now

@@ -62,6 +62,9 @@ def test_callback_exceptions_are_captured(live_app):
     app.on_gait_speed = broken
     app.gui_speed.value = 0.7
     assert len(app.errors) == 1 and "producer rejected the speed" in app.errors[0]
+    # and shown on the page, not only printed
+    assert wait_for(lambda: "1 viewer error(s)" in app.gui_status.content, timeout=3)
+    assert "producer rejected the speed" in app.gui_status.content
 
 
 def test_pause_freezes_the_view_but_not_the_producer(live_app):
