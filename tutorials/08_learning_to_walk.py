@@ -1,0 +1,213 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 08 · Learning to walk: the MBRL loop, its logs, and the learning curve
+#
+# Everything so far comes together in the process of Fig. 4 (Sec. III-D): trials at 40 Hz until a
+# termination condition, the DS and SS models refitted on all samples after every trial, until the
+# target sample duration is reached (480 s in the paper's simulations). `eed.learning` runs it on the
+# replica; `eed learn` is its command line.
+#
+# **You will learn**
+#
+# 1. what one 40 Hz step of the agent does (phase switch, energy state, control source, ahead plan);
+# 2. how to run the loop from Python (`Learner`) and what it writes (`RunDir`: config, per-trial samples
+#    and logs, models, metrics);
+# 3. how to read the learning curve (distance per trial against samples collected, as in Fig. 5/7),
+#    the energy state against $E^*$ with the model's one-step predictions (Fig. 6), and the planning time
+#    against the 25 ms control period;
+# 4. how to watch a run live in the browser (viser).
+#
+# This is a short run (seconds of samples, not the paper's 480 s): it shows the machinery and the
+# numbers to look at, not the paper's success rates.
+
+# %%
+import tempfile
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from eed import energy
+from eed.learning.config import LearnConfig
+from eed.learning.mbrl import Learner, nominal_entry_speed
+from eed.learning.rundir import RunDir
+from eed.planner import fast
+
+from _figures import FAST, save
+
+# %% [markdown]
+# ## 1. One step of the agent (Fig. 4)
+#
+# `eed.learning.agent.WalkingAgent.act` at step $t$:
+#
+# 1. update the gait phase from the foot forces (DS → SS when $|F_\mathrm{sup}| \le 5$ N, SS → DS when
+#    $|F_\mathrm{swg}| \ge 20$ N, Sec. IV-C1) and measure the 9-D energy state with the support leg (Eq. 16-18);
+# 2. pick the control of the phase (Eq. 20 in DS: $\dot\phi_\mathrm{sup}$; Eq. 22 in SS: $\dot\phi_\mathrm{swg}, \dot\psi_\mathrm{swg}$) — the ahead plan
+#    made at $t-1$ if there is one for this phase; otherwise, before any model exists, a uniform draw from
+#    the state-aware box (exploration), or the theoretical control $u^*$;
+# 3. add the PD holds of the other task variables and map to the four actuators through the one clamp
+#    (±6 rad/s, joint limits);
+# 4. plan ahead (tutorial 06): predict $p(x_{t+1})$ with this phase's model and solve Eq. (2) from it, in the
+#    boxes of Eq. (24)-(30) (tutorial 07).
+#
+# After the robot has moved, `observe` stores $(x_t, u_t, x_{t+1})$ in the phase's buffer, with $x_{t+1}$ measured
+# with the *same* support leg (so the role swap at DS → SS is not a jump in the data).
+#
+# How does a trial start? The paper does not say (interpretation L1): each trial starts in the DS
+# stance moving at the speed that holds exactly $E^*$,
+
+# %%
+config = LearnConfig(samples_s=12.0 if FAST else 120.0, target_distance=4.0 if FAST else 20.0, seed=0)
+print(config.to_json())
+print(f"entry speed {nominal_entry_speed(config):.3f} m/s; E* = {energy.target_energy():.3f} J")
+
+# %% [markdown]
+# ## 2. Run the loop
+#
+# `Learner(config, RunDir(path)).run()` repeats trials until the sample budget is spent, then runs one
+# evaluation trial with the final models and no learning. From the shell the same run is
+# `eed learn --samples 120 --target-distance 20 --out runs/demo` (add `--view` to watch it, section 5).
+# Under `EED_FAST` this is a 12 s budget with a 4 m target. The planner stops at a wall-clock deadline
+# (20 ms), so runs on a busy machine differ slightly from run to run.
+
+# %%
+fast.warm_up()     # compile the planner's numba path now (seconds, once per code version), not in trial 1
+run_dir = Path(tempfile.mkdtemp(prefix="eed-tutorial-08-")) / "run"
+learner = Learner(config, RunDir(run_dir), progress=False)
+summary = learner.run()
+print(f"{summary['samples_s']:.1f} s of samples in {summary['wall_s']:.1f} s wall")
+for row in summary["trials"]:
+    print(f"  trial: {row['samples_s']:6.2f} s of samples, {row['distance_m']:6.2f} m, {row['reason']}")
+print(f"evaluation with the final models: {summary['evaluation']}")
+assert abs(summary["samples_s"] - config.samples_s) < 0.05
+
+# %% [markdown]
+# ## 3. What the run wrote
+#
+# `RunDir` keeps everything needed to resume after a crash (`eed learn --resume DIR`) and to replay:
+# `config.json`, `trials/trial_NNNN.npz` (each trial's transitions per phase — `ds_X, ds_U, ds_Xn, ...` — and
+# its per-step log `log_*`), `models/ds.npz`, `models/ss.npz`, and one `metrics.jsonl` line per trial.
+
+# %%
+out = RunDir(run_dir)
+print(sorted(p.name for p in run_dir.iterdir()), [p.name for p in out.trial_files()])
+metrics = out.metrics()
+trials = [np.load(p) for p in out.trial_files()]
+print("log keys:", ", ".join(k for k in trials[0].files if k.startswith("log_")))
+n_ds, n_ss = sum(len(t["ds_X"]) for t in trials), sum(len(t["ss_X"]) for t in trials)
+print(f"{n_ds} DS and {n_ss} SS transitions = {(n_ds + n_ss) / 40:.2f} s at 40 Hz")
+assert n_ds + n_ss == round(40 * summary["samples_s"])
+
+# %% [markdown]
+# ## 4. Reading the run
+#
+# **The learning curve** (as in Fig. 5 and 7): the distance each trial walked against the samples
+# collected so far. **The energy state** (as in Fig. 6): the sum $\mathbf 1^\top\mathbf E$ of Eq. (18) along a trial against $E^*$,
+# with the model's one-step-ahead prediction where a plan was used; the kick in DS pushes the sum up
+# toward $E^*$, and damping, friction and impacts drain it. **The planning time** per step against the
+# 25 ms period that a 40 Hz real-time loop allows (the ahead scheme needs the plan before the next step).
+
+# %%
+cumulative = np.cumsum([m["samples_s"] for m in metrics])
+distance = np.array([m["distance_m"] for m in metrics])
+success = np.array([m["success"] for m in metrics])
+with_plans = [i for i, tr in enumerate(trials) if np.any(tr["log_source"] == 0)]
+# show the longest trial that used the model's plans (the first trial explores: no model yet)
+best = max(with_plans, key=lambda i: distance[i]) if with_plans else int(np.argmax(distance))
+log = trials[best]
+t, E_sum, E_star = log["log_t"], log["log_E"].sum(axis=1), log["log_E_star"]
+phase, source = log["log_phase"], log["log_source"]
+pred = log["log_pred_E_mean"].sum(axis=1)
+pred_std = np.sqrt(np.nansum(log["log_pred_E_std"] ** 2, axis=1))       # ignoring cross-covariances
+planned = source == 0
+plan_ms = log["log_plan_ms"][planned]
+print(f"trial {best}: {distance[best]:.2f} m in {t[-1]:.1f} s, {np.mean(phase == 0):.0%} of steps in DS, "
+      f"controls: {np.mean(source == 0):.0%} planned, {np.mean(source == 1):.0%} u*, {np.mean(source == 2):.0%} explored")
+if planned.any():
+    err = np.abs(pred[planned] - E_sum[planned])
+    print(f"one-step prediction of 1^T E: median error {np.median(err):.3f} J; "
+          f"plan time median {np.median(plan_ms):.1f} ms, 95th percentile {np.percentile(plan_ms, 95):.1f} ms")
+print(f"1^T E along the trial: median {np.median(E_sum):.2f} J against E* = {E_star[0]:.2f} J")
+
+# %% [markdown]
+# What we saw when writing this (the non-`EED_FAST` run: 120 s of samples, seed 0, on a busy 2-core
+# machine): the first trial, exploring inside the state-aware box before any model existed, already
+# walked the 20 m; so did trial 2 with the models; the later trials fell after 2-19 m and the
+# evaluation trial fell at 5.6 m; the one-step prediction of $\mathbf 1^\top\mathbf E$ was off by a median 0.14 J, and the
+# plans took a median 10 ms (95th percentile 24 ms). One run of a quarter of the paper's budget says
+# nothing about success rates — those need the paper's 480 s and many seeds (Fig. 5, 7) — but it shows
+# where to look: the curve, the energy against $E^*$, the prediction error, the planning time.
+
+# %%
+fig, (ax_c, ax_e, ax_p) = plt.subplots(1, 3, figsize=(13, 3.8), gridspec_kw={"width_ratios": [1, 1.7, 0.9]})
+ax_c.plot(cumulative, distance, "o-", color="0.4")
+ax_c.plot(cumulative[success], distance[success], "o", color="C2", label="reached the target")
+ax_c.plot(cumulative[~success], distance[~success], "o", color="C3", label="fell / stopped")
+ax_c.axhline(config.target_distance, color="k", ls=":", lw=0.8)
+ax_c.set_xlabel("samples collected (s)")
+ax_c.set_ylabel("distance walked (m)")
+ax_c.set_title("learning curve", fontsize=10)
+ax_c.legend(fontsize=7)
+e_lo, e_hi = np.percentile(E_sum, 1) - 0.5, np.percentile(E_sum, 99) + 0.5     # impacts spike above
+ax_e.fill_between(t, e_lo, e_hi, where=phase == 0, color="0.85", step="mid", label="DS")
+ax_e.plot(t, E_sum, "k", lw=1, label=r"$\mathbf{1}^\top\mathbf{E}$ (Eq. 18)")
+ax_e.plot(t, E_star, "C2--", lw=1, label=r"$E^*$ (Eq. 19)")
+if planned.any():
+    ax_e.fill_between(t, pred - 2 * pred_std, pred + 2 * pred_std, where=planned, color="C0", alpha=0.25,
+                      step="mid", label=r"model $\pm 2\sigma$ (entries independent)")
+    ax_e.plot(t[planned], pred[planned], ".", ms=2.5, color="C0", label="model, one step ahead")
+ax_e.set_xlim(t[0], min(t[-1], t[0] + 6.0))
+ax_e.set_ylim(e_lo, e_hi)
+ax_e.set_xlabel("time in the trial (s)")
+ax_e.set_ylabel("J")
+ax_e.set_title(f"energy state, trial {best} (Fig. 6)", fontsize=10)
+ax_e.legend(fontsize=7, loc="lower right", ncol=2)
+if planned.any():
+    ax_p.hist(np.minimum(plan_ms, 50.0), bins=np.linspace(0, 50, 51), color="C0")
+ax_p.axvline(1e3 / 40, color="r", lw=1, label="25 ms (40 Hz)")
+ax_p.set_xlabel("ahead plan per step (ms; > 50 in the last bin)")
+ax_p.set_title("planning time", fontsize=10)
+ax_p.legend(fontsize=7)
+fig.tight_layout()
+save(fig, "tutorial_08_learning")
+
+# %% [markdown]
+# ## 5. Watching it live
+#
+# `eed learn --view` starts a viser server on 127.0.0.1:8080 and streams every step: the replica in 3-D,
+# the energy state against $E^*$ with the predictions, the phase, the distance. Open the printed address
+# in a browser. Servers in this package stop by themselves when asked, so the same commands can run
+# unattended:
+#
+# ```
+# eed learn --samples 120 --view --max-seconds 600 --out runs/demo   # learn and watch
+# eed view --replay runs/demo --speed 2                              # replay a run afterwards
+# eed view --demo --walker replica-scripted --max-seconds 60           # the replica under No-pMPC controls
+# ```
+#
+# ## Exercise
+#
+# Each trial's log has one row per 40 Hz step, and its samples are split by phase. **From `log_phase`
+# alone, count the DS and SS steps of the best trial**, and check that they are exactly the sizes of
+# that trial's DS and SS sample buffers (every step is stored in the buffer of the phase it started in).
+
+# %%
+# --- your answer (solution filled in; cover it and try first) ---
+my_ds_steps = int(np.sum(log["log_phase"] == 0))
+my_ss_steps = int(np.sum(log["log_phase"] == 1))
+# --- self-check ---
+assert (my_ds_steps, my_ss_steps) == (len(log["ds_X"]), len(log["ss_X"])), \
+    f"DS/SS buffers hold {len(log['ds_X'])}/{len(log['ss_X'])} samples"
+print(f"trial {best}: {my_ds_steps} DS + {my_ss_steps} SS steps = the two buffers: correct")
