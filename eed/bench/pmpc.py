@@ -14,6 +14,7 @@ threaded BLAS slows these small matrices down.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import sys
@@ -33,12 +34,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--quick", action="store_true", help="few repetitions (a smoke run)")
     parser.add_argument("--sweep-M", default="25,50,100,150",
                         help="M values for the accuracy-vs-cost sweep on the energy-state data ('' skips it)")
-    parser.add_argument("--no-reexec", action="store_true", help=argparse_suppress())
-
-
-def argparse_suppress():
-    import argparse
-    return argparse.SUPPRESS
+    parser.add_argument("--refit-N", type=int, default=19200, help="samples of the refit timing (480 s at 40 Hz)")
+    parser.add_argument("--sample-sizes", default="1000,20000", help="N of the planning-cost-vs-N comparison")
+    parser.add_argument("--no-reexec", action="store_true", help=argparse.SUPPRESS)
 
 
 def _synthetic(D: int, U: int, N: int, seed: int, sample_seed: int | None = None):
@@ -125,7 +123,8 @@ def run(args) -> int:
     if not args.no_reexec and any(os.environ.get(v) != "1" for v in _THREAD_VARS):
         env = dict(os.environ, **{v: "1" for v in _THREAD_VARS})
         argv = [f"--M={args.M}", f"--H={args.H}", f"--N={args.N}", f"--repeats={args.repeats}",
-                f"--plans={args.plans}", f"--sweep-M={args.sweep_M}", "--no-reexec"] + ["--json"] * args.json + ["--quick"] * args.quick
+                f"--plans={args.plans}", f"--sweep-M={args.sweep_M}", f"--refit-N={args.refit_N}",
+                f"--sample-sizes={args.sample_sizes}", "--no-reexec"] + ["--json"] * args.json + ["--quick"] * args.quick
         sys.stdout.flush()
         os.execve(sys.executable, [sys.executable, "-m", "eed.bench.pmpc", *argv], env)
     import numpy as np
@@ -153,7 +152,8 @@ def run(args) -> int:
     # planning cost vs number of samples (energy state)
     by_n = {}
     models = {}
-    for N in (1000, 20000):
+    sizes = [int(v) for v in args.sample_sizes.split(",")]
+    for N in sizes:
         X, Uc, Xn = _synthetic(9, U, N, seed=9)
         models[N] = TransitionModel(args.M, seed=0).fit(X, Uc, Xn)
     loss = _loss(9, H, target=float(np.mean(Xn[:, -4:].sum(1))) + 0.2)
@@ -161,11 +161,12 @@ def run(args) -> int:
         by_n[N] = _timings(model, loss, H, args.repeats, args.plans, rng, numpy_too=False)
     # refit on 19 200 samples x E = 11 (D = 9, U = 2): a fresh model (cold), and a model fitted on the
     # first 14 400 samples refitted on all 19 200 (warm-started hyperparameters, as after each trial)
-    X, Uc, Xn = _synthetic(9, U, 19200, seed=1)
+    X, Uc, Xn = _synthetic(9, U, args.refit_N, seed=1)
     c, t = time.thread_time(), time.perf_counter()
     TransitionModel(args.M, seed=0).fit(X, Uc, Xn)
     fit_cold, fit_cold_cpu = time.perf_counter() - t, time.thread_time() - c
-    model = TransitionModel(args.M, seed=0).fit(X[:14400], Uc[:14400], Xn[:14400])
+    first = 3 * args.refit_N // 4
+    model = TransitionModel(args.M, seed=0).fit(X[:first], Uc[:first], Xn[:first])
     c, t = time.thread_time(), time.perf_counter()
     model.fit(X, Uc, Xn)
     fit_warm, fit_warm_cpu = time.perf_counter() - t, time.thread_time() - c
@@ -189,10 +190,14 @@ def run(args) -> int:
     doc = {
         "results": results,
         "ratio_16_over_9_iteration": it["standard"] / it["energy"],
+        "ratio_16_over_9_iteration_cpu": (results[2]["iteration_cpu_us"] / results[0]["iteration_cpu_us"]),
         "samples": {str(N): {k: v for k, v in r.items()} for N, r in by_n.items()},
-        "ratio_N20000_over_N1000_iteration": by_n[20000]["iteration_us"] / by_n[1000]["iteration_us"],
-        "ratio_N20000_over_N1000_plan": by_n[20000]["plan_ms"] / by_n[1000]["plan_ms"],
-        "refit_19200_s": {"cold": fit_cold, "warm": fit_warm, "cold_cpu": fit_cold_cpu, "warm_cpu": fit_warm_cpu},
+        f"ratio_N{sizes[-1]}_over_N{sizes[0]}_iteration": by_n[sizes[-1]]["iteration_us"] / by_n[sizes[0]]["iteration_us"],
+        f"ratio_N{sizes[-1]}_over_N{sizes[0]}_iteration_cpu":
+            by_n[sizes[-1]]["iteration_cpu_us"] / by_n[sizes[0]]["iteration_cpu_us"],
+        f"ratio_N{sizes[-1]}_over_N{sizes[0]}_plan20_cpu": by_n[sizes[-1]]["plan20_cpu_ms"] / by_n[sizes[0]]["plan20_cpu_ms"],
+        f"ratio_N{sizes[-1]}_over_N{sizes[0]}_plan": by_n[sizes[-1]]["plan_ms"] / by_n[sizes[0]]["plan_ms"],
+        "refit_s": {"N": args.refit_N, "cold": fit_cold, "warm": fit_warm, "cold_cpu": fit_cold_cpu, "warm_cpu": fit_warm_cpu},
         "M_sweep": sweep,
         "load_average": os.getloadavg()[0],
         "settings": {"N": args.N, "repeats": args.repeats, "plans": args.plans,

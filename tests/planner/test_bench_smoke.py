@@ -1,0 +1,29 @@
+"""Smoke tier: ``eed bench pmpc`` runs end to end at toy sizes and prints the documented JSON keys
+(timings are not asserted here: speed targets are read from the benchmark, never from unit tests)."""
+
+import argparse
+import json
+
+import pytest
+
+from eed.bench import pmpc as bench
+
+
+@pytest.mark.smoke
+def test_bench_pmpc_prints_the_documented_json(fast_kernels, capsys):
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    args = parser.parse_args(["--json", "--no-reexec", "--M=8", "--N=300", "--repeats=10", "--plans=2",
+                              "--sweep-M=4,8", "--refit-N=400", "--sample-sizes=200,400"])
+    assert bench.run(args) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [r["state"] for r in doc["results"]] == ["energy", "tde2", "standard"]
+    assert [r["D"] for r in doc["results"]] == [9, 13, 16]
+    for row in doc["results"]:
+        for key in ("U", "M", "H", "iteration_us", "plan_ms", "evaluations", "numpy_iteration_us", "speedup"):
+            assert key in row
+        assert row["iteration_us"] > 0 and row["numpy_iteration_us"] > 0 and row["evaluations"] >= 1
+        assert abs(row["speedup"] - row["numpy_iteration_us"] / row["iteration_us"]) < 1e-9
+    assert set(doc["samples"]) == {"200", "400"}
+    assert doc["refit_s"]["N"] == 400 and doc["refit_s"]["cold"] > 0
+    assert [r["M"] for r in doc["M_sweep"]] == [4, 8]
