@@ -19,7 +19,9 @@ Every frame, command and timing is appended to a :class:`hardware.log.TrialLog` 
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -100,6 +102,14 @@ class HardwareEnv:
     def trial_end(self) -> str | None:
         return self.robot.trial_end
 
+    def log_step(self, record: dict) -> None:
+        """Append the learning loop's per-step record (state, control, planner outputs such as
+        ``plan_ms``, ``pred_E_mean``) as a ``planner`` record of the frame just read. Pass it as (part
+        of) ``run_trial``'s ``on_step``."""
+        if self.log is not None and self.frame is not None:
+            small = {k: v for k, v in record.items() if k not in ("qpos", "trial")}
+            self.log.planner(self.frame.seq, **small)
+
     def end_trial(self, reason: str) -> None:
         """Record the end of a trial and hold the robot (zero velocity) until the next reset."""
         self.robot.send(np.zeros(4))
@@ -114,10 +124,18 @@ class HardwareEnv:
                 self.log.close()
 
 
-def robot_env(address: str, log_path: str | None = None, timeout: float = 1.0) -> HardwareEnv:
-    """Connect to the robot at HOST:PORT behind the safety layer; log to ``log_path`` if given."""
+def default_log_path() -> Path:
+    """``runs/hardware/robot-<UTC time>.eedlog``: where :func:`robot_env` logs unless told otherwise."""
+    return Path("runs") / "hardware" / time.strftime("robot-%Y%m%d-%H%M%S.eedlog", time.gmtime())
+
+
+def robot_env(address: str, log_path: str | os.PathLike | None = None, timeout: float = 1.0) -> HardwareEnv:
+    """Connect to the robot at HOST:PORT behind the safety layer. Every trial is logged as it runs
+    to ``log_path`` (default :func:`default_log_path`; a run directory should pass its own)."""
     from hardware.udp_robot import open_robot
 
+    path = Path(log_path) if log_path is not None else default_log_path()
+    path.parent.mkdir(parents=True, exist_ok=True)
     robot = open_robot(address, timeout=timeout)
-    log = TrialLog(log_path, meta={"source": "robot", "address": address}) if log_path else None
+    log = TrialLog(path, meta={"source": "robot", "address": address, "boom": dataclasses.asdict(BoomParams())})
     return HardwareEnv(robot, log=log)

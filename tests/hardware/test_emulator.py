@@ -178,3 +178,29 @@ def test_stand_in_servo_tracks_velocity_and_starts_in_the_stand():
         f = s.step(np.array([1.0, 0, 0, 0]))
     assert f.theta_act_dot[0] == pytest.approx(1.0, abs=1e-6)
     assert f.t == pytest.approx(1.0)
+
+
+@given(st.lists(st.tuples(st.lists(st.floats(-1e3, 1e3), min_size=4, max_size=4), st.booleans(),
+                          st.integers(0, 8 * 64 - 1)), min_size=1, max_size=60))
+def test_no_packet_sequence_makes_the_robot_apply_an_unsafe_command(items):
+    """Valid commands of any size, and bit-flipped ones, over many periods: what the emulated robot
+    applies is within +-6 rad/s and never drives a joint further beyond its limit."""
+    from eed.actuation import joint_limits
+
+    lo, hi = joint_limits(RobotParams())
+    em = emulator()
+    for k, (u, corrupt, bit) in enumerate(items):
+        frame, _ = em.sample(k * DT)
+        data = P.encode_command(np.array(u), session=11, seq=k + 1, stamp=0.0, sensor_seq=frame.seq)
+        if corrupt:
+            bad = bytearray(data)
+            bad[bit // 8] ^= 1 << (bit % 8)
+            data = bytes(bad)
+        em.receive(data, ADDR, now=k * DT + 0.003)
+        theta = em._sensor.theta.copy()          # the true joint angles the period starts from
+        em.advance()
+        applied = em.last_period["u"]
+        assert np.all(np.abs(applied) <= 6.0)
+        assert not np.any((theta <= lo) & (applied < 0)) and not np.any((theta >= hi) & (applied > 0))
+        if corrupt:
+            assert em.last_period["cmd_seq"] != k + 1   # a corrupted packet is never the one applied

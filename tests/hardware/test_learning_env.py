@@ -112,3 +112,16 @@ def test_the_learning_loop_runs_unchanged_on_the_emulated_robot():
                                atol=1e-6)
     np.testing.assert_allclose(wired.log["distance"][:n], direct.log["distance"][:n], atol=1e-6)  # boom yaw vs hip x
     assert env.robot.counts["zero_trial_ended"] == 0 and env.robot.trial_end is None
+
+
+def test_planner_outputs_go_into_the_trial_log(tmp_path):
+    log = TrialLog(tmp_path / "p.eedlog")
+    env = env_over(StandInDynamics(), log=log)
+    env.reset(seed=0)
+    env.step(np.zeros(4))
+    env.log_step({"x": np.arange(9.0), "plan_ms": 3.5, "pred_E_mean": np.full(4, np.nan), "qpos": np.ones(11)})
+    env.close()
+    rec = read_log(tmp_path / "p.eedlog").of_kind("planner")[0]
+    assert rec["seq"] == env.frame.seq and rec["plan_ms"] == 3.5
+    assert rec["x"].tolist() == list(range(9)) and np.all(np.isnan(rec["pred_E_mean"]))
+    assert "qpos" not in rec

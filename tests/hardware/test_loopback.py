@@ -158,3 +158,27 @@ def test_watchdog_holds_within_100_ms_after_the_controller_is_killed(tmp_path):
     assert resumed.trial == 2 and report["trial"] == 2
     print(json.dumps({"hold_delay_ms": 1e3 * hold_delay, "hold_tick_late_ms": 1e3 * scheduled_late,
                       "answered_fraction": answered, "tick_overruns": report["tick_overruns"]}))
+
+
+def test_robot_env_over_udp_logs_every_step(tmp_path):
+    from hardware.learning import robot_env
+
+    emu = EmulatorProcess(max_seconds=20)
+    try:
+        env = robot_env(f"127.0.0.1:{emu.port}", log_path=tmp_path / "run.eedlog")
+        env.reset(seed=1)
+        for _ in range(20):
+            frame = env.step(np.zeros(4))
+        env.end_trial("test")
+        env.close()
+        report = emu.report()
+    finally:
+        emu.kill()
+    assert frame.extras["status"] & STATUS_STAND_IN and abs(env.distance) < 0.01
+    log = read_log(tmp_path / "run.eedlog")
+    assert not log.truncated and log.records[0]["kind"] == "meta"
+    assert [len(log.of_kind(k)) for k in ("trial_start", "sensor", "command", "timing", "trial_end")] \
+        == [1, 21, 20, 20, 1]
+    seqs = [r["seq"] for r in log.of_kind("sensor")]
+    assert seqs == sorted(seqs) and len(set(seqs)) == 21
+    assert report["accepted"]["COMMAND"] >= 20
