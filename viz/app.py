@@ -19,6 +19,7 @@ import sys
 import threading
 import time
 import traceback
+from collections import deque
 from collections.abc import Callable, Mapping
 
 import numpy as np
@@ -91,12 +92,14 @@ class ViewerApp:
         self.frames_received = 0
         self.scene_updates = 0
         self.last_frame: ViewFrame | None = None
-        self.tick_times: list[float] = []
+        self.tick_times: deque[float] = deque(maxlen=10_000)
+        """Wall time of the viewer's last ticks, s."""
         self.cpu_s = 0.0
         """CPU time the viewer thread spent in its ticks (poll, scene, plots), s."""
         self.server = None
         self._stop = threading.Event()
         self._stop_lock = threading.Lock()
+        self._view_lock = threading.RLock()  # one tick, or one GUI action on plots/scene, at a time
         self._stopped = False
         self._thread: threading.Thread | None = None
         self._follow_x: float | None = None
@@ -231,9 +234,10 @@ class ViewerApp:
             self.gui_scrub.visible = False
 
     def _on_source(self, event) -> None:
-        self.source_name = self.gui_source.value
-        self._configure_scrub()
-        self._clear()
+        with self._view_lock:
+            self.source_name = self.gui_source.value
+            self._configure_scrub()
+            self._clear()
         self.gui_state.content = self._state_text()
 
     def _on_control(self, event) -> None:
@@ -258,14 +262,16 @@ class ViewerApp:
             return
         src = self.source
         if isinstance(src, ReplaySource):
-            src.seek(int(self.gui_scrub.value))
-            self._clear()
-            self._show(src.peek())
+            with self._view_lock:
+                src.seek(int(self.gui_scrub.value))
+                self._clear()
+                self._show(src.peek())
 
     def _clear(self) -> None:
-        self.plots.clear()
-        self.scene.clear_trails()
-        self._plot_dirty = True
+        with self._view_lock:
+            self.plots.clear()
+            self.scene.clear_trails()
+            self._plot_dirty = True
 
     # -- the viewer thread ---------------------------------------------------------------------
     def _loop(self) -> None:
@@ -274,7 +280,8 @@ class ViewerApp:
         while not self._stop.is_set():
             t0, c0 = time.perf_counter(), time.thread_time()
             try:
-                self._tick()
+                with self._view_lock:
+                    self._tick()
             except Exception:
                 self._record_error("viewer loop")
                 if len(self.errors) > 20:
