@@ -6,6 +6,8 @@ import threading
 import mujoco
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from viz.sources import (ENERGY_KEYS, HardwareSource, QueueSource, ReplaySource, ReplayWriter,
                          Source, ViewFrame, energies_dict, load_trial)
@@ -234,3 +236,29 @@ def test_replay_rejects_bad_files(tmp_path):
     (tmp_path / "run.json").write_text(json.dumps({"format": "other"}))
     with pytest.raises(ValueError, match="format"):
         ReplaySource(tmp_path)
+
+
+@pytest.fixture(scope="module")
+def run40(tmp_path_factory):
+    path = tmp_path_factory.mktemp("run40")
+    write_run(path, lengths=(25, 15), with_pred=False)
+    return path
+
+
+@settings(max_examples=40)
+@given(advances=st.lists(st.floats(0.0, 0.3), min_size=1, max_size=30),
+       pause_at=st.integers(0, 30), speed=st.sampled_from([0.5, 1.0, 3.0]))
+def test_replay_emits_each_step_once_in_order(run40, advances, pause_at, speed):
+    clock = FakeClock()
+    src = ReplaySource(run40, clock=clock, speed=speed, max_batch=10_000)
+    emitted = []
+    for i, dt in enumerate(advances):
+        if i == pause_at:
+            src.pause()
+        if i == pause_at + 2:
+            src.start()
+        clock.now += dt
+        emitted += [(f.trial, round(f.t / DT)) for f in src.poll()]
+    steps = [k * 25 + i for k, i in emitted]        # global step indices
+    assert steps == list(range(len(steps)))         # consecutive from 0: no gap, no repeat
+    assert len(steps) <= src.n_steps
