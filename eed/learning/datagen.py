@@ -34,6 +34,7 @@ from eed.learning.config import STATES, LearnConfig
 from eed.learning.dataset import Dataset
 from eed.learning.rundir import RunDir
 from eed.learning.trial import log_arrays, run_trial
+from eed.model.transition import TransitionModel
 from eed.observation import SensorFrame
 from eed.params import param
 from eed.states import STATE_FORMULATIONS, measure
@@ -176,18 +177,24 @@ VARIANTS = {
     "no-crossed": "trained without phase-crossing samples, M = 100",
     "no-search": "no lengthscale search (initial l = sqrt(E) in normalised units; lam still fitted), M = 100",
     "long-search": "lengthscale search on all samples, 100 iterations, M = 100",
+    "l>=1": "lengthscales bounded below by 1 (normalised units: one std of the input) instead of 0.05, M = 100",
     "seed1": "M = 100, another frequency draw (seed 1)",
     "seed2": "M = 100, another frequency draw (seed 2)",
     "per-output": "separate LGM-FF (own lengthscales) per output dimension, M = 100",
+    "no-fall-tail": "trained without the last 0.5 s (20 steps) of trials that ended in a fall, M = 100",
     "linear": "least-squares linear model of the change (reference, not LGM-FF)",
 }
 
 
-def _variant_model(name: str, base: "DiagnoseOptions"):
+FALL_TAIL_STEPS = 20
+"""The "no-fall-tail" variant drops this many last steps (0.5 s) of every trial that ended in a fall."""
+
+
+def _variant_model(name: str, base: "DiagnoseOptions", reasons: dict | None = None):
     from eed.learning import diagnose as dg
 
     opts = dict(M=100, seed=0, target="delta", max_search_iterations=base.max_search_iterations,
-                n_search=base.n_search, include_crossed=True)
+                n_search=base.n_search, include_crossed=True, lengthscale_bounds=(0.05, 100.0))
     if name in ("M40", "M200"):
         opts["M"] = int(name[1:])
     elif name == "absolute":
@@ -196,6 +203,8 @@ def _variant_model(name: str, base: "DiagnoseOptions"):
         opts["include_crossed"] = False
     elif name == "no-search":
         opts["max_search_iterations"] = 0
+    elif name == "l>=1":
+        opts["lengthscale_bounds"] = (1.0, 100.0)
     elif name == "long-search":
         opts.update(max_search_iterations=100, n_search=10 ** 9)
     elif name.startswith("seed"):
@@ -203,21 +212,29 @@ def _variant_model(name: str, base: "DiagnoseOptions"):
 
     def fit(train: "dg.PhaseData"):
         data = train if opts["include_crossed"] else train.subset(~train.crossed)
+        if name == "no-fall-tail":
+            fell = np.array([(reasons or {}).get(int(t)) in ("fall", "back") for t in data.trial])
+            data = data.subset(~(fell & (data.to_end >= 0) & (data.to_end < FALL_TAIL_STEPS)))
         if name == "linear":
             return dg.LinearModel().fit(data.X, data.U, data.Xn)
         if name == "per-output":
             return PerOutputModel(opts["M"], opts["seed"], max_search_iterations=opts["max_search_iterations"],
                                   n_search=opts["n_search"]).fit(data.X, data.U, data.Xn)
-        o = dataclasses.replace(base, target=opts["target"], include_crossed=True,
-                                max_search_iterations=opts["max_search_iterations"], n_search=opts["n_search"])
-        return dg.fit_model(data, o, opts["M"], opts["seed"])
+        return TransitionModel(n_frequencies=opts["M"], seed=opts["seed"], target=opts["target"],
+                               max_search_iterations=opts["max_search_iterations"], n_search=opts["n_search"],
+                               lengthscale_bounds=opts["lengthscale_bounds"]).fit(data.X, data.U, data.Xn)
     return fit
+
+
+WALKING_TRIAL_S = 5.0
+"""A test trial with at least this many seconds of samples counts as "walking" (the short ones are falls)."""
 
 
 def variant_errors(run, variants, test_fraction: float = 0.25) -> dict:
     """Out-of-sample one-step error per dimension of each variant, per phase, on the leave-trials-out
     split (100 % of the training trials): ``{phase: {variant: {"all": [...], "noncrossed": [...],
-    "in": [...], "fit_s": s}}}``."""
+    "walking": [...], "in": [...], "fit_s": s}}}`` ("walking": test samples of trials with >=
+    ``WALKING_TRIAL_S`` of samples, i.e. without the short fall transients)."""
     from eed.learning import diagnose as dg
 
     counts = dg.samples_per_trial(run.phases)
@@ -228,16 +245,19 @@ def variant_errors(run, variants, test_fraction: float = 0.25) -> dict:
         data = run.phases[ph]
         train = data.subset(np.isin(data.trial, train_trials))
         test = data.subset(np.isin(data.trial, test_trials))
+        walking = [t for t in test_trials if counts[t] >= WALKING_TRIAL_S * 40]
+        test_walk = test.subset(np.isin(test.trial, walking))
         res = {}
         for v in variants:
             t0 = time.perf_counter()
-            model = _variant_model(v, base)(train)
+            model = _variant_model(v, base, run.reasons)(train)
             res[v] = {"all": dg.one_step_error(model, test).tolist(),
                       "noncrossed": dg.one_step_error(model, test.subset(~test.crossed)).tolist(),
+                      "walking": dg.one_step_error(model, test_walk).tolist(),
                       "in": dg.one_step_error(model, train).tolist(),
                       "fit_s": round(time.perf_counter() - t0, 2)}
         out[ph] = {"n_train": len(train), "n_test": len(test), "n_test_noncrossed": int((~test.crossed).sum()),
-                   "variants": res}
+                   "n_test_walking": len(test_walk), "variants": res}
     return out
 
 
@@ -251,13 +271,13 @@ def _md_table(header: list[str], rows: list[list]) -> list[str]:
     return lines
 
 
-def quality_tables(root, quick: bool = False, states=STATES) -> str:
+def quality_tables(root, quick: bool = False, states=STATES, variants=None) -> str:
     """Markdown tables of the model-quality measurements on a data set written by :func:`generate`
     (one directory per state formulation under ``root``)."""
     from eed.learning import diagnose as dg
 
     root = Path(root)
-    variants = ["M40", "M100", "M200"] if quick else list(VARIANTS)
+    variants = list(variants or (["M40", "M100", "M200"] if quick else VARIANTS))
     out, summary = [], []
     for s in states:
         run = dg.load_run(root / s)
@@ -265,21 +285,27 @@ def quality_tables(root, quick: bool = False, states=STATES) -> str:
         names = list(run.names)
         out += ["", f"### State `{s}` ({len(names)}-D): out-of-sample one-step error per dimension",
                 "", f"DS: {res['DS']['n_train']} training / {res['DS']['n_test']} test samples "
-                f"({res['DS']['n_test_noncrossed']} without a phase switch); SS: {res['SS']['n_train']} / "
-                f"{res['SS']['n_test']} ({res['SS']['n_test_noncrossed']}). All test samples unless the "
-                "column says nc (= test samples without a phase switch).", ""]
-        head = ["dimension"] + [f"{ph} {v}" for ph in dg.PHASES for v in ("M40", "M100", "M200")]
-        rows = [[n] + [res[ph]["variants"][v]["all"][j] for ph in dg.PHASES for v in ("M40", "M100", "M200")]
+                f"({res['DS']['n_test_noncrossed']} without a phase switch, {res['DS']['n_test_walking']} "
+                f"in walking trials); SS: {res['SS']['n_train']} / {res['SS']['n_test']} "
+                f"({res['SS']['n_test_noncrossed']}, {res['SS']['n_test_walking']}). All test samples unless "
+                f"the column says nc (without a phase switch) or walk (trials >= {WALKING_TRIAL_S:.0f} s, "
+                "no fall transient).", ""]
+        ms = [v for v in ("M40", "M100", "M200") if v in variants]
+        head = ["dimension"] + [f"{ph} {v}" for ph in dg.PHASES for v in ms]
+        rows = [[n] + [res[ph]["variants"][v]["all"][j] for ph in dg.PHASES for v in ms]
                 for j, n in enumerate(names)]
         rows.append(["**mean**"] + [float(np.nanmean(res[ph]["variants"][v]["all"])) for ph in dg.PHASES
-                                    for v in ("M40", "M100", "M200")])
+                                    for v in ms])
         out += _md_table(head, rows)
-        if not quick:
+        if len(variants) > 3:
             for ph in dg.PHASES:
-                cols = [("M100", "all"), ("M100", "noncrossed"), ("absolute", "all"), ("no-crossed", "noncrossed"),
-                        ("no-search", "all"), ("long-search", "all"), ("seed1", "all"), ("seed2", "all"),
-                        ("per-output", "all"), ("linear", "all"), ("M100", "in")]
-                label = {"all": "", "noncrossed": " nc", "in": " in-sample"}
+                cols = [("M100", "all"), ("M100", "noncrossed"), ("M100", "walking"), ("absolute", "all"),
+                        ("no-crossed", "noncrossed"), ("no-search", "all"), ("no-search", "walking"),
+                        ("l>=1", "all"), ("long-search", "all"), ("seed1", "all"), ("seed2", "all"),
+                        ("no-fall-tail", "all"), ("no-fall-tail", "walking"), ("per-output", "all"),
+                        ("linear", "all"), ("M100", "in")]
+                cols = [c for c in cols if c[0] in variants]
+                label = {"all": "", "noncrossed": " nc", "walking": " walk", "in": " in-sample"}
                 head = ["dimension"] + [f"{v}{label[k]}" for v, k in cols]
                 V = res[ph]["variants"]
                 rows = [[n] + [V[v][k][j] for v, k in cols] for j, n in enumerate(names)]
@@ -287,6 +313,7 @@ def quality_tables(root, quick: bool = False, states=STATES) -> str:
                 out += ["", f"{ph} model, options at M = 100 (fit seconds: " +
                         ", ".join(f"{v} {V[v]['fit_s']}" for v in V) + "):", ""]
                 out += _md_table(head, rows)
+        if not quick:
             diag = dg.diagnose(run, dg.DiagnoseOptions(n_frequencies=100, seed=0))
             for ph in dg.PHASES:
                 curve = diag["phases"][ph]["curve"]
@@ -297,9 +324,12 @@ def quality_tables(root, quick: bool = False, states=STATES) -> str:
                 out += ["", f"{ph} model, M = 100: error vs amount of data, in-sample, H-step:", ""]
                 out += _md_table(head, rows)
         for ph in dg.PHASES:
-            summary.append([s, ph] + [float(np.nanmean(res[ph]["variants"][v]["all"])) for v in variants])
-    table = _md_table(["state", "phase"] + [f"{v}" for v in variants], summary)
-    return "\n".join(["### Summary: mean over dimensions of the out-of-sample one-step error", ""] + table + out)
+            for k in ("all", "walking"):
+                summary.append([s, ph, k] + [float(np.nanmean(res[ph]["variants"][v][k])) for v in variants])
+    table = _md_table(["state", "phase", "test samples"] + [f"{v}" for v in variants], summary)
+    return "\n".join(["### Summary: mean over dimensions of the out-of-sample one-step error", "",
+                      "test samples: all held-out samples, or those of the walking trials (>= "
+                      f"{WALKING_TRIAL_S:.0f} s, no fall transient)", ""] + table + out)
 
 
 def main(argv=None) -> int:
@@ -310,13 +340,19 @@ def main(argv=None) -> int:
     parser.add_argument("--damping", type=float, default=None, help="spring damping, N m s/rad")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quality", metavar="DIR", help="print the model-quality tables of a data set")
-    parser.add_argument("--quick", action="store_true", help="with --quality: the main table only")
+    parser.add_argument("--quick", action="store_true", help="with --quality: no data-amount curves")
+    parser.add_argument("--variants", default=None,
+                        help=f"with --quality: comma-separated subset of {','.join(VARIANTS)}")
     args = parser.parse_args(argv)
     if args.out:
         generate(args.out, DatagenParams(samples_s=args.samples, seed=args.seed,
                                          spring_damping=args.damping), progress=True)
     if args.quality:
-        print(quality_tables(args.quality, quick=args.quick))
+        variants = args.variants.split(",") if args.variants else None
+        unknown = set(variants or ()) - set(VARIANTS)
+        if unknown:
+            parser.error(f"unknown variants {sorted(unknown)}; choose from {list(VARIANTS)}")
+        print(quality_tables(args.quality, quick=args.quick, variants=variants))
     if not (args.out or args.quality):
         parser.print_help()
         return 2

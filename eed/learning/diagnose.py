@@ -80,9 +80,11 @@ class PhaseData:
     Xn: np.ndarray       # (N, D)
     crossed: np.ndarray  # (N,) bool: the step ended in a phase switch
     trial: np.ndarray    # (N,) int
+    to_end: np.ndarray | None = None  # (N,) control steps from the sample to its trial's last step
 
     def subset(self, mask: np.ndarray) -> "PhaseData":
-        return PhaseData(self.X[mask], self.U[mask], self.Xn[mask], self.crossed[mask], self.trial[mask])
+        return PhaseData(self.X[mask], self.U[mask], self.Xn[mask], self.crossed[mask], self.trial[mask],
+                         None if self.to_end is None else self.to_end[mask])
 
     def __len__(self) -> int:
         return len(self.X)
@@ -97,6 +99,7 @@ class RunData:
     phases: dict[str, PhaseData]
     logs: list[dict[str, np.ndarray]]  # per finished trial: log_phase, log_source, log_plan_hit_bound
     path: str = ""
+    reasons: dict[int, str] = dataclasses.field(default_factory=dict)  # trial -> how it ended (metrics)
 
 
 # --- the error measure ---------------------------------------------------------------------------
@@ -318,9 +321,16 @@ def load_run(path) -> RunData:
     logs = []
     for f in files:
         with np.load(f) as z:
-            for ph in PHASES:
+            phase_log = np.ravel(z["log_phase"]) if "log_phase" in z.files else None
+            for k_ph, ph in enumerate(PHASES):
                 p = ph.lower()
-                parts[ph].append([z[f"{p}_{k}"] for k in ("X", "U", "Xn", "crossed", "trial")])
+                cols = [z[f"{p}_{k}"] for k in ("X", "U", "Xn", "crossed", "trial")]
+                n = np.ravel(cols[3]).size
+                # steps to the trial's end, when the per-step phase log matches the samples
+                steps = np.flatnonzero(phase_log == k_ph) if phase_log is not None else None
+                cols.append(phase_log.size - 1 - steps if steps is not None and steps.size == n
+                            else np.full(n, -1))
+                parts[ph].append(cols)
             logs.append({k: z[k] for k in ("log_phase", "log_source", "log_plan_hit_bound") if k in z.files})
     D, U = layout.dim(), {"DS": 1, "SS": 2}
     phases = {}
@@ -329,8 +339,10 @@ def load_run(path) -> RunData:
         X, Uc, Xn = (np.concatenate([np.reshape(a, (-1, n)) for a in c]) for c, n in
                      zip(cols[:3], (D, U[ph], D)))
         phases[ph] = PhaseData(X, Uc, Xn, np.concatenate(cols[3]).astype(bool),
-                               np.concatenate(cols[4]).astype(int))
-    return RunData(config=config, names=layout.names(), phases=phases, logs=logs, path=str(rd.path))
+                               np.concatenate(cols[4]).astype(int), np.concatenate(cols[5]).astype(int))
+    reasons = {int(m["trial"]): str(m.get("reason")) for m in rd.metrics() if "trial" in m}
+    return RunData(config=config, names=layout.names(), phases=phases, logs=logs, path=str(rd.path),
+                   reasons=reasons)
 
 
 # --- output ------------------------------------------------------------------------------------------

@@ -211,6 +211,12 @@ def test_diagnose_on_a_synthetic_run(tmp_path):
     run = dg.load_run(tmp_path / "run")
     assert len(run.phases["DS"]) + len(run.phases["SS"]) == 8 * 40
     assert run.phases["SS"].U.shape[1] == 2 and run.names[0] == "phi_swg"
+    # steps to the trial's end: the first step (k = 0, DS) is 39 from the end, the last (k = 39, DS) 0
+    ss, ds = run.phases["SS"], run.phases["DS"]
+    assert ds.to_end[ds.trial == 0].min() == 0 and ds.to_end[ds.trial == 0].max() == 39
+    assert ss.to_end[ss.trial == 0].min() == 4 and ss.to_end[ss.trial == 0].max() == 35
+    assert sorted(np.concatenate([ss.to_end[ss.trial == 2], ds.to_end[ds.trial == 2]])) == list(range(40))
+    assert run.reasons == {t: "fall" for t in range(8)}
     res = dg.diagnose(run, dg.DiagnoseOptions(fractions=(0.5, 1.0), n_frequencies=30))
     assert res["split"]["train_trials"] + res["split"]["test_trials"] == 8
     assert res["split"]["test_s"] >= 0.25 * 8
