@@ -28,7 +28,7 @@ import numpy as np
 from eed.observation import SensorFrame
 from hardware.interface import BoomParams, HardwareFrame, YawAccumulator, distance_walked
 from hardware.log import TrialLog
-from hardware.safety import SafeRobot
+from hardware.safety import KeyboardEStop, SafeRobot
 
 
 class HardwareEnv:
@@ -47,6 +47,7 @@ class HardwareEnv:
         self.trial = 0
         self._end_logged = False
         self._t_step = time.monotonic()
+        self.keyboard: KeyboardEStop | None = None
 
     def _sensor(self, frame: HardwareFrame) -> SensorFrame:
         """The frame for the learner, with the hardware-only readings in ``extras``."""
@@ -61,6 +62,7 @@ class HardwareEnv:
         for key, value in kwargs.items():
             if value not in (None, 0.0):
                 raise ValueError(f"a robot cannot be reset with {key}={value!r}")
+        self.wait_for_rearm()
         frame = self.robot.start_trial(seed=seed, terrain=self.terrain)
         self.trial = frame.trial
         self._end_logged = False
@@ -102,6 +104,24 @@ class HardwareEnv:
     def trial_end(self) -> str | None:
         return self.robot.trial_end
 
+    def wait_for_rearm(self, poll: float = 0.05, timeout: float | None = None) -> None:
+        """After an e-stop, block until the operator re-arms ('r' on the keyboard, or
+        ``robot.rearm()`` from the viser page); an operator quit ('q') raises KeyboardInterrupt,
+        which ``eed learn`` turns into "samples saved, continue with --resume"."""
+        switch = self.robot.switch
+        if not switch.engaged:
+            return
+        print(f"e-stop engaged ({switch.reason}): make the robot safe, then press 'r' to re-arm "
+              "or 'q' to stop", flush=True)
+        t_end = None if timeout is None else time.monotonic() + timeout
+        while switch.engaged:
+            if switch.quit_requested:
+                raise KeyboardInterrupt("operator quit")
+            if t_end is not None and time.monotonic() > t_end:
+                raise TimeoutError("the e-stop was not re-armed")
+            time.sleep(poll)
+        self.robot.rearm()
+
     def log_step(self, record: dict) -> None:
         """Append the learning loop's per-step record (state, control, planner outputs such as
         ``plan_ms``, ``pred_E_mean``) as a ``planner`` record of the frame just read. Pass it as (part
@@ -120,6 +140,8 @@ class HardwareEnv:
         try:
             self.robot.close()
         finally:
+            if self.keyboard is not None:
+                self.keyboard.stop()
             if self.log is not None:
                 self.log.close()
 
@@ -129,13 +151,20 @@ def default_log_path() -> Path:
     return Path("runs") / "hardware" / time.strftime("robot-%Y%m%d-%H%M%S.eedlog", time.gmtime())
 
 
-def robot_env(address: str, log_path: str | os.PathLike | None = None, timeout: float = 1.0) -> HardwareEnv:
+def robot_env(address: str, log_path: str | os.PathLike | None = None, timeout: float = 1.0,
+              keyboard: bool = True) -> HardwareEnv:
     """Connect to the robot at HOST:PORT behind the safety layer. Every trial is logged as it runs
-    to ``log_path`` (default :func:`default_log_path`; a run directory should pass its own)."""
+    to ``log_path`` (default :func:`default_log_path`; a run directory should pass its own). With
+    ``keyboard`` and a terminal on stdin, 'e'/space = e-stop, 'r' = re-arm, 'q' = quit."""
     from hardware.udp_robot import open_robot
 
     path = Path(log_path) if log_path is not None else default_log_path()
     path.parent.mkdir(parents=True, exist_ok=True)
     robot = open_robot(address, timeout=timeout)
     log = TrialLog(path, meta={"source": "robot", "address": address, "boom": dataclasses.asdict(BoomParams())})
-    return HardwareEnv(robot, log=log)
+    env = HardwareEnv(robot, log=log)
+    if keyboard:
+        kb = KeyboardEStop(robot.switch)
+        if kb.start():
+            env.keyboard = kb
+    return env

@@ -83,7 +83,8 @@ class EStopSwitch:
 
 
 class KeyboardEStop:
-    """A small thread reading single keys: 'e' (or space) engages the e-stop, 'q' quits.
+    """A small thread reading single keys: 'e' (or space) engages the e-stop, 'q' quits (e-stop and
+    stop the run), 'r' re-arms after an e-stop (the operator has made the robot safe).
 
     Reads ``fd`` (stdin by default) only when it is a tty, in cbreak mode (no Enter needed),
     restoring the terminal on :meth:`stop`. ``require_tty=False`` lets tests feed a pipe.
@@ -127,6 +128,8 @@ class KeyboardEStop:
                     self.switch.trigger("keyboard")
                 elif ch == "q":
                     self.switch.request_quit()
+                elif ch == "r" and not self.switch.quit_requested:
+                    self.switch.clear()
 
     def stop(self) -> None:
         self._stop.set()

@@ -1,6 +1,7 @@
 """HardwareEnv: the learning loop's reset/step/distance over a Robot behind the safety layer."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -125,3 +126,23 @@ def test_planner_outputs_go_into_the_trial_log(tmp_path):
     assert rec["seq"] == env.frame.seq and rec["plan_ms"] == 3.5
     assert rec["x"].tolist() == list(range(9)) and np.all(np.isnan(rec["pred_E_mean"]))
     assert "qpos" not in rec
+
+
+def test_after_an_estop_the_next_trial_waits_for_the_operator():
+    import threading
+
+    env = env_over(StandInDynamics())
+    env.reset(seed=0)
+    env.robot.switch.trigger("viser")              # the hook a viser button calls
+    env.step(np.ones(4))
+    assert env.trial_end == "estop"
+    timer = threading.Timer(0.15, env.robot.switch.clear)  # the operator re-arms ('r')
+    timer.start()
+    t0 = time.monotonic()
+    frame = env.reset(seed=1)
+    waited = time.monotonic() - t0
+    assert 0.1 < waited < 2.0 and env.trial_end is None and env.trial == 2
+    assert frame.extras["u_applied"].tolist() == [0.0] * 4
+    env.robot.switch.request_quit()                # 'q': the run stops at the next reset
+    with pytest.raises(KeyboardInterrupt):
+        env.reset(seed=2)

@@ -168,10 +168,14 @@ def test_keyboard_estop_thread_reads_keys_from_a_pipe():
         while not switch.engaged and time.monotonic() < deadline:
             time.sleep(0.01)
         assert switch.engaged and switch.reason == "keyboard"
+        os.write(w, b"r")                      # the operator re-arms
+        while switch.engaged and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not switch.engaged
         os.write(w, b"q")
         while not switch.quit_requested and time.monotonic() < deadline:
             time.sleep(0.01)
-        assert switch.quit_requested and switch.count == 2
+        assert switch.quit_requested and switch.engaged and switch.count == 2
     finally:
         kb.stop()
         os.close(r)
