@@ -82,6 +82,13 @@ class EStopSwitch:
             self.reason = None
 
 
+def _stdin_fd() -> int | None:
+    try:
+        return sys.stdin.fileno()
+    except (AttributeError, ValueError, OSError):  # io.UnsupportedOperation is an OSError
+        return None
+
+
 class KeyboardEStop:
     """A small thread reading single keys: 'e' (or space) engages the e-stop, 'q' quits (e-stop and
     stop the run), 'r' re-arms after an e-stop (the operator has made the robot safe).
@@ -92,7 +99,7 @@ class KeyboardEStop:
 
     def __init__(self, switch: EStopSwitch, fd: int | None = None, require_tty: bool = True) -> None:
         self.switch = switch
-        self.fd = sys.stdin.fileno() if fd is None else fd
+        self.fd = _stdin_fd() if fd is None else fd
         self.require_tty = require_tty
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -101,6 +108,8 @@ class KeyboardEStop:
 
     def start(self) -> bool:
         """Start the thread; False (and no thread) when ``fd`` is not a tty and one is required."""
+        if self.fd is None:  # no real stdin (e.g. under pytest or a service manager)
+            return False
         is_tty = os.isatty(self.fd)
         if self.require_tty and not is_tty:
             return False
