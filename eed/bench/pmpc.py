@@ -4,10 +4,13 @@ numpy path, side by side in one run; plus planning cost at N = 1 000 vs 20 000 s
 time on 19 200 samples (Sec. II, Table II).
 
 The robot data do not exist yet, so the models are fitted to synthetic smooth dynamics
-``x' = x + 0.05 tanh(A x + B u + sin(x)) + noise`` with random A, B (seeded). Timings are medians over
-interleaved blocks of repetitions (10 fast, 10 numpy, ...), so both paths run warm and see the
-same machine load; wall-clock and CPU (thread) times are both reported, because this machine is
-shared and wall-clock medians swing with its load.
+``x' = x + 0.05 tanh(A x + B u + sin(x)) + noise`` with random A, B (seeded). Iteration times are
+medians over blocks of 10 calls taken round-robin over the three models and the two paths, so that
+all run warm and see the same machine load (the ratios are side by side); wall-clock and CPU (thread)
+times are both reported, because a shared machine's load inflates wall-clock medians. ``plan20`` is a
+cold-started plan with the tolerances at 0, so that L-BFGS-B runs to 20 evaluations (the target
+"a whole 9-D plan with >= 20 evaluations"); ``plan_ms`` is a warm-started plan with the default
+options along a synthetic trajectory (as in the 40 Hz loop).
 BLAS is pinned to one thread (the process re-executes itself with OPENBLAS_NUM_THREADS=1 if needed):
 threaded BLAS slows these small matrices down.
 """
@@ -65,58 +68,76 @@ def _loss(D: int, H: int, target: float):
     return SaturatingLoss(np.ones(1), C, np.full((H, 1), target))
 
 
-def _timings(model, loss, H: int, repeats: int, plans: int, rng, numpy_too: bool = True):
-    """Interleaved median iteration times (fast, numpy) and plan statistics along a trajectory."""
+def _median(v) -> float:
+    import numpy as np
+    return float(np.median(v)) if len(v) else float("nan")
+
+
+def _iteration_timings(cases, H: int, repeats: int, rng, numpy_too: bool = True) -> list[dict]:
+    """Median value+gradient times of each (model, loss) in ``cases``: blocks of 10 calls, round-robin
+    over the cases and over fast / numpy, so that all of them run warm and see the same machine load
+    (robust ratios between them)."""
     import numpy as np
     from eed.planner import fast
-    from eed.planner.pmpc import PMPC, PMPCOptions, objective_numpy
+    from eed.planner.pmpc import objective_numpy
+
+    block = 10
+    paths = [("", None)] + ([("numpy_", objective_numpy)] if numpy_too else [])
+    times = [{f"{p}{kind}": [] for p, _ in paths for kind in ("wall", "cpu")} for _ in cases]
+    packed = [fast.pack(m.arrays, m.D) for m, _ in cases]
+    for _ in range(max(1, repeats // block)):
+        for (model, loss), pk, tm in zip(cases, packed, times):
+            D, U = model.D, model.U
+            S0 = 1e-4 * np.eye(D)
+            inputs = [(0.3 * rng.standard_normal(D), rng.uniform(-1, 1, (H, U))) for _ in range(block)]
+            for prefix, reference in paths:
+                for mu, u in inputs:
+                    c, t = time.thread_time(), time.perf_counter()
+                    if reference is None:
+                        fast.value_and_grad(pk, model.delta, mu, S0, u, loss)
+                    else:
+                        reference(model.arrays, model.delta, mu, S0, u, loss)
+                    tm[f"{prefix}wall"].append(time.perf_counter() - t)
+                    tm[f"{prefix}cpu"].append(time.thread_time() - c)
+    out = []
+    for tm in times:
+        row = {"iteration_us": 1e6 * _median(tm["wall"]), "iteration_cpu_us": 1e6 * _median(tm["cpu"])}
+        if numpy_too:
+            row["numpy_iteration_us"] = 1e6 * _median(tm["numpy_wall"])
+            row["numpy_iteration_cpu_us"] = 1e6 * _median(tm["numpy_cpu"])
+            row["speedup"] = row["numpy_iteration_us"] / row["iteration_us"]
+            row["speedup_cpu"] = row["numpy_iteration_cpu_us"] / row["iteration_cpu_us"]
+        out.append(row)
+    return out
+
+
+def _plan_timings(model, loss, H: int, plans: int, rng) -> dict:
+    """Plans along a synthetic trajectory: warm-started (as in the 40 Hz loop, default tolerances) and
+    cold-started with the tolerances at 0 so that L-BFGS-B runs to 20 evaluations."""
+    import numpy as np
+    from eed.planner.pmpc import PMPC, PMPCOptions
 
     D, U = model.D, model.U
-    a = model.arrays
-    packed = fast.pack(a, D)
     S0 = 1e-4 * np.eye(D)
-    t_fast, t_numpy, c_fast, c_numpy = [], [], [], []
-    block = 10     # alternate blocks of 10 calls: both paths run warm (as inside one plan), same load
-    for _ in range(max(1, repeats // block)):
-        cases = [(0.3 * rng.standard_normal(D), rng.uniform(-1, 1, (H, U))) for _ in range(block)]
-        for mu, u in cases:
-            c, t = time.thread_time(), time.perf_counter()
-            fast.value_and_grad(packed, model.delta, mu, S0, u, loss)
-            t_fast.append(time.perf_counter() - t)
-            c_fast.append(time.thread_time() - c)
-        if numpy_too:
-            for mu, u in cases:
-                c, t = time.thread_time(), time.perf_counter()
-                objective_numpy(a, model.delta, mu, S0, u, loss)
-                t_numpy.append(time.perf_counter() - t)
-                c_numpy.append(time.thread_time() - c)
     lo, hi = -np.ones((H, U)), np.ones((H, U))
     planner = PMPC(model, PMPCOptions(H=H, deadline=1.0))
-    forced = PMPC(model, PMPCOptions(H=H, deadline=1.0, max_evaluations=20, pgtol=0.0))
+    forced = PMPC(model, PMPCOptions(H=H, deadline=1.0, max_evaluations=20, pgtol=0.0, ftol=0.0))
     plan_t, plan_n, p20_t, p20_n, p20_c = [], [], [], [], []
     mu = np.zeros(D)
     for _ in range(plans):
-        r = planner.plan(mu, S0, loss, lo, hi)      # warm-started, as in the 40 Hz loop
+        r = planner.plan(mu, S0, loss, lo, hi)
         plan_t.append(r.elapsed)
         plan_n.append(r.evaluations)
         forced.reset()
         c = time.thread_time()
-        r20 = forced.plan(mu, S0, loss, lo, hi)      # cold start, run to 20 evaluations
+        r20 = forced.plan(mu, S0, loss, lo, hi)
         p20_c.append(time.thread_time() - c)
         p20_t.append(r20.elapsed)
         p20_n.append(r20.evaluations)
         mu, _ = model.step(mu, S0, r.u[0])
         mu = mu + 0.05 * rng.standard_normal(D)
-    med = lambda v: float(np.median(v)) if len(v) else float("nan")
-    out = {"iteration_us": 1e6 * med(t_fast), "plan_ms": 1e3 * med(plan_t), "evaluations": med(plan_n),
-           "plan20_ms": 1e3 * med(p20_t), "plan20_evaluations": med(p20_n),
-           "iteration_cpu_us": 1e6 * med(c_fast), "plan20_cpu_ms": 1e3 * med(p20_c)}
-    if numpy_too:
-        out["numpy_iteration_us"] = 1e6 * med(t_numpy)
-        out["speedup"] = out["numpy_iteration_us"] / out["iteration_us"]
-        out["numpy_iteration_cpu_us"] = 1e6 * med(c_numpy)
-        out["speedup_cpu"] = out["numpy_iteration_cpu_us"] / out["iteration_cpu_us"]
-    return out
+    return {"plan_ms": 1e3 * _median(plan_t), "evaluations": _median(plan_n), "plan20_ms": 1e3 * _median(p20_t),
+            "plan20_evaluations": _median(p20_n), "plan20_cpu_ms": 1e3 * _median(p20_c)}
 
 
 def run(args) -> int:
@@ -139,13 +160,15 @@ def run(args) -> int:
     say(f"numba warm-up {time.perf_counter() - t:.1f} s")
     rng = np.random.default_rng(0)
     U, H = 2, args.H
-    results = []
+    cases = []
     for name, D in STATES:
         X, Uc, Xn = _synthetic(D, U, args.N, seed=D)
-        model = TransitionModel(args.M, seed=0).fit(X, Uc, Xn)
-        loss = _loss(D, H, target=float(np.mean(Xn[:, -4:].sum(1))) + 0.2)
-        row = {"state": name, "D": D, "U": U, "M": args.M, "H": H}
-        row.update(_timings(model, loss, H, args.repeats, args.plans, rng))
+        cases.append((TransitionModel(args.M, seed=0).fit(X, Uc, Xn),
+                      _loss(D, H, target=float(np.mean(Xn[:, -4:].sum(1))) + 0.2)))
+    results = []
+    for (name, D), (model, loss), it_row in zip(STATES, cases, _iteration_timings(cases, H, args.repeats, rng)):
+        row = {"state": name, "D": D, "U": U, "M": args.M, "H": H, **it_row}
+        row.update(_plan_timings(model, loss, H, args.plans, rng))
         results.append(row)
         say(json.dumps(row))
     it = {r["state"]: r["iteration_us"] for r in results}
@@ -157,8 +180,9 @@ def run(args) -> int:
         X, Uc, Xn = _synthetic(9, U, N, seed=9)
         models[N] = TransitionModel(args.M, seed=0).fit(X, Uc, Xn)
     loss = _loss(9, H, target=float(np.mean(Xn[:, -4:].sum(1))) + 0.2)
-    for N, model in models.items():
-        by_n[N] = _timings(model, loss, H, args.repeats, args.plans, rng, numpy_too=False)
+    it_rows = _iteration_timings([(m, loss) for m in models.values()], H, args.repeats, rng, numpy_too=False)
+    for (N, model), it_row in zip(models.items(), it_rows):
+        by_n[N] = {**it_row, **_plan_timings(model, loss, H, args.plans, rng)}
     # refit on 19 200 samples x E = 11 (D = 9, U = 2): a fresh model (cold), and a model fitted on the
     # first 14 400 samples refitted on all 19 200 (warm-started hyperparameters, as after each trial)
     X, Uc, Xn = _synthetic(9, U, args.refit_N, seed=1)
@@ -182,7 +206,7 @@ def run(args) -> int:
             fit_cpu = time.thread_time() - c
             mean, var = model.predict(Xt, Ut)
             err = (Xnt - mean) / (Xnt - Xt).std(0)
-            t = _timings(model, loss, H, max(20, args.repeats // 4), 0, rng, numpy_too=False)
+            t = _iteration_timings([(model, loss)], H, max(20, args.repeats // 4), rng, numpy_too=False)[0]
             sweep.append({"M": M, "heldout_nrmse_delta": float(np.sqrt(np.mean(err ** 2))),
                           "heldout_mean_z2": float(np.mean((Xnt - mean) ** 2 / var)),
                           "iteration_cpu_us": t["iteration_cpu_us"], "fit_cpu_s": fit_cpu})
