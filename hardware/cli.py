@@ -1,9 +1,12 @@
-"""``eed hardware emulate|probe``: the emulated robot on UDP, and a link check against any robot.
+"""``eed hardware emulate|probe|report``: the emulated robot on UDP, and a link check against any robot.
 
 ``eed hardware emulate --port PORT [--host 127.0.0.1] [--seed S] [--max-seconds T] [--log PATH] [--stand-in] [--realtime]``
 serves the replica behind :mod:`hardware.protocol` (see :mod:`hardware.emulator`). It prints one
 JSON line ``{"event": "listening", "host", "port", "stand_in"}`` when bound and a JSON report of
 its counters when it stops.
+
+``eed hardware report LOG`` prints the numbers of a controller-side trial log (steps, control-step
+time median / p99, deadline misses, how trials ended).
 
 ``eed hardware probe --robot HOST:PORT [--seconds T]`` connects through the safety layer, starts a
 trial, sends zero commands for T seconds and prints frame rate, latency and rejection counts.
@@ -31,11 +34,18 @@ def add_arguments(parser) -> None:
     probe = sub.add_parser("probe", help="check the link to a robot (sends zero commands only)")
     probe.add_argument("--robot", default="127.0.0.1:9740", help="HOST:PORT of the robot")
     probe.add_argument("--seconds", type=float, default=2.0)
+    rep = sub.add_parser("report", help="numbers of a trial log: steps, control-step time, deadline misses")
+    rep.add_argument("log", help="a .eedlog file written by eed learn --robot (HardwareEnv)")
 
 
 def run(args) -> int:
     if args.action == "emulate":
         return _emulate(args)
+    if args.action == "report":
+        from hardware.log import read_log, summary
+
+        print(json.dumps(summary(read_log(args.log))))
+        return 0
     return _probe(args)
 
 

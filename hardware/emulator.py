@@ -115,7 +115,7 @@ class StandInDynamics:
         self.robot = robot
         self.reset()
 
-    def reset(self, seed: int | None = None, terrain: str = "flat") -> SensorFrame:
+    def reset(self, seed: int | None = None, terrain: str = "flat", initial_speed: float = 0.0) -> SensorFrame:
         rng = np.random.default_rng(seed)
         self.t = 0.0
         self.theta_act = standing_pose(self.robot) + rng.uniform(-1.0, 1.0, 4) * DEG
@@ -180,9 +180,9 @@ class SimReplica:
                                             terrain=TerrainParams(h_max=terrain_height_range(terrain)))
         return self._envs[terrain]
 
-    def reset(self, seed: int | None = None, terrain: str = "flat") -> SensorFrame:
+    def reset(self, seed: int | None = None, terrain: str = "flat", initial_speed: float = 0.0) -> SensorFrame:
         self.env = self._get(terrain)
-        return self.env.reset(seed=0 if seed is None else int(seed))
+        return self.env.reset(seed=0 if seed is None else int(seed), initial_speed=initial_speed)
 
     def step(self, u: np.ndarray) -> SensorFrame:
         return self.env.step(u)
@@ -261,7 +261,8 @@ class Emulator:
             self.estopped = True
         elif isinstance(msg, P.Reset):
             try:
-                self._sensor = self.replica.reset(seed=msg.seed, terrain=msg.terrain)
+                self._sensor = self.replica.reset(seed=msg.seed, terrain=msg.terrain,
+                                                  initial_speed=msg.initial_speed)
             except ValueError:  # e.g. an unknown terrain name: refuse, keep the current trial
                 self.accepted["RESET"] -= 1
                 return self._reject("bad_reset")

@@ -160,9 +160,11 @@ class Robot(Protocol):
     def close(self) -> None:
         """Close the link (the robot's watchdog then holds position)."""
 
-    def start_trial(self, seed: int | None = None, terrain: str = "flat") -> HardwareFrame:
-        """Begin a new trial (on the emulator: reset the replica; on hardware: the operator has
-        placed the robot) and return its first frame."""
+    def start_trial(self, seed: int | None = None, terrain: str = "flat",
+                    initial_speed: float = 0.0) -> HardwareFrame:
+        """Begin a new trial (on the emulator: reset the replica, moving forward at
+        ``initial_speed`` m/s; on hardware: the operator has placed, and if asked launched, the
+        robot) and return its first frame."""
 
     def read(self) -> HardwareFrame:
         """Block until the next 40 Hz reading and return it (the robot is the clock)."""

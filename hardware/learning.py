@@ -56,21 +56,22 @@ class HardwareEnv:
                   "u_applied": frame.u_applied}
         return dataclasses.replace(frame.sensor, extras=extras)
 
-    def reset(self, seed: int = 0, **kwargs) -> SensorFrame:
-        """Start a trial. The replica's optional ``initial_pose`` / ``initial_speed`` do not exist on
-        hardware and are refused if given non-default values."""
+    def reset(self, seed: int = 0, initial_speed: float = 0.0, **kwargs) -> SensorFrame:
+        """Start a trial, moving forward at ``initial_speed`` (m/s; the emulator's replica starts so,
+        a robot's operator launches it so). The replica's ``initial_pose`` does not exist on a robot
+        and is refused if given."""
         for key, value in kwargs.items():
-            if value not in (None, 0.0):
+            if value is not None:
                 raise ValueError(f"a robot cannot be reset with {key}={value!r}")
         self.wait_for_rearm()
-        frame = self.robot.start_trial(seed=seed, terrain=self.terrain)
+        frame = self.robot.start_trial(seed=seed, terrain=self.terrain, initial_speed=float(initial_speed))
         self.trial = frame.trial
         self._end_logged = False
         self.yaw.reset()
         self.yaw.update(frame.imu_yaw)
         self.frame = frame
         if self.log is not None:
-            self.log.trial_start(frame.trial, seed=seed, terrain=self.terrain)
+            self.log.trial_start(frame.trial, seed=seed, terrain=self.terrain, initial_speed=initial_speed)
             self.log.sensor(frame)
         self._t_step = time.monotonic()
         return self._sensor(frame)

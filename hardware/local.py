@@ -73,7 +73,8 @@ class InProcessRobot:
         self._deliver(P.encode_estop(session=self.session, seq=self._next(), stamp=self.now,
                                      reason=P.ESTOP_CONTROLLER))
 
-    def start_trial(self, seed: int | None = None, terrain: str = "flat") -> HardwareFrame:
+    def start_trial(self, seed: int | None = None, terrain: str = "flat",
+                    initial_speed: float = 0.0) -> HardwareFrame:
         self._deliver(P.encode_reset(session=self.session, seq=self._next(), stamp=self.now, seed=seed,
-                                     terrain=terrain))
+                                     terrain=terrain, initial_speed=initial_speed))
         return self.read()

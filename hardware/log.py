@@ -191,6 +191,25 @@ class LogContents:
         return [frame_from_record(r) for r in self.of_kind("sensor")]
 
 
+def summary(contents: LogContents, deadline: float = 0.025) -> dict:
+    """Numbers of a controller-side log (written by :class:`hardware.learning.HardwareEnv`):
+    steps, control-step compute time (frame read -> command sent) median / p99 / max in ms,
+    deadline misses (compute > ``deadline``), trials and how they ended."""
+    timing = contents.of_kind("timing")
+    compute = np.array([r["compute"] for r in timing if "compute" in r]) * 1e3
+    ends: dict[str, int] = {}
+    for r in contents.of_kind("trial_end"):
+        ends[r["reason"]] = ends.get(r["reason"], 0) + 1
+    out = {"steps": int(compute.size), "trials": len(contents.of_kind("trial_start")),
+           "trial_ends": ends, "events": {}, "truncated": contents.truncated}
+    for r in contents.of_kind("event"):
+        out["events"][r["name"]] = out["events"].get(r["name"], 0) + 1
+    if compute.size:
+        out.update(compute_ms_median=float(np.median(compute)), compute_ms_p99=float(np.percentile(compute, 99)),
+                   compute_ms_max=float(compute.max()), deadline_misses=int(np.sum(compute > 1e3 * deadline)))
+    return out
+
+
 def iter_records(data: bytes) -> Iterator[tuple[int, dict]]:
     """Yield (end offset, record) for each complete valid record of a log's bytes; stops at the
     first bad one (raising nothing)."""

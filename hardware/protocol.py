@@ -51,8 +51,8 @@ SENSOR_PAYLOAD = struct.Struct("<28d3I")
 COMMAND_PAYLOAD = struct.Struct("<4dI")
 # ESTOP payload: reason code
 ESTOP_PAYLOAD = struct.Struct("<I")
-# RESET payload: has_seed, seed, terrain (ASCII, NUL-padded)
-RESET_PAYLOAD = struct.Struct("<Iq16s")
+# RESET payload: has_seed, seed, terrain (ASCII, NUL-padded), initial_speed (m/s)
+RESET_PAYLOAD = struct.Struct("<Iq16sd")
 PAYLOADS = {SENSOR_FRAME: SENSOR_PAYLOAD, COMMAND: COMMAND_PAYLOAD, HEARTBEAT: None,
             ESTOP: ESTOP_PAYLOAD, RESET: RESET_PAYLOAD}
 
@@ -134,10 +134,13 @@ class EStop(MessageBase):
 
 @dataclass(frozen=True)
 class Reset(MessageBase):
-    """RESET: start a new trial (``seed`` None = robot's choice; ``terrain`` a replica terrain name)."""
+    """RESET: start a new trial (``seed`` None = robot's choice; ``terrain`` a replica terrain name;
+    ``initial_speed`` the forward hip speed to start with, m/s: the emulator starts its replica so,
+    a real robot's operator launches it so, 0 = from rest)."""
 
     seed: int | None
     terrain: str
+    initial_speed: float = 0.0
 
 
 Message = Union[SensorMessage, Command, Heartbeat, EStop, Reset]
@@ -185,11 +188,14 @@ def encode_estop(*, session: int, seq: int, stamp: float, reason: int = ESTOP_OP
 
 
 def encode_reset(*, session: int, seq: int, stamp: float, seed: int | None = None,
-                 terrain: str = "flat") -> bytes:
+                 terrain: str = "flat", initial_speed: float = 0.0) -> bytes:
     name = terrain.encode("ascii")
     if len(name) > 16 or b"\0" in name:
         raise ValueError(f"terrain name must be at most 16 ASCII characters, got {terrain!r}")
-    payload = RESET_PAYLOAD.pack(0 if seed is None else 1, 0 if seed is None else int(seed), name)
+    if not math.isfinite(initial_speed):
+        raise ValueError(f"initial_speed must be finite, got {initial_speed!r}")
+    payload = RESET_PAYLOAD.pack(0 if seed is None else 1, 0 if seed is None else int(seed), name,
+                                 float(initial_speed))
     return _pack(RESET, session, seq, stamp, payload)
 
 
@@ -236,7 +242,9 @@ def decode(data: bytes) -> Message:
         return Heartbeat(header)
     if t == ESTOP:
         return EStop(header, ESTOP_PAYLOAD.unpack(payload)[0])
-    has_seed, seed, name = RESET_PAYLOAD.unpack(payload)
+    has_seed, seed, name, initial_speed = RESET_PAYLOAD.unpack(payload)
+    if not math.isfinite(initial_speed):
+        raise BadPayload("RESET initial_speed is not finite")
     if has_seed not in (0, 1):
         raise BadPayload(f"RESET has_seed must be 0 or 1, got {has_seed}")
     try:
@@ -245,7 +253,7 @@ def decode(data: bytes) -> Message:
         raise BadPayload("RESET terrain is not ASCII") from exc
     if "\0" in terrain or not terrain.isprintable():
         raise BadPayload("RESET terrain is not a printable name")
-    return Reset(header, seed if has_seed else None, terrain)
+    return Reset(header, seed if has_seed else None, terrain, initial_speed)
 
 
 def _frame_from_payload(header: Header, payload: bytes) -> HardwareFrame:

@@ -184,13 +184,14 @@ class SafeRobot:
         finally:
             self.robot.close()
 
-    def start_trial(self, seed: int | None = None, terrain: str = "flat") -> HardwareFrame:
+    def start_trial(self, seed: int | None = None, terrain: str = "flat",
+                    initial_speed: float = 0.0) -> HardwareFrame:
         """Start a trial; refused while the e-stop is latched (the operator must :meth:`rearm`)."""
         if self.switch.engaged:
             raise RuntimeError("e-stop is engaged: call rearm() (an operator action) before a new trial")
         self.trial_end = None
         self._estop_sent = False
-        frame = self.robot.start_trial(seed=seed, terrain=terrain)
+        frame = self.robot.start_trial(seed=seed, terrain=terrain, initial_speed=initial_speed)
         self._observe(frame)
         return frame
 

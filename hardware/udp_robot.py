@@ -126,7 +126,8 @@ class UdpRobot:
             self._send(P.encode_estop(session=self.session, seq=self._next_seq(), stamp=self.clock(),
                                       reason=P.ESTOP_CONTROLLER))
 
-    def start_trial(self, seed: int | None = None, terrain: str = "flat") -> HardwareFrame:
+    def start_trial(self, seed: int | None = None, terrain: str = "flat",
+                    initial_speed: float = 0.0) -> HardwareFrame:
         """Send RESET until a frame of a newer trial arrives (resent every 0.2 s, up to reset_timeout)."""
         if self.sock is None:
             raise RuntimeError("UdpRobot is not connected")
@@ -136,7 +137,7 @@ class UdpRobot:
         deadline = self.clock() + self.reset_timeout
         while self.clock() < deadline:
             self._send(P.encode_reset(session=self.session, seq=self._next_seq(), stamp=self.clock(),
-                                      seed=seed, terrain=terrain))
+                                      seed=seed, terrain=terrain, initial_speed=initial_speed))
             resend = min(deadline, self.clock() + 0.2)
             while (frame := self._recv_frame(resend, block=True)) is not None:
                 if frame.trial > previous:

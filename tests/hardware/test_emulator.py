@@ -156,9 +156,9 @@ def test_terrain_names_of_a_reset():
 
 
 class RefusingReplica(StandInDynamics):
-    def reset(self, seed=None, terrain="flat"):
+    def reset(self, seed=None, terrain="flat", initial_speed=0.0):
         terrain_height_range(terrain)
-        return super().reset(seed, terrain)
+        return super().reset(seed, terrain, initial_speed)
 
 
 def test_a_reset_the_replica_refuses_is_counted_and_keeps_the_trial():

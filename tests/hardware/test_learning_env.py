@@ -81,7 +81,7 @@ def test_joint_limit_ends_the_trial_holds_and_is_logged(tmp_path):
 def test_reset_refuses_what_a_robot_cannot_do():
     env = env_over(StandInDynamics())
     with pytest.raises(ValueError):
-        env.reset(seed=0, initial_speed=0.3)
+        env.reset(seed=0, initial_pose="crouch")
     with pytest.raises(TypeError):
         HardwareEnv(InProcessRobot(Emulator(StandInDynamics())))  # not behind the safety layer
 
@@ -146,3 +146,40 @@ def test_after_an_estop_the_next_trial_waits_for_the_operator():
     env.robot.switch.request_quit()                # 'q': the run stops at the next reset
     with pytest.raises(KeyboardInterrupt):
         env.reset(seed=2)
+
+
+def test_log_summary_counts_steps_deadlines_and_trial_ends(tmp_path):
+    from hardware.log import summary
+
+    log = TrialLog(tmp_path / "s.eedlog")
+    env = env_over(Drifter(), log=log)
+    env.reset(seed=0)
+    for k in range(30):
+        if k == 5:
+            time.sleep(0.03)                       # one slow controller step: a deadline miss
+        env.step(np.zeros(4))
+    env.end_trial(env.trial_end or "timeout")
+    env.close()
+    out = summary(read_log(tmp_path / "s.eedlog"))
+    assert out["steps"] == 30 and out["trials"] == 1 and out["deadline_misses"] >= 1
+    assert out["trial_ends"] == {"joint_limit": 1} and out["events"] == {"joint_limit": 1}
+    assert out["compute_ms_max"] >= 30.0 > out["compute_ms_median"]
+
+
+def test_a_trial_can_start_moving_as_the_learning_loop_asks():
+    """eed.learning starts trials at the DS entry speed (its interpretation L1): the RESET carries
+    it to the emulator's replica."""
+    pytest.importorskip("eed.sim.env")
+    from hardware.emulator import SimReplica
+
+    env = env_over(SimReplica(), seed=0)
+    env.reset(seed=0, initial_speed=0.6)
+    x0 = env.distance
+    for _ in range(4):
+        env.step(np.zeros(4))
+    assert 0.03 < env.distance - x0 < 0.1          # ~0.6 m/s for 0.1 s, slowed by the zero command
+    rest = env_over(SimReplica(), seed=0)
+    rest.reset(seed=0)
+    for _ in range(4):
+        rest.step(np.zeros(4))
+    assert abs(rest.distance) < 0.01

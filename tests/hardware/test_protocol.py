@@ -19,7 +19,7 @@ def valid_packets():
         "command": P.encode_command([1.0, -2.0, 3.0, -6.0], session=5, seq=8, stamp=1.25, sensor_seq=7),
         "heartbeat": P.encode_heartbeat(session=5, seq=1, stamp=0.5),
         "estop": P.encode_estop(session=5, seq=2, stamp=0.75, reason=P.ESTOP_OPERATOR),
-        "reset": P.encode_reset(session=5, seq=3, stamp=1.0, seed=42, terrain="uneven10"),
+        "reset": P.encode_reset(session=5, seq=3, stamp=1.0, seed=42, terrain="uneven10", initial_speed=0.7),
     }
 
 
@@ -28,7 +28,7 @@ def test_sizes_match_the_documented_tables():
     assert P.SENSOR_PAYLOAD.size == 28 * 8 + 3 * 4 == 236
     assert P.COMMAND_PAYLOAD.size == 36
     sizes = {k: len(v) for k, v in valid_packets().items()}
-    assert sizes == {"sensor": 264, "command": 64, "heartbeat": 28, "estop": 32, "reset": 56}
+    assert sizes == {"sensor": 264, "command": 64, "heartbeat": 28, "estop": 32, "reset": 64}
     assert P.MAX_PACKET == 264
 
 
@@ -58,7 +58,7 @@ def test_command_round_trip(u, session, seq, stamp, sensor_seq):
 
 def test_reset_estop_heartbeat_round_trip():
     m = {k: P.decode(v) for k, v in valid_packets().items()}
-    assert (m["reset"].seed, m["reset"].terrain) == (42, "uneven10")
+    assert (m["reset"].seed, m["reset"].terrain, m["reset"].initial_speed) == (42, "uneven10", 0.7)
     assert P.decode(P.encode_reset(session=1, seq=1, stamp=0.0)).seed is None
     assert m["estop"].reason == P.ESTOP_OPERATOR
     assert isinstance(m["heartbeat"], P.Heartbeat) and m["heartbeat"].header.seq == 1
@@ -85,7 +85,7 @@ def test_every_single_bit_flip_of_every_message_type_is_rejected():
             with pytest.raises(P.ProtocolError):
                 P.decode(bytes(bad))
             rejected += 1
-    assert rejected == 8 * (264 + 64 + 28 + 32 + 56)
+    assert rejected == 8 * (264 + 64 + 28 + 32 + 64)
 
 
 def test_each_rejection_has_its_own_error_class():

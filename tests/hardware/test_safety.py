@@ -32,7 +32,7 @@ class WireRobot:
     def close(self):
         pass
 
-    def start_trial(self, seed=None, terrain="flat"):
+    def start_trial(self, seed=None, terrain="flat", initial_speed=0.0):
         return self.read()
 
     def read(self):
