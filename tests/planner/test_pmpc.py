@@ -14,6 +14,9 @@ from eed.planner.losses import SaturatingLoss
 from eed.planner.pmpc import PMPC, PMPCOptions, objective_numpy
 from tests.model.helpers import fitted_transition
 
+SLOW_OK = PMPCOptions(deadline=10.0)
+"""The default 20 ms deadline would make results depend on the machine's load; the deadline has its own test."""
+
 wild = st.floats(allow_nan=True, allow_infinity=True, width=64)
 tame = st.floats(-1e3, 1e3, allow_nan=False)
 
@@ -62,7 +65,7 @@ def problem():
 def test_plan_improves_on_the_start_and_on_random_controls(fast_kernels, problem):
     model, loss, lo, hi = problem
     mu, S = np.zeros(3), 1e-3 * np.eye(3)
-    r = PMPC(model).plan(mu, S, loss, lo, hi)
+    r = PMPC(model, SLOW_OK).plan(mu, S, loss, lo, hi)
     v0 = objective_numpy(model.arrays, True, mu, S, 0.5 * (lo + hi), loss)[0]
     rng = np.random.default_rng(0)
     random_values = [objective_numpy(model.arrays, True, mu, S, rng.uniform(lo, hi), loss)[0]
@@ -90,7 +93,7 @@ def test_caps_warm_start_and_ahead(fast_kernels, problem):
     assert r.evaluations <= 3
     r = PMPC(model, PMPCOptions(deadline=0.0)).plan(mu, S, loss, lo, hi)
     assert r.evaluations == 1 and r.status == "deadline"
-    planner = PMPC(model)
+    planner = PMPC(model, SLOW_OK)
     first = planner.plan(mu, S, loss, lo, hi)
     shifted = planner.warm_start(lo, hi)
     assert np.array_equal(shifted[:-1], first.u[1:]) and np.array_equal(shifted[-1], first.u[-1])
@@ -100,9 +103,9 @@ def test_caps_warm_start_and_ahead(fast_kernels, problem):
     assert np.array_equal(planner.warm_start(lo, hi), 0.5 * (lo + hi))
     # ahead scheme: plan from p(x_{t+1}) = f_M(p(x_t), u_now)
     u_now = np.array([0.3, -0.1])
-    ahead = PMPC(model).plan_ahead(mu, S, u_now, loss, lo, hi)
+    ahead = PMPC(model, SLOW_OK).plan_ahead(mu, S, u_now, loss, lo, hi)
     mu1, S1 = model.step(mu, S, u_now)
-    direct = PMPC(model).plan(mu1, S1, loss, lo, hi)
+    direct = PMPC(model, SLOW_OK).plan(mu1, S1, loss, lo, hi)
     assert np.array_equal(ahead.u, direct.u) and np.array_equal(ahead.means[0], mu1)
     assert np.array_equal(ahead.extras["predicted_next"][1], S1)
 
