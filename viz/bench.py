@@ -31,7 +31,8 @@ import numpy as np
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float, default=3.0, help="seconds per variant and mode")
-    parser.add_argument("--walker", choices=("learn", "toy", "replica"), default="learn")
+    parser.add_argument("--walker", choices=("learn", "toy", "replica"), default="learn",
+                        help="the producer timed: the learning loop (default) or a stand-in")
     parser.add_argument("--samples", type=float, default=8.0,
                         help="--walker learn: seconds of samples per variant")
     parser.add_argument("--browser", action="store_true",

@@ -31,7 +31,8 @@ def add_server_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     what = parser.add_mutually_exclusive_group(required=True)
-    what.add_argument("--replay", type=Path, metavar="DIR", help="a run directory (eed-replay-1)")
+    what.add_argument("--replay", type=Path, metavar="DIR",
+                      help="a saved run: eed-replay-1 (viz.sources) or an eed learn --out directory")
     what.add_argument("--demo", action="store_true",
                       help="a producer stepped at 40 Hz in its own thread (see --walker)")
     parser.add_argument("--walker", default="replica-stand",

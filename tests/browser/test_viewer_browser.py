@@ -104,8 +104,13 @@ def test_camera_follow_toggle(viewer):
     def com_x():
         return float(walker.data.subtree_com[1, 0])
 
-    # following: the client's camera looks at the CoM's x (within the 1 cm hysteresis + one tick)
-    assert wait_for(lambda: abs(client.camera.look_at[0] - com_x()) < 0.06, timeout=5)
+    # following: the client's camera looks at the CoM's x (the client reports its camera with a
+    # lag, so compare within 0.15 m) and moves with it
+    assert wait_for(lambda: abs(client.camera.look_at[0] - com_x()) < 0.15, timeout=5)
+    la0, x0 = float(client.camera.look_at[0]), com_x()
+    assert wait_for(lambda: abs(com_x() - x0) > 0.2, timeout=10), "the toy did not move"
+    assert wait_for(lambda: abs(float(client.camera.look_at[0]) - la0) > 0.1
+                    and abs(client.camera.look_at[0] - com_x()) < 0.15, timeout=5)
     page.get_by_label("camera follow").click()
     assert wait_for(lambda: app.follow is False, timeout=5), "the checkbox click did not arrive"
     time.sleep(0.3)
