@@ -29,6 +29,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--exclude-crossed", action="store_true",
                         help="fit without the samples whose step ended in a phase switch")
     parser.add_argument("--seed", type=int, default=None, help="LGM-FF frequency seed (default: the run's)")
+    parser.add_argument("--search-iterations", type=int, default=30,
+                        help="L-BFGS-B iterations of the lengthscale search (default 30, the loop's; 0 = none)")
+    parser.add_argument("--search-samples", type=int, default=2000,
+                        help="subsample size of the lengthscale search (default 2000, the loop's)")
+    parser.add_argument("--lengthscale-min", type=float, default=0.05,
+                        help="lower bound of the lengthscales, normalised units (default 0.05, the loop's)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     parser.add_argument("--plot", default=None, metavar="FILE", help="write a PNG of error vs data")
 
@@ -40,7 +46,8 @@ def run(args) -> int:
         options = dg.DiagnoseOptions(fractions=_fractions(args.fractions), test_fraction=args.test_fraction,
                                      horizon=args.horizon, n_frequencies=args.frequencies,
                                      target=args.target, include_crossed=not args.exclude_crossed,
-                                     seed=args.seed)
+                                     seed=args.seed, max_search_iterations=args.search_iterations,
+                                     n_search=args.search_samples, lengthscale_min=args.lengthscale_min)
         data = dg.load_run(args.dir)
         result = dg.diagnose(data, options)
     except (ValueError, FileNotFoundError, KeyError) as exc:

@@ -57,6 +57,8 @@ class DiagnoseOptions:
     max_search_iterations: int = param(
         30, "-", "-", "eed.model.lgmff default: L-BFGS-B iterations of the lengthscale (NLML) search")
     n_search: int = param(2000, "-", "-", "eed.model.lgmff default: subsample size of the lengthscale search")
+    lengthscale_min: float = param(
+        0.05, "l_min", "-", "eed.model.lgmff default: lower bound of the lengthscales (normalised input units)")
 
     def __post_init__(self) -> None:
         if not self.fractions or any(not 0.0 < f <= 1.0 for f in self.fractions):
@@ -69,6 +71,11 @@ class DiagnoseOptions:
             raise ValueError(f"target must be one of {TARGETS}, got {self.target!r}")
         if self.n_frequencies is not None and self.n_frequencies < 1:
             raise ValueError(f"n_frequencies must be >= 1, got {self.n_frequencies}")
+        if self.max_search_iterations < 0 or self.n_search < 2:
+            raise ValueError("max_search_iterations must be >= 0 and n_search >= 2, got "
+                             f"{self.max_search_iterations}, {self.n_search}")
+        if not 0.0 < self.lengthscale_min < 100.0:
+            raise ValueError(f"lengthscale_min must lie in (0, 100), got {self.lengthscale_min}")
 
 
 @dataclass
@@ -227,7 +234,8 @@ def fit_model(data: PhaseData, options: DiagnoseOptions, n_frequencies: int, see
         raise ValueError(f"too few training samples ({len(train)}) to fit a model")
     return TransitionModel(n_frequencies=n_frequencies, seed=seed, target=options.target,
                            max_search_iterations=options.max_search_iterations,
-                           n_search=options.n_search).fit(train.X, train.U, train.Xn)
+                           n_search=options.n_search,
+                           lengthscale_bounds=(options.lengthscale_min, 100.0)).fit(train.X, train.U, train.Xn)
 
 
 # --- planner statistics ------------------------------------------------------------------------------

@@ -260,6 +260,7 @@ def test_cli_diagnose_json_shape_and_plot(tmp_path, capsys):
     # bad input: a clear message and exit code 2
     assert cli_diagnose.run(_args(cli_diagnose, [str(tmp_path / "none")])) == 2
     assert cli_diagnose.run(_args(cli_diagnose, [str(tmp_path / "run"), "--fractions", "0,2"])) == 2
+    assert cli_diagnose.run(_args(cli_diagnose, [str(tmp_path / "run"), "--search-iterations", "-1"])) == 2
     assert "eed diagnose:" in capsys.readouterr().err
 
 
