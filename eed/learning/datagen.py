@@ -177,7 +177,7 @@ VARIANTS = {
     "no-crossed": "trained without phase-crossing samples, M = 100",
     "no-search": "no lengthscale search (initial l = sqrt(E) in normalised units; lam still fitted), M = 100",
     "long-search": "lengthscale search on all samples, 100 iterations, M = 100",
-    "l>=1": "lengthscales bounded below by 1 (normalised units: one std of the input) instead of 0.05, M = 100",
+    "lmin1": "lengthscales bounded below by 1 (normalised units: one std of the input) instead of 0.05, M = 100",
     "seed1": "M = 100, another frequency draw (seed 1)",
     "seed2": "M = 100, another frequency draw (seed 2)",
     "per-output": "separate LGM-FF (own lengthscales) per output dimension, M = 100",
@@ -203,7 +203,7 @@ def _variant_model(name: str, base: "DiagnoseOptions", reasons: dict | None = No
         opts["include_crossed"] = False
     elif name == "no-search":
         opts["max_search_iterations"] = 0
-    elif name == "l>=1":
+    elif name == "lmin1":
         opts["lengthscale_bounds"] = (1.0, 100.0)
     elif name == "long-search":
         opts.update(max_search_iterations=100, n_search=10 ** 9)
@@ -301,7 +301,7 @@ def quality_tables(root, quick: bool = False, states=STATES, variants=None) -> s
             for ph in dg.PHASES:
                 cols = [("M100", "all"), ("M100", "noncrossed"), ("M100", "walking"), ("absolute", "all"),
                         ("no-crossed", "noncrossed"), ("no-search", "all"), ("no-search", "walking"),
-                        ("l>=1", "all"), ("long-search", "all"), ("seed1", "all"), ("seed2", "all"),
+                        ("lmin1", "all"), ("long-search", "all"), ("seed1", "all"), ("seed2", "all"),
                         ("no-fall-tail", "all"), ("no-fall-tail", "walking"), ("per-output", "all"),
                         ("linear", "all"), ("M100", "in")]
                 cols = [c for c in cols if c[0] in variants]

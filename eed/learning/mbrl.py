@@ -16,6 +16,7 @@ and continues; a trial that a crash interrupted is kept (its samples were flushe
 from __future__ import annotations
 
 import dataclasses
+import json
 import sys
 import time
 from typing import Callable
@@ -155,9 +156,13 @@ class Learner:
         t0 = time.perf_counter()
         models = fit_models(self.agent.dataset, self.config)
         self.agent.set_models(models)
-        self.out.save_models({ph.lower(): m.to_dict() for ph, m in models.items()})
+        self.out.save_models({ph.lower(): m.to_dict() for ph, m in models.items()}, trial=index)
         self.trials[-1]["fit_s"] = round(time.perf_counter() - t0, 3)
         return result
+
+    def write_summary(self, summary: dict) -> None:
+        """``DIR/summary.json``: the run's final summary (its presence marks a finished run)."""
+        (self.out.path / "summary.json").write_text(json.dumps(summary, indent=1))
 
     def run(self) -> dict:
         t0 = time.perf_counter()
@@ -170,10 +175,12 @@ class Learner:
         finally:
             self.progress.close()
         evaluation = self.evaluate()
-        return {"samples_s": self.samples_s, "wall_s": round(time.perf_counter() - t0, 2),
-                "trials": [{k: t.get(k) for k in ("samples_s", "distance_m", "success", "reason")}
-                           for t in self.trials],
-                "evaluation": evaluation}
+        summary = {"samples_s": self.samples_s, "wall_s": round(time.perf_counter() - t0, 2),
+                   "trials": [{k: t.get(k) for k in ("samples_s", "distance_m", "success", "reason")}
+                              for t in self.trials],
+                   "evaluation": evaluation}
+        self.write_summary(summary)
+        return summary
 
     def evaluate(self, n: int = 1, seed_offset: int = 10_000) -> dict:
         """Fresh trials with the final models and no learning (samples are not kept)."""

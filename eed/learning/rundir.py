@@ -10,6 +10,7 @@ Layout of ``--out DIR``::
                                 a crash (even kill -9) loses at most that much; on resume it is
                                 taken in as an interrupted trial
     DIR/models/ds.npz, ss.npz   the latest models (after every trial)
+    DIR/models/trial_0000_ds.npz ... the models fitted after each trial (for success-vs-samples curves)
     DIR/metrics.jsonl           one JSON line per finished trial (samples_s, distance_m, success,
                                 reason, wall_s, ...)
 
@@ -121,16 +122,21 @@ class RunDir:
             fh.flush()
             os.fsync(fh.fileno())
 
-    def save_models(self, models: dict[str, dict[str, np.ndarray]]) -> None:
-        """``models = {"ds": arrays, "ss": arrays}`` (each from ``LGMFF.to_dict()``)."""
+    def save_models(self, models: dict[str, dict[str, np.ndarray]], trial: int | None = None) -> None:
+        """``models = {"ds": arrays, "ss": arrays}`` (each from ``TransitionModel.to_dict()``), as the
+        latest models and, with ``trial``, also as the models fitted after that trial."""
         self.models.mkdir(parents=True, exist_ok=True)
         for phase, arrays in models.items():
             _atomic_savez(self.models / f"{phase}.npz", arrays)
+            if trial is not None:
+                _atomic_savez(self.models / f"trial_{trial:04d}_{phase}.npz", arrays)
 
-    def load_models(self) -> dict[str, dict[str, np.ndarray]]:
+    def load_models(self, trial: int | None = None) -> dict[str, dict[str, np.ndarray]]:
+        """The latest models, or those fitted after ``trial``."""
         out = {}
         for phase in ("ds", "ss"):
-            f = self.models / f"{phase}.npz"
+            name = f"{phase}.npz" if trial is None else f"trial_{trial:04d}_{phase}.npz"
+            f = self.models / name
             if f.exists():
                 with np.load(f, allow_pickle=False) as data:
                     out[phase] = {k: data[k] for k in data.files}
