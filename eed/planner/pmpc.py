@@ -15,6 +15,14 @@ evaluations and a wall-clock deadline that return the best point seen.
 
 Ahead scheme (Sec. III-D, ref. [20]): at time t, while ``u_t`` is being applied, predict
 ``p(x_{t+1}) = f_M(p(x_t), u_t)`` and plan from it; the first planned control is applied at t + 1.
+
+Usage (``model`` a fitted :class:`eed.model.transition.TransitionModel` with D states, U controls)::
+
+    loss = SaturatingLoss(weights=np.ones(1), C=c[None, :], a=np.full((3, 1), E_star))   # Eq. (21)
+    planner = PMPC(model, PMPCOptions(H=3))
+    fast.warm_up()                                   # compile once (numba cache) before the 40 Hz loop
+    result = planner.plan_ahead(x_t, S_t, u_now, loss, lo, hi)   # lo, hi: (H, U) boxes
+    u_next = result.u[0]                             # finite, inside [lo[0], hi[0]]
 """
 
 from __future__ import annotations
