@@ -142,13 +142,21 @@ if planned.any():
 print(f"1^T E along the trial: median {np.median(E_sum):.2f} J against E* = {E_star[0]:.2f} J")
 
 # %% [markdown]
-# What we saw when writing this (the non-`EED_FAST` run: 120 s of samples, seed 0, on a busy 2-core
-# machine): the first trial, exploring inside the state-aware box before any model existed, already
-# walked the 20 m; so did trial 2 with the models; the later trials fell after 2-19 m and the
-# evaluation trial fell at 5.6 m; the one-step prediction of $\mathbf 1^\top\mathbf E$ was off by a median 0.14 J, and the
-# plans took a median 10 ms (95th percentile 24 ms). One run of a quarter of the paper's budget says
-# nothing about success rates — those need the paper's 480 s and many seeds (Fig. 5, 7) — but it shows
-# where to look: the curve, the energy against $E^*$, the prediction error, the planning time.
+# What we saw when writing this (the non-`EED_FAST` run: 120 s of samples, seed 0, 2-core machine), in
+# two runs of this very notebook:
+#
+# * run A (machine busy with other jobs): the first trial, exploring inside the state-aware box before
+#   any model existed, already walked the 20 m, and so did trial 2 with the models; the six later trials
+#   fell after 1-19 m and the evaluation trial fell at 5.6 m. One-step error of $\mathbf 1^\top\mathbf E$: median 0.14 J;
+#   plans: median 10 ms, 95th percentile 24 ms.
+# * run B (quieter machine; the figure in `docs/img/tutorial_08_learning.png`): trials 0, 2 and 3 reached
+#   20 m, trial 1 fell at 13.9 m, and the evaluation trial walked 20 m. One-step error: median 0.08 J;
+#   plans: median 5 ms, 95th percentile 14 ms.
+#
+# Same seed, different outcomes: the planner stops at a wall-clock deadline, so how much it optimises
+# depends on the machine's load. One run of a quarter of the paper's budget says nothing about success
+# rates — those need the paper's 480 s and many seeds (Fig. 5, 7) — but it shows where to look: the
+# curve, the energy against $E^*$, the prediction error, the planning time.
 
 # %%
 fig, (ax_c, ax_e, ax_p) = plt.subplots(1, 3, figsize=(13, 3.8), gridspec_kw={"width_ratios": [1, 1.7, 0.9]})
