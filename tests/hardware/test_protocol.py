@@ -174,3 +174,17 @@ def test_sequence_guard_accepts_each_packet_once_in_order(stream):
     # once a session is left it never comes back (retired)
     runs = [s for i, s in enumerate(sessions) if i == 0 or sessions[i - 1] != s]
     assert len(runs) == len(set(runs))
+
+
+def test_protocol_md_states_the_sizes_the_code_produces():
+    import pathlib
+    import re
+
+    text = (pathlib.Path(P.__file__).parent / "PROTOCOL.md").read_text()
+    line = re.search(r"Sizes: SENSOR_FRAME (\d+) bytes, COMMAND (\d+), HEARTBEAT (\d+), ESTOP (\d+), "
+                     r"RESET (\d+)\.", text)
+    assert line is not None
+    sizes = {k: len(v) for k, v in valid_packets().items()}
+    assert [int(g) for g in line.groups()] == [sizes[k] for k in ("sensor", "command", "heartbeat",
+                                                                   "estop", "reset")]
+    assert f"`<{P.SENSOR_PAYLOAD.format.lstrip('<')}`" in text and "`<Iq16sd`" in text and "`<4dI`" in text
