@@ -69,7 +69,8 @@ from _figures import FAST, save
 # stance moving at the speed that holds exactly $E^*$,
 
 # %%
-config = LearnConfig(samples_s=12.0 if FAST else 120.0, target_distance=4.0 if FAST else 20.0, seed=0)
+config = (LearnConfig(samples_s=10.0, target_distance=3.0, n_frequencies=50, seed=0) if FAST
+          else LearnConfig(samples_s=120.0, target_distance=20.0, seed=0))
 print(config.to_json())
 print(f"entry speed {nominal_entry_speed(config):.3f} m/s; E* = {energy.target_energy():.3f} J")
 
@@ -79,7 +80,7 @@ print(f"entry speed {nominal_entry_speed(config):.3f} m/s; E* = {energy.target_e
 # `Learner(config, RunDir(path)).run()` repeats trials until the sample budget is spent, then runs one
 # evaluation trial with the final models and no learning. From the shell the same run is
 # `eed learn --samples 120 --target-distance 20 --out runs/demo` (add `--view` to watch it, section 5).
-# Under `EED_FAST` this is a 12 s budget with a 4 m target. The planner stops at a wall-clock deadline
+# Under `EED_FAST` this is a 10 s budget with a 3 m target and M = 50 features. The planner stops at a wall-clock deadline
 # (20 ms), so runs on a busy machine differ slightly from run to run.
 
 # %%
@@ -98,7 +99,8 @@ assert abs(summary["samples_s"] - config.samples_s) < 0.05
 #
 # `RunDir` keeps everything needed to resume after a crash (`eed learn --resume DIR`) and to replay:
 # `config.json`, `trials/trial_NNNN.npz` (each trial's transitions per phase — `ds_X, ds_U, ds_Xn, ...` — and
-# its per-step log `log_*`), `models/ds.npz`, `models/ss.npz`, and one `metrics.jsonl` line per trial.
+# its per-step log `log_*`), `models/ds.npz`, `models/ss.npz`, and one `metrics.jsonl` line per trial
+# (the listing below shows what this version of the package writes).
 
 # %%
 out = RunDir(run_dir)
