@@ -3,4 +3,4 @@
 # live browser view. Extra arguments go to `eed learn` (see `eed learn --help`).
 source "$(dirname "$0")/_venv.sh" test
 export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
-exec eed learn --view --out runs/main "$@"
+exec eed learn --view --out "runs/main-$(date +%Y%m%d-%H%M%S)" "$@"

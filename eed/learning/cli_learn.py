@@ -10,6 +10,10 @@ from pathlib import Path
 from eed.learning.config import CONTROL_SPACES, STATES, TERRAINS, LearnConfig
 
 
+class StopRequested(Exception):
+    """The live view's --max-seconds ran out: stop the run as after Ctrl-C (samples kept)."""
+
+
 def add_arguments(parser) -> None:
     parser.add_argument("--state", choices=STATES, default="eed",
                         help="state formulation: eed (Eq. 16, ours), tde2 (Eq. 32), standard (Eq. 31)")
@@ -65,25 +69,34 @@ def run(args) -> int:
             print(f"eed learn --robot: the hardware layer is not available ({exc})", file=sys.stderr)
             return 2
         env = robot_env(args.robot)
+    else:
+        from eed.learning.mbrl import make_env
+        env = make_env(config)  # the replica with this run's terrain and spring damping
     viewer = None
     on_step = None
     if args.view:
         from viz.live import start_live_view
-        viewer = start_live_view(host=args.host, port=args.port, max_seconds=args.max_seconds,
-                                 env=env)
-        on_step = viewer.push
+        viewer = start_live_view(host=args.host, port=args.port, max_seconds=args.max_seconds, env=env)
+
+        def on_step(record):
+            viewer.push(record)
+            if viewer.expired:
+                raise StopRequested(f"--max-seconds {args.max_seconds} reached")
     try:
-        learner = Learner(config, out, env=env if env is not None else (viewer.env if viewer else None),
-                          progress=not args.quiet, on_step=on_step, resume=bool(args.resume))
+        learner = Learner(config, out, env=env, progress=not args.quiet, on_step=on_step,
+                          resume=bool(args.resume))
     except (ValueError, FileExistsError, FileNotFoundError) as exc:
         print(f"eed learn: {exc}", file=sys.stderr)
+        if viewer is not None:
+            viewer.stop()
         return 2
     try:
         summary = learner.run()
-    except KeyboardInterrupt:
-        print(f"\need learn: interrupted; samples are saved. Continue with: eed learn --resume {out.path}",
+    except (KeyboardInterrupt, StopRequested) as exc:
+        why = "interrupted" if isinstance(exc, KeyboardInterrupt) else str(exc)
+        print(f"\need learn: {why}; samples are saved. Continue with: eed learn --resume {out.path}",
               file=sys.stderr)
-        return 130
+        return 130 if isinstance(exc, KeyboardInterrupt) else 0
     finally:
         if viewer is not None:
             viewer.stop()

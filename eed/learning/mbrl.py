@@ -116,13 +116,20 @@ class Learner:
         else:
             out.create(config)
         self.env = env if env is not None else make_env(config)
+        from eed.planner import fast
+        fast.warm_up()  # compile (or load from numba's cache) the planner kernels before trial 0
         self.agent = WalkingAgent(config)
         self.agent.dataset = out.load_dataset(self.agent.layout.dim())
         self.trials = out.metrics()
         self.progress = Progress(config.samples_s, progress)
-        self.on_step = on_step
+        self._on_step = on_step
         if len(self.agent.dataset):
             self.agent.set_models(fit_models(self.agent.dataset, config))
+
+    def on_step(self, record: dict) -> None:
+        """Forward a step record (with the run's samples so far) to the caller's hook (the viewer)."""
+        if self._on_step is not None:
+            self._on_step({**record, "samples_s": self.samples_s})
 
     @property
     def samples_s(self) -> float:
