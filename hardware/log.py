@@ -11,8 +11,9 @@ tutorials and any other language without this package (msgpack is not installed,
 struct+numpy bytes would have to be versioned by hand for every new planner output); the binary
 length + CRC framing is what makes a torn tail detectable, which plain JSON lines cannot promise.
 Each record is handed to the OS as soon as it is appended (a SIGKILL loses nothing already
-appended; at 40 Hz a record is ~1 kB, so ~100 write calls per second cost well under 1 ms), and
-``os.fsync`` runs at least every ``fsync_interval`` = 1 s, so a power cut loses at most ~1 s.
+appended; at 40 Hz a record is ~1 kB, so ~100 write calls per second cost well under 1 ms), and a
+background thread calls ``os.fsync`` every ``fsync_interval`` = 1 s, so a power cut loses at most
+~1 s (fsync itself takes ~12 ms, up to 100 ms, here: it must not run inside the 40 Hz loop).
 
 Readers stop at the first incomplete or corrupt record and say so (``LogContents.truncated``).
 Arrays are stored as ``{"$nd": dtype, "shape": [...], "data": [...]}`` and come back as numpy
@@ -25,6 +26,7 @@ import json
 import math
 import os
 import struct
+import threading
 import time
 import zlib
 from dataclasses import dataclass, field
@@ -113,11 +115,11 @@ def encode_record(record: dict) -> bytes:
 class TrialLog:
     """Append-only writer. Use as a context manager; every append reaches the OS immediately."""
 
-    def __init__(self, path: str | os.PathLike, meta: dict | None = None, fsync_interval: float = 1.0,
-                 clock=time.monotonic) -> None:
+    def __init__(self, path: str | os.PathLike, meta: dict | None = None, fsync_interval: float = 1.0) -> None:
         self.path = Path(path)
+        if not fsync_interval > 0:
+            raise ValueError(f"fsync_interval must be positive, got {fsync_interval!r}")
         self.fsync_interval = fsync_interval
-        self.clock = clock
         new = not self.path.exists() or self.path.stat().st_size == 0
         if not new:
             contents = read_log(self.path)  # appending to an existing log: cut a torn tail first
@@ -127,18 +129,29 @@ class TrialLog:
         self._f = open(self.path, "ab", buffering=0)
         if new:
             self._f.write(MAGIC)
-        self._last_sync = self.clock()
         self.records = 0
+        self._synced = 0
+        self._stop = threading.Event()
+        # fsync (~12 ms, up to 100 ms measured on this machine) runs in a thread, never in the
+        # caller's 40 Hz loop
+        self._syncer = threading.Thread(target=self._sync_loop, name="trial-log-fsync", daemon=True)
+        self._syncer.start()
         if meta is not None:
             self.append({"kind": "meta", **meta})
+
+    def _sync_loop(self) -> None:
+        while not self._stop.wait(self.fsync_interval):
+            if self.records != self._synced:
+                n = self.records
+                try:
+                    os.fsync(self._f.fileno())
+                except (OSError, ValueError):  # closed meanwhile
+                    return
+                self._synced = n
 
     def append(self, record: dict) -> None:
         self._f.write(encode_record(record))  # unbuffered: one write(2) per record
         self.records += 1
-        now = self.clock()
-        if now - self._last_sync >= self.fsync_interval:
-            os.fsync(self._f.fileno())
-            self._last_sync = now
 
     # convenience writers for the record kinds of LOG_FORMAT.md
     def trial_start(self, trial: int, **info) -> None:
@@ -164,6 +177,8 @@ class TrialLog:
         self.append({"kind": "trial_end", "trial": trial, "reason": reason, **info})
 
     def close(self) -> None:
+        self._stop.set()
+        self._syncer.join(timeout=5.0)
         if not self._f.closed:
             os.fsync(self._f.fileno())
             self._f.close()

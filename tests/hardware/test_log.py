@@ -136,3 +136,28 @@ def test_sigkill_loses_at_most_the_last_second(tmp_path):
     assert lost < 1.0, f"lost {lost:.3f} s of records"
     assert ticks[-1]["x"].tolist() == (np.arange(8.0) * ticks[-1]["i"]).tolist()
     print(json.dumps({"records": len(ticks), "lost_s": lost, "truncated_tail": c.truncated}))
+
+
+def test_fsync_runs_in_the_background_not_in_append(tmp_path, monkeypatch):
+    import threading
+
+    import hardware.log as L
+
+    threads = []
+    real_fsync = L.os.fsync
+
+    def slow_fsync(fd):
+        threads.append(threading.current_thread() is threading.main_thread())
+        time.sleep(0.1)                      # a slow disk (100 ms was measured here)
+        real_fsync(fd)
+
+    monkeypatch.setattr(L.os, "fsync", slow_fsync)
+    log = TrialLog(tmp_path / "bg.eedlog", fsync_interval=0.1)
+    t_end = time.monotonic() + 0.8
+    while time.monotonic() < t_end:
+        log.append({"kind": "tick", "x": np.arange(16.0)})
+        time.sleep(0.005)
+    log.close()
+    assert threads.count(False) >= 3         # the background thread synced, about every 0.2 s
+    assert threads.count(True) == 1          # the caller's thread only in close(), never in append
+    assert len(read_log(tmp_path / "bg.eedlog").of_kind("tick")) == log.records

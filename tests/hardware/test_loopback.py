@@ -182,3 +182,39 @@ def test_robot_env_over_udp_logs_every_step(tmp_path):
     seqs = [r["seq"] for r in log.of_kind("sensor")]
     assert seqs == sorted(seqs) and len(set(seqs)) == 21
     assert report["accepted"]["COMMAND"] >= 20
+
+
+def test_fuzzed_datagrams_to_the_controller_are_counted_and_never_returned():
+    import socket
+
+    emu = EmulatorProcess(max_seconds=20)
+    try:
+        robot = open_robot(f"127.0.0.1:{emu.port}")
+        udp = robot.robot
+        robot.start_trial(seed=3)
+        frame = robot.read()
+        rng = random.Random(11)
+        attacker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        target = udp.sock.getsockname()
+        good = P.encode_sensor_frame(frame, session=12345)      # corrupted below: never valid
+        sent = 0
+        for _ in range(50):
+            attacker.sendto(bytes(rng.randrange(256) for _ in range(rng.randrange(300))), target)
+            bad = bytearray(good)
+            bad[rng.randrange(len(bad))] ^= 1 << rng.randrange(8)
+            attacker.sendto(bytes(bad), target)
+            attacker.sendto(P.encode_command(np.ones(4), session=1, seq=1, stamp=0.0), target)
+            sent += 3
+        attacker.close()
+        seqs = []
+        for _ in range(10):
+            f = robot.read()
+            seqs.append(f.seq)
+            robot.send(np.zeros(4))
+        robot.close()
+        emu.report()
+    finally:
+        emu.kill()
+    assert seqs == sorted(seqs) and len(set(seqs)) == 10        # only the robot's frames, in order
+    assert sum(udp.rejected.values()) == sent
+    assert udp.rejected["unexpected_type"] == 50               # the COMMANDs sent to the controller
