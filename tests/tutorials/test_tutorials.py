@@ -100,9 +100,11 @@ def _run_tutorial(path: Path, workdir: Path) -> Run:
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory) -> dict[str, Run]:
-    """Every tutorial run once, up to one per CPU at a time (each is single-threaded)."""
-    jobs = {p.name: tmp_path_factory.mktemp(p.stem) for p in TUTORIALS}
+def runs(request, tmp_path_factory) -> dict[str, Run]:
+    """Every *selected* tutorial run once, up to one per CPU at a time (each is single-threaded)."""
+    selected = [item.callspec.params["path"] for item in request.session.items
+                if getattr(item, "originalname", "") == "test_tutorial_runs_as_a_script"]
+    jobs = {p.name: tmp_path_factory.mktemp(p.stem) for p in selected}
     with ThreadPoolExecutor(max_workers=max(1, os.cpu_count() or 1)) as pool:
         futures = {name: pool.submit(_run_tutorial, TUTORIALS_DIR / name, wd) for name, wd in jobs.items()}
         return {name: f.result() for name, f in futures.items()}
