@@ -32,7 +32,13 @@ from hardware.safety import KeyboardEStop, SafeRobot
 
 
 class HardwareEnv:
-    """A :class:`SafeRobot` with the replica's ``reset/step/distance`` interface."""
+    """A :class:`SafeRobot` with the replica's ``reset/step/distance`` interface.
+
+    It deliberately has no ``hip_state``: a robot knows its CoM only from the support leg (Table I),
+    and ``run_trial`` then judges falls from that estimate, as on the paper's hardware."""
+
+    is_hardware = True
+    """Marker for the learning loop (e.g. to use PlannerParams.delta_hw = 0.6 rad/s, Sec. IV-C4)."""
 
     def __init__(self, robot: SafeRobot, log: TrialLog | None = None, boom: BoomParams = BoomParams(),
                  terrain: str = "flat") -> None:
