@@ -176,7 +176,7 @@ assert np.median(err) < 0.15
 
 # %% [markdown]
 # The planner moves the energy sum to each new target within a few steps and holds it there — with a
-# model learnt from 20-30 s of random pumping and no hand-written controller. That is the DS half of the
+# model learnt from 8 s (`EED_FAST`) to 25 s of random pumping and no hand-written controller. That is the DS half of the
 # paper's walking controller in miniature: Eq. (21) asks for "energy $E^*$", and the model knows which
 # knee motion supplies it.
 #
