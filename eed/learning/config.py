@@ -37,8 +37,9 @@ class LearnConfig:
     initial_speed: float | None = param(
         None, "v_0", "m/s",
         "interpretation L1 (the paper does not say how trials start): None starts each trial in the DS "
-        "stance moving at the gait's nominal DS entry speed sqrt(2 (E* - E_g,stance) / m) (~0.70 m/s), "
-        "the energy Eq. (8) assumes; 0 starts from rest (Eq. 25 then asks for a 2.7 J kick)")
+        "stance moving at the gait's nominal DS entry speed sqrt(2 (E* - E_g,stance) / m) (~0.70 m/s, "
+        "the energy Eq. (8) assumes) times U(0.85, 1.15) from the trial's seed; a number fixes the "
+        "speed (0 = from rest: Eq. 25 then asks for a 2.7 J kick)")
     spring_damping: float | None = param(
         None, "c", "N m s/rad", "replica default when None (eed.sim.robot.ReplicaParams); set for the harder condition")
 

@@ -59,9 +59,19 @@ def nominal_entry_speed(config: LearnConfig) -> float:
     return float(np.sqrt(max(2.0 * (energy.target_energy(r, g) - E_g_stance) / r.m, 0.0)))
 
 
-def reset_kwargs(config: LearnConfig) -> dict:
-    speed = nominal_entry_speed(config) if config.initial_speed is None else config.initial_speed
-    return {"initial_speed": speed}
+START_SPEED_SPREAD = 0.15
+"""Interpretation L1: each trial starts at the nominal DS entry speed times U(1 - 0.15, 1 + 0.15),
+drawn from the trial's seed, so that trials (and evaluation batches on flat ground, where the seed
+draws no terrain) differ; chosen here before any ablation result, the same for every variant."""
+
+
+def reset_kwargs(config: LearnConfig, seed: int) -> dict:
+    """Start condition of a trial: its initial forward speed (interpretation L1)."""
+    if config.initial_speed is not None:
+        return {"initial_speed": config.initial_speed}
+    rng = np.random.default_rng(seed)
+    spread = rng.uniform(1.0 - START_SPEED_SPREAD, 1.0 + START_SPEED_SPREAD)
+    return {"initial_speed": nominal_entry_speed(config) * spread}
 
 
 def fit_models(dataset: Dataset, config: LearnConfig) -> dict[str, TransitionModel]:
@@ -154,7 +164,8 @@ class Learner:
         result = run_trial(self.env, self.agent, trial=index, seed=trial_seed(self.config, index),
                            target_distance=self.config.target_distance,
                            max_steps=max(1, min(self._max_steps(), remaining)),
-                           on_step=self.on_step, reset_kwargs=reset_kwargs(self.config),
+                           on_step=self.on_step,
+                           reset_kwargs=reset_kwargs(self.config, trial_seed(self.config, index)),
                            on_flush=lambda log: self.out.save_partial(arrays(log)))
         if result.reason == "timeout" and result.steps == remaining:
             result.reason = "budget"  # the sample budget ended the trial
@@ -203,7 +214,8 @@ def evaluate_models(config: LearnConfig, models: dict, env, n: int = 1, seed_off
     for i in range(n):
         r = run_trial(env, agent, trial=seed_offset + i, seed=trial_seed(config, seed_offset + i),
                       target_distance=config.target_distance, max_steps=int(config.max_trial_s * 40),
-                      on_step=on_step, reset_kwargs=reset_kwargs(config))
+                      on_step=on_step,
+                      reset_kwargs=reset_kwargs(config, trial_seed(config, seed_offset + i)))
         results.append(r)
     first = results[0]
     out = {"success": first.success, "distance_m": round(first.distance_m, 4), "reason": first.reason}
