@@ -26,6 +26,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--frequencies", type=int, default=100, help="LGM-FF frequencies M")
     parser.add_argument("--spring-damping", type=float, default=None,
                         help="override the replica's spring damping, N m s/rad (harder conditions)")
+    parser.add_argument("--initial-speed", type=float, default=None,
+                        help="start speed of every trial, m/s (default: nominal DS entry speed +-15%%, "
+                             "deviation L1; 0 = from rest)")
     parser.add_argument("--target-distance", type=float, default=20.0, help="m (Sec. III-D: 20 m)")
     parser.add_argument("--out", default=None, help="run directory (default: runs/<state>-<seed>)")
     parser.add_argument("--resume", default=None, metavar="DIR", help="continue a run after a crash")
@@ -44,7 +47,7 @@ def config_from_args(args) -> LearnConfig:
     return LearnConfig(state=args.state, control_space=args.control_space, terrain=args.terrain,
                        speed=args.speed, seed=args.seed, samples_s=args.samples,
                        n_frequencies=args.frequencies, target_distance=args.target_distance,
-                       spring_damping=args.spring_damping)
+                       spring_damping=args.spring_damping, initial_speed=args.initial_speed)
 
 
 def run(args) -> int:
