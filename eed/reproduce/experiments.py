@@ -1,0 +1,225 @@
+"""The experiments of Sec. V-A (Figs. 5, 7-10) as sweeps of ``eed learn`` attempts, and their tasks.
+
+An *attempt* is one learning run from scratch (Sec. III-D, Fig. 4) of one variant with one seed, in
+its own run directory ``<runs>/<variant>/seed_<k>`` (the :class:`eed.learning.rundir.RunDir`
+format). An attempt is finished when its ``metrics.jsonl`` and ``summary.json`` exist; a finished
+attempt is never re-run, an unfinished one is resumed (``Learner(..., resume=True)``), so a sweep
+that was interrupted continues where it stopped. Evaluations of saved models (Fig. 5's success vs
+sample duration, Fig. 10's cross-performing) are cached as JSON files under
+``<run dir>/reproduce/`` the same way.
+
+Success of an attempt at sample duration ``d`` ("the models after d s of samples"): the models
+saved after the trial in which the cumulative sample duration first reaches ``d`` are evaluated in a
+fresh trial without learning (``eed.learning.mbrl.evaluate_models``, the evaluation seed the closing
+evaluation of ``eed learn`` uses); at the run's full budget that *is* the run's closing evaluation.
+When a run directory does not hold per-trial models, the outcome of the learning trial that starts
+at or after ``d`` is used instead, and labelled ``trial`` rather than ``eval``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from eed.learning.config import LearnConfig
+
+PAPER_SAMPLES_S = 480.0
+"""Sec. V-A: the target sample duration in simulation."""
+
+QUICK = {"attempts": 2, "samples_s": 4.0, "target_distance": 1.0, "max_trial_s": 4.0}
+"""``--quick``: a smoke run of the whole pipeline (tests), not a measurement."""
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One bar of a figure: a name (its run-directory name), a label and the LearnConfig fields it sets."""
+
+    name: str
+    label: str
+    overrides: dict = field(default_factory=dict)
+    paper: str = ""
+    """The paper's value for this variant, as printed (text or figure caption)."""
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    title: str
+    variants: tuple[Variant, ...]
+    target_distance: float = 20.0
+    checkpoints: tuple[float, ...] = (30.0, 60.0, 120.0, 240.0, 480.0)
+    """Sample durations (s) at which the success rate is reported (clipped to the budget)."""
+
+
+FIG5 = Experiment("fig5", "Fig. 5: energy in the state (all with the state-aware control space)", (
+    Variant("eed", "Ours (energy state, Eq. 16, D = 9)", {"state": "eed"},
+            "highest success (bars in Fig. 5; no number in the text)"),
+    Variant("tde2", "TDE2-MBRL (Eq. 32, D = 13)", {"state": "tde2"}, "below ours (Fig. 5)"),
+    Variant("standard", "Standard MBRL (Eq. 31, D = 16)", {"state": "standard"}, "below ours (Fig. 5)"),
+))
+
+FIG7 = Experiment("fig7", "Fig. 7: constraining the pMPC control space (energy state)", (
+    Variant("ours", "Ours (state-aware, Eq. 24-30)", {"control_space": "state-aware"},
+            "97.1 % after 120 s of samples"),
+    Variant("nopmpc", "No pMPC (u* applied)", {"control_space": "none"}, "0 % (never walks)"),
+    Variant("standard-pmpc", "Standard pMPC (full actuator range)", {"control_space": "full"},
+            "learns slowly (below ours at every duration)"),
+))
+
+FIG9 = Experiment("fig9", "Fig. 9: uneven terrain", (
+    Variant("rough10", "0-10 mm", {"terrain": "rough10"}, "> 95 %"),
+    Variant("rough15", "0-15 mm", {"terrain": "rough15"}, "> 80 %"),
+), target_distance=10.0, checkpoints=(480.0,))
+
+FIG10 = Experiment("fig10", "Fig. 10: CoM peak speed v_p", (
+    Variant("v0.3", "v_p = 0.3 m/s", {"speed": "0.3"}, "> 90 %"),
+    Variant("v0.7", "v_p = 0.7 m/s", {"speed": "0.7"}, "> 90 %"),
+    Variant("alternating", "alternating 0.3 / 0.7 every 5 m", {"speed": "alternating"}, "> 90 %"),
+), target_distance=30.0, checkpoints=(480.0,))
+
+CROSS = (("v0.3", "0.7", "models learned at 0.3 m/s walking at 0.7 m/s", "> 75 %"),
+         ("v0.7", "0.3", "models learned at 0.7 m/s walking at 0.3 m/s", "> 75 %"))
+"""Fig. 10's cross-performing: (source variant, evaluation speed, label, paper)."""
+CROSS_TRIALS = 5
+"""Fig. 10 caption: "average walking distance over five trials"."""
+
+FIG6_8_VARIANT = Variant("ours", "Ours (energy state, state-aware)", {})
+"""Figs. 6 and 8 show runs of our approach (the same runs as Fig. 7's "ours" when --runs points there)."""
+
+EXPERIMENTS = {"fig5": FIG5, "fig7": FIG7, "fig9": FIG9, "fig10": FIG10,
+               "fig6": Experiment("fig6", "Fig. 6: actual vs predicted energy state", (FIG6_8_VARIANT,)),
+               "fig8": Experiment("fig8", "Fig. 8: swing-leg trajectories early vs late", (FIG6_8_VARIANT,))}
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One learning run of a sweep."""
+
+    experiment: str
+    variant: str
+    seed: int
+    run_dir: str
+    config: LearnConfig
+
+
+def base_config(experiment: Experiment, samples_s: float, quick: bool) -> dict:
+    kw = {"samples_s": samples_s, "target_distance": experiment.target_distance}
+    if quick:
+        kw.update(samples_s=QUICK["samples_s"], target_distance=QUICK["target_distance"],
+                  max_trial_s=QUICK["max_trial_s"])
+    return kw
+
+
+def attempts(experiment: Experiment, runs: Path, n: int, samples_s: float, quick: bool = False,
+             variants: tuple[Variant, ...] | None = None) -> list[Attempt]:
+    """Seeds ``0..n-1`` of every variant, seed-major (so an interrupted sweep has as many seeds of each)."""
+    if n < 1:
+        raise ValueError(f"--attempts must be >= 1, got {n}")
+    kw = base_config(experiment, samples_s, quick)
+    out = []
+    for seed in range(n):
+        for v in variants or experiment.variants:
+            cfg = LearnConfig(**{**kw, **v.overrides, "seed": seed})
+            out.append(Attempt(experiment.name, v.name, seed, str(runs / v.name / f"seed_{seed}"), cfg))
+    return out
+
+
+# --- tasks (module-level: they run in worker processes or on Ray nodes) --------------------------------
+
+
+def is_finished(run_dir: str | os.PathLike) -> bool:
+    p = Path(run_dir)
+    return (p / "metrics.jsonl").exists() and (p / "summary.json").exists()
+
+
+def learn_task(run_dir: str, config_json: str) -> dict:
+    """Run (or resume, or skip if finished) one attempt; returns its summary (``Learner.run()``)."""
+    from eed.learning.mbrl import Learner
+    from eed.learning.rundir import RunDir
+
+    path = Path(run_dir)
+    config = LearnConfig.from_json(config_json)
+    if is_finished(path):
+        saved = RunDir(path).config()
+        if saved != config:
+            raise ValueError(f"{path} holds a finished run with another config:\n{saved}\nwanted:\n{config}")
+        return json.loads((path / "summary.json").read_text())
+    resume = (path / "config.json").exists()
+    learner = Learner(config, RunDir(path), progress=False, resume=resume)
+    summary = learner.run()
+    if not (path / "summary.json").exists():  # a Learner that does not write it itself
+        (path / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def cumulative_samples(metrics: list[dict]) -> list[float]:
+    """Cumulative sample duration (s) at the end of each trial."""
+    total, out = 0.0, []
+    for row in metrics:
+        total += float(row.get("samples_s") or 0.0)
+        out.append(total)
+    return out
+
+
+def checkpoint_trial(metrics: list[dict], d: float) -> int | None:
+    """Index of the trial in which the cumulative samples first reach ``d`` (None: never)."""
+    for i, c in enumerate(cumulative_samples(metrics)):
+        if c >= d - 1e-9:
+            return i
+    return None
+
+
+def _cache(run_dir: str, name: str) -> Path:
+    return Path(run_dir) / "reproduce" / f"{name}.json"
+
+
+def evaluate_task(run_dir: str, trial: int | None, n: int, overrides_json: str, cache_name: str) -> dict:
+    """Evaluate the models saved after ``trial`` (None: the final models) of a finished run in ``n``
+    fresh trials without learning, under the run's config with ``overrides`` (e.g. another speed);
+    cached in ``<run_dir>/reproduce/<cache_name>.json``."""
+    from eed.learning.cli_evaluate import load_models
+    from eed.learning.mbrl import evaluate_models, make_env
+    from eed.learning.rundir import RunDir
+    from eed.model.transition import TransitionModel
+
+    cache = _cache(run_dir, cache_name)
+    if cache.exists():
+        return json.loads(cache.read_text())
+    rd = RunDir(run_dir)
+    config = dataclasses.replace(rd.config(), **json.loads(overrides_json))
+    if trial is None:
+        models = load_models(rd)
+    else:
+        arrays = rd.load_models(trial=trial)
+        models = {ph.upper(): TransitionModel.from_dict(a) for ph, a in arrays.items()}
+    if not models and config.control_space != "none":
+        raise FileNotFoundError(f"{run_dir}: no models saved for trial {trial}")
+    result = evaluate_models(config, models, make_env(config), n=n)
+    if "success_rate" not in result:
+        result["success_rate"] = float(result["success"])
+        result["distances_m"] = [result["distance_m"]]
+    result.update(trial=trial, n=n, overrides=json.loads(overrides_json))
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    tmp = cache.with_name(cache.name + ".tmp")
+    tmp.write_text(json.dumps(result))
+    os.replace(tmp, cache)
+    return result
+
+
+def has_trial_models(run_dir: str | os.PathLike, trial: int) -> bool:
+    m = Path(run_dir) / "models"
+    return any((m / f"trial_{trial:04d}_{ph}.npz").exists() for ph in ("ds", "ss"))
+
+
+def read_metrics(run_dir: str | os.PathLike) -> list[dict]:
+    from eed.learning.rundir import RunDir
+
+    return RunDir(run_dir).metrics()
+
+
+def read_summary(run_dir: str | os.PathLike) -> dict | None:
+    f = Path(run_dir) / "summary.json"
+    return json.loads(f.read_text()) if f.exists() else None

@@ -1,0 +1,272 @@
+"""eed reproduce: executors (local pool, Ray through a fake), resumable sweeps, checkpoint logic,
+Table II arithmetic, and a real quick attempt analysed into Figs. 6 and 8."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from eed.learning.config import LearnConfig
+from eed.reproduce import add_arguments, experiments as ex, figures, pipeline, tables
+from eed.reproduce.executors import LocalExecutor, RayExecutor, make_executor
+
+
+def parse(*argv: str) -> argparse.Namespace:
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    return p.parse_args(list(argv))
+
+
+# --- executors ----------------------------------------------------------------------------------------
+
+
+def test_local_pool_keeps_order_and_reports_failures():
+    out = LocalExecutor(workers=2).map(math.sqrt, [(4.0,), (-1.0,), (9.0,)])
+    assert [o["ok"] for o in out] == [True, False, True]
+    assert out[0]["value"] == 2.0 and out[2]["value"] == 3.0
+    assert "ValueError" in out[1]["error"]
+
+
+def test_executor_arguments_are_checked():
+    with pytest.raises(ValueError, match="workers"):
+        LocalExecutor(workers=0)
+    with pytest.raises(ValueError, match="local or ray"):
+        make_executor("dask")
+
+
+class FakeRay:
+    """The small part of Ray's API the executor uses; runs the tasks at once, in order."""
+
+    def __init__(self):
+        self.inits, self.submitted, self.options = [], 0, []
+
+    def init(self, address=None, ignore_reinit_error=False):
+        self.inits.append(address)
+
+    def remote(self, fn):
+        fake = self
+
+        class Task:
+            def options(self, **kw):
+                fake.options.append(kw)
+                return self
+
+            def remote(self, *args):
+                fake.submitted += 1
+                return ("ref", fn(*args))
+
+        return Task()
+
+    def get(self, refs):
+        return [r[1] for r in refs]
+
+
+def test_ray_executor_through_a_fake_cluster():
+    fake = FakeRay()
+    ex_ = RayExecutor("10.0.0.1:6379", workers=2, ray_module=fake)
+    out = ex_.map(math.sqrt, [(16.0,), (-4.0,), (1.0,)])
+    assert [o.get("value") for o in out] == [4.0, None, 1.0]
+    assert not out[1]["ok"] and "ValueError" in out[1]["error"]
+    assert fake.inits == ["10.0.0.1:6379"] and fake.submitted == 3
+    assert fake.options[0] == {"num_cpus": 1.0}
+
+
+def test_ray_missing_is_a_clear_error(tmp_path, capsys):
+    try:
+        import ray  # noqa: F401
+        pytest.skip("ray is installed here")
+    except ImportError:
+        pass
+    from eed.reproduce import run
+    rc = run(parse("fig9", "--executor", "ray", "--address", "x:1", "--out", str(tmp_path), "--attempts", "1"))
+    assert rc == 2
+    assert "pip install" in capsys.readouterr().err
+
+
+# --- checkpoints ----------------------------------------------------------------------------------------
+
+
+def test_checkpoint_trial_and_trial_outcomes():
+    metrics = [{"samples_s": 10.0, "success": False, "reason": "fall"},
+               {"samples_s": 25.0, "success": True, "reason": "target"},
+               {"samples_s": 30.0, "success": False, "reason": "fall"},
+               {"samples_s": 5.0, "success": False, "reason": "budget"}]
+    assert ex.cumulative_samples(metrics) == [10.0, 35.0, 65.0, 70.0]
+    assert [ex.checkpoint_trial(metrics, d) for d in (5, 10, 11, 35, 66, 71)] == [0, 0, 1, 1, 3, None]
+    # the trial after the one reaching d: 5 s -> trial 1 (target), 20 s -> trial 2 (fall),
+    # 40 s -> trial 3 (cut by the budget: no outcome), 70 s -> none
+    assert [figures.trial_outcome_after(metrics, d) for d in (5, 20, 40, 70)] == [True, False, None, None]
+
+
+@given(st.lists(st.floats(0.0, 60.0), min_size=1, max_size=12), st.floats(0.01, 400.0))
+def test_checkpoint_trial_is_the_first_to_reach_d(durations, d):
+    metrics = [{"samples_s": s} for s in durations]
+    cum = ex.cumulative_samples(metrics)
+    k = ex.checkpoint_trial(metrics, d)
+    if k is None:
+        assert cum[-1] < d
+    else:
+        assert cum[k] >= d - 1e-9
+        assert k == 0 or cum[k - 1] < d - 1e-9
+
+
+def test_attempts_are_seed_major_and_set_the_variant():
+    atts = ex.attempts(ex.FIG7, Path("R"), 2, 120.0)
+    assert [(a.variant, a.seed) for a in atts] == [("ours", 0), ("nopmpc", 0), ("standard-pmpc", 0),
+                                                   ("ours", 1), ("nopmpc", 1), ("standard-pmpc", 1)]
+    assert [a.config.control_space for a in atts[:3]] == ["state-aware", "none", "full"]
+    assert atts[4].run_dir == str(Path("R/nopmpc/seed_1")) and atts[4].config.samples_s == 120.0
+    # the same config as `eed learn --control-space none --seed 1 --samples 120`
+    assert atts[4].config == LearnConfig(control_space="none", seed=1, samples_s=120.0)
+    f10 = ex.attempts(ex.FIG10, Path("R"), 1, 480.0)
+    assert [a.config.speed for a in f10] == ["0.3", "0.7", "alternating"]
+    assert {a.config.target_distance for a in f10} == {30.0}
+    with pytest.raises(ValueError, match="attempts"):
+        ex.attempts(ex.FIG7, Path("R"), 0, 120.0)
+
+
+# --- resumable sweep with fake learning ----------------------------------------------------------------
+
+CALLS = []
+
+
+def fake_learn(run_dir: str, config_json: str) -> dict:
+    """Writes a finished run: seeds 0 and 2 reach 20 m in trial 1 and in the closing evaluation."""
+    CALLS.append(run_dir)
+    cfg = LearnConfig.from_json(config_json)
+    p = Path(run_dir)
+    (p / "models").mkdir(parents=True, exist_ok=True)
+    (p / "config.json").write_text(cfg.to_json())
+    ok = cfg.seed % 2 == 0 and cfg.control_space == "state-aware"
+    rows = [{"trial": 0, "samples_s": 30.0, "distance_m": 3.0, "success": False, "reason": "fall"},
+            {"trial": 1, "samples_s": 40.0, "distance_m": 20.0 if ok else 4.0, "success": ok,
+             "reason": "target" if ok else "fall"},
+            {"trial": 2, "samples_s": 50.0, "distance_m": 7.0, "success": False, "reason": "budget"}]
+    (p / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    np.savez(p / "models" / "trial_0000_ds.npz", a=np.zeros(1))
+    summary = {"samples_s": 120.0, "wall_s": 1.0, "trials": rows,
+               "evaluation": {"success": ok, "distance_m": 20.0 if ok else 2.0, "reason": "target" if ok else "fall"}}
+    (p / "summary.json").write_text(json.dumps(summary))
+    return summary
+
+
+EVALS = []
+
+
+def fake_evaluate(run_dir, trial, n, overrides_json, cache_name):
+    EVALS.append((Path(run_dir).parent.name, Path(run_dir).name, trial, cache_name))
+    return {"success": Path(run_dir).name == "seed_0", "distance_m": 1.0, "reason": "fall"}
+
+
+def test_sweep_runs_each_attempt_once_and_counts_success(tmp_path):
+    CALLS.clear()
+    EVALS.clear()
+    args = parse("fig7", "--attempts", "3", "--samples", "120", "--out", str(tmp_path), "--workers", "1",
+                 "--checkpoints", "20,120")
+    r1 = pipeline.run_target(args, "test", learn_fn=fake_learn, evaluate_fn=fake_evaluate)
+    assert len(CALLS) == 9 and not r1["failed"]
+    # 120 s = the last trial: the closing evaluation (seeds 0, 2 of ours); 20 s: trial 0's models
+    assert r1["rates"]["ours"]["120"] == [2, 3]
+    assert r1["rates"]["nopmpc"]["120"] == [0, 3]
+    assert r1["rates"]["ours"]["20"] == [1, 3]  # fake_evaluate: only seed_0 walks
+    assert sorted(e[3] for e in EVALS) == ["eval_trial0000"] * 9
+    for f in r1["files"]:
+        assert Path(f).stat().st_size > 0
+    csv_lines = (tmp_path / "fig7.csv").read_text().splitlines()
+    assert len(csv_lines) == 10 and csv_lines[0].startswith("experiment,variant,seed")
+    md = (tmp_path / "fig7.md").read_text()
+    assert "97.1 %" in md and "2/3 = 67 %" in md
+    # second call: everything finished -> no learning at all
+    r2 = pipeline.run_target(args, "test", learn_fn=fake_learn, evaluate_fn=fake_evaluate)
+    assert len(CALLS) == 9 and r2["rates"] == r1["rates"]
+
+
+def test_learn_task_skips_a_finished_run_and_refuses_another_config(tmp_path, monkeypatch):
+    cfg = LearnConfig(seed=3, samples_s=120.0)
+    run_dir = str(tmp_path / "ours" / "seed_3")
+    fake_learn(run_dir, cfg.to_json())
+
+    import eed.learning.mbrl as mbrl
+
+    def boom(*a, **k):
+        raise AssertionError("a finished attempt must not be re-run")
+
+    monkeypatch.setattr(mbrl, "Learner", boom)
+    assert ex.learn_task(run_dir, cfg.to_json())["samples_s"] == 120.0
+    with pytest.raises(ValueError, match="another config"):
+        ex.learn_task(run_dir, LearnConfig(seed=3, samples_s=240.0).to_json())
+
+
+# --- Table II -------------------------------------------------------------------------------------------
+
+
+def test_table2_speedups_beside_the_paper():
+    bench = {"results": [{"state": "energy", "D": 9, "iteration_us": 100.0, "iteration_cpu_us": 90.0, "M": 100, "H": 3},
+                         {"state": "tde2", "D": 13, "iteration_us": 150.0, "iteration_cpu_us": 120.0},
+                         {"state": "standard", "D": 16, "iteration_us": 200.0, "iteration_cpu_us": 180.0}],
+             "settings": {"N": 2000, "repeats": 200}, "load_average": 3.0}
+    rows = tables.table2_rows(bench)
+    assert [round(r["speedup_vs_16"], 3) for r in rows] == [2.0, 1.333, 1.0]
+    assert [r["speedup_cpu_vs_16"] for r in rows] == [2.0, 1.5, 1.0]
+    assert [r["paper_iteration_ms"] for r in rows] == [0.58, 0.83, 0.99]
+    md = tables.table2_markdown(rows, bench, "eed reproduce table2")
+    assert "| Ours | 9 | 0.58 ± 4.61 % | 0.100 | 0.090 | 1.71x | 2.00x | 2.00x |" in md
+
+
+@pytest.mark.slow
+def test_table2_runs_the_benchmark(tmp_path):
+    r = pipeline.run_target(parse("table2", "--quick", "--out", str(tmp_path)), "test")
+    assert [row["D"] for row in r["results"]] == [9, 13, 16]
+    assert all(row["iteration_us"] > 0 for row in r["results"])
+    assert json.loads((tmp_path / "table2.json").read_text())["results"][0]["state"] == "energy"
+
+
+# --- a real (tiny) attempt ------------------------------------------------------------------------------
+
+
+def test_real_quick_attempt_feeds_figs_6_and_8(tmp_path):
+    """One real learning attempt (3 s of samples in trials of at most 1.5 s, 0.5 m target), its
+    per-trial model evaluation (cached), and Figs. 6 and 8 drawn from its logs by the pipeline."""
+    runs = tmp_path / "runs"
+    cfg = LearnConfig(seed=0, samples_s=3.0, target_distance=0.5, max_trial_s=1.5)
+    run_dir = str(runs / "ours" / "seed_0")
+    summary = ex.learn_task(run_dir, cfg.to_json())
+    assert summary["samples_s"] == pytest.approx(3.0)
+    assert ex.is_finished(run_dir)
+    metrics = ex.read_metrics(run_dir)
+    assert len(metrics) >= 2 and sum(m["samples_s"] for m in metrics) == pytest.approx(3.0)
+    if ex.has_trial_models(run_dir, 0):
+        e = ex.evaluate_task(run_dir, 0, 1, "{}", "eval_trial0000")
+        assert e["trial"] == 0 and e["distance_m"] >= 0.0
+        assert json.loads((Path(run_dir) / "reproduce" / "eval_trial0000.json").read_text()) == e
+    common = ("--attempts", "1", "--samples", "3", "--runs", str(runs), "--analyse-only")
+    r6 = pipeline.run_target(parse("fig6", *common, "--out", str(tmp_path / "f6")), "test")
+    assert r6["attempts"] == {"planned": 1, "finished": 1}
+    assert r6["stats"][0]["energy"] == "E_g" and r6["stats"][0]["steps"] > 0
+    assert np.isfinite(r6["stats"][0]["rmse_J"]) and (tmp_path / "f6" / "fig6.png").stat().st_size > 10_000
+    r8 = pipeline.run_target(parse("fig8", *common, "--out", str(tmp_path / "f8"), "--early", "1.5",
+                                   "--late", "1.5"), "test")
+    n_ss = 0
+    for f in sorted((Path(run_dir) / "trials").glob("trial_*.npz")):
+        with np.load(f) as z:
+            n_ss += int(np.sum(z["log_phase"] == 1))
+    errs = r8["errors"]
+    # every SS step is early (<= 1.5 s) or late (>= 1.5 s); a step exactly at 1.5 s counts in both
+    assert n_ss <= errs["early"].get("steps", 0) + errs["late"].get("steps", 0) <= n_ss + 1
+    assert (tmp_path / "f8" / "fig8.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_quick_fig7_end_to_end(tmp_path):
+    from eed.cli import main
+    assert main(["reproduce", "fig7", "--quick", "--workers", "2", "--out", str(tmp_path)]) == 0
+    text = (tmp_path / "fig7.md").read_text()
+    assert "No pMPC" in text and "/2 = " in text
+    assert len((tmp_path / "fig7.csv").read_text().splitlines()) == 7
