@@ -322,9 +322,10 @@ class Emulator:
     def advance(self) -> None:
         """Step the replica over the period sampled last, with :meth:`applied_command`.
 
-        # Deviation (deviations.md H2): a command that arrives a few ms into its period (latency + the controller's
-        # compute) acts from the period's start: MuJoCo's 25 ms step is one call of eed.sim and is
-        # not split here. A command later than ``step_deadline`` acts only from the next period.
+        # Deviation (deviations.md H2): a command that arrives a few ms into its period (latency +
+        # the controller's compute) acts from the period's start: MuJoCo's 25 ms step is one call
+        # of eed.sim and is not split here. A command later than ``step_deadline`` acts only from
+        # the next period.
         """
         u, status = self.applied_command(self._t_sample)
         if status & STATUS_WATCHDOG_HOLD:

@@ -11,7 +11,7 @@ from hardware.interface import (BoomParams, HardwareFrame, Robot, YawAccumulator
                                 wrap_angle)
 from hardware.safety import SafeRobot
 from hardware.udp_robot import UdpRobot, parse_address
-from hw_strategies import make_frame
+from tests.hardware.hw_strategies import make_frame
 
 
 def test_boom_radius_from_270_degrees_is_8_23_metres():

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, strategies as st
 
 from hardware.log import MAGIC, TrialLog, encode_record, read_log, read_log_bytes
-from hw_strategies import make_frame
+from tests.hardware.hw_strategies import make_frame
 
 
 def write_sample(path, n=20):

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, strategies as st
 
 from hardware import protocol as P
-from hw_strategies import finite, make_frame
+from tests.hardware.hw_strategies import finite, make_frame
 
 
 def valid_packets():

@@ -11,7 +11,7 @@ from eed.actuation import CommandError, joint_limits
 from eed.params import DEG, RobotParams
 from hardware import protocol as P
 from hardware.safety import EStopSwitch, KeyboardEStop, SafeRobot
-from hw_strategies import commands, make_frame, thetas
+from tests.hardware.hw_strategies import commands, make_frame, thetas
 
 ROBOT = RobotParams()
 LO, HI = joint_limits(ROBOT)
