@@ -71,8 +71,12 @@ def attempt_row(attempt: ex.Attempt, checkpoints: list[float], evals: dict) -> d
     for d in checkpoints:
         key = f"{d:g}"
         e = evals.get((attempt.run_dir, d))
+        k = ex.checkpoint_trial(metrics, d)
         if e is not None:
             row[f"success_at_{key}s"], row[f"source_at_{key}s"] = bool(e["success"]), "eval"
+        elif k is not None and ex.has_trial_models(attempt.run_dir, k):
+            # its models exist but were not evaluated (--analyse-only): not measured, not mixed in
+            row[f"success_at_{key}s"], row[f"source_at_{key}s"] = None, ""
         else:
             t = trial_outcome_after(metrics, d) if summary else None
             row[f"success_at_{key}s"], row[f"source_at_{key}s"] = t, ("trial" if t is not None else "")

@@ -71,10 +71,20 @@ def table2_markdown(rows: list[dict], bench: dict, command: str) -> str:
             f"{s.get('repeats')} interleaved repetitions, load average {bench.get('load_average', float('nan')):.1f}.\n")
 
 
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def provenance(command: str) -> str:
     """Machine, date and command of a measurement."""
     return (f"Measured {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} on {platform.node() or 'host'} "
-            f"({platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+            f"({cpu_model()}, {os.cpu_count()} cores, "
             f"load average {os.getloadavg()[0]:.1f}), command `{command}`")
 
 
