@@ -254,6 +254,8 @@ def variant_errors(run, variants, test_fraction: float = 0.25) -> dict:
             res[v] = {"all": dg.one_step_error(model, test).tolist(),
                       "noncrossed": dg.one_step_error(model, test.subset(~test.crossed)).tolist(),
                       "walking": dg.one_step_error(model, test_walk).tolist(),
+                      "loss_quantities": dg.loss_quantity_error(model, test, run.names),
+                      "loss_quantities_walking": dg.loss_quantity_error(model, test_walk, run.names),
                       "in": dg.one_step_error(model, train).tolist(),
                       "fit_s": round(time.perf_counter() - t0, 2)}
         out[ph] = {"n_train": len(train), "n_test": len(test), "n_test_noncrossed": int((~test.crossed).sum()),
@@ -261,11 +263,13 @@ def variant_errors(run, variants, test_fraction: float = 0.25) -> dict:
     return out
 
 
+def _num(v) -> str:
+    return "-" if v is None or not np.isfinite(v) else f"{v:.2f}"
+
+
 def _md_table(header: list[str], rows: list[list]) -> list[str]:
     def cell(v):
-        if isinstance(v, str):
-            return v
-        return "-" if v is None or not np.isfinite(v) else f"{v:.2f}"
+        return v if isinstance(v, str) else _num(v)
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(cell(v) for v in r) + " |" for r in rows]
     return lines
@@ -278,7 +282,7 @@ def quality_tables(root, quick: bool = False, states=STATES, variants=None) -> s
 
     root = Path(root)
     variants = list(variants or (["M40", "M100", "M200"] if quick else VARIANTS))
-    out, summary = [], []
+    out, summary, lq_rows = [], [], []
     for s in states:
         run = dg.load_run(root / s)
         res = variant_errors(run, variants)
@@ -324,9 +328,16 @@ def quality_tables(root, quick: bool = False, states=STATES, variants=None) -> s
                 out += ["", f"{ph} model, M = 100: error vs amount of data, in-sample, H-step:", ""]
                 out += _md_table(head, rows)
         for ph in dg.PHASES:
+            for q in ("E_sum", "psi_swg_w"):
+                V = res[ph]["variants"]
+                lq_rows.append([s, ph, q] + [f"{_num(V[v]['loss_quantities'].get(q))} / "
+                                             f"{_num(V[v]['loss_quantities_walking'].get(q))}" for v in variants])
             for k in ("all", "walking"):
                 summary.append([s, ph, k] + [float(np.nanmean(res[ph]["variants"][v][k])) for v in variants])
     table = _md_table(["state", "phase", "test samples"] + [f"{v}" for v in variants], summary)
+    table += ["", "### The loss quantities: E_sum = E_g + E_R + E_T + E_S (DS, Eq. 21) and psi^w_swg = "
+              "psi_swg + theta_T (SS, Eq. 23), one-step out-of-sample (all / walking test trials)", ""]
+    table += _md_table(["state", "phase", "quantity"] + variants, lq_rows)
     return "\n".join(["### Summary: mean over dimensions of the out-of-sample one-step error", "",
                       "test samples: all held-out samples, or those of the walking trials (>= "
                       f"{WALKING_TRIAL_S:.0f} s, no fall transient)", ""] + table + out)

@@ -214,6 +214,41 @@ def h_step_error(model: TransitionModel, data: PhaseData, H: int) -> tuple[np.nd
     return normalised_rmse(true - base, pred - base), int(starts.size)
 
 
+def loss_quantities(names, X) -> dict[str, np.ndarray]:
+    """The quantities the planner's losses act on, from state vectors (N, D) of any formulation:
+    ``E_sum = E_g + E_R + E_T + E_S`` (Eq. 21 compares it with E*; for the standard state Eq. 18 from
+    P_z, P_R_dot, P_T_dot and the springs) and ``psi_swg_w = psi_swg + theta_T`` (Eq. 33, tracked by
+    Eq. 23 with phi_swg)."""
+    from eed import energy
+    from eed.params import RobotParams
+
+    X = np.atleast_2d(np.asarray(X, dtype=float))
+    col = {n: X[:, i] for i, n in enumerate(names)}
+    out = {"psi_swg_w": col["psi_swg"] + col["theta_T"]}
+    if "E_g" in col:
+        out["E_sum"] = col["E_g"] + col["E_R"] + col["E_T"] + col["E_S"]
+    elif "P_z" in col:
+        r = RobotParams()
+        springs = np.stack([col[f"theta_spr_{j}"] for j in ("1L", "2L", "1R", "2R")], axis=-1)
+        E = energy.energy_vector(col["P_z"], col["P_R_dot"], col["P_T_dot"], springs,
+                                 np.asarray(r.spring_constants), r.m, r.g)
+        out["E_sum"] = E.sum(axis=-1)
+    return out
+
+
+def loss_quantity_error(model, data: PhaseData, names) -> dict[str, float | None]:
+    """Normalised one-step error of :func:`loss_quantities` (change of the quantity over one step)."""
+    if len(data) < 2:
+        return {}
+    mean, _ = model.predict(data.X, data.U)
+    q0, q1, qp = (loss_quantities(names, A) for A in (data.X, data.Xn, mean))
+    out = {}
+    for k in q0:
+        e = normalised_rmse((q1[k] - q0[k])[:, None], (qp[k] - q0[k])[:, None])[0]
+        out[k] = None if not np.isfinite(e) else round(float(e), 4)
+    return out
+
+
 class LinearModel:
     """Least-squares linear baseline ``x_{t+1} - x_t = [x, u, 1] W`` (a reference, not the paper's model)."""
 
@@ -269,7 +304,7 @@ def _finite_list(a) -> list:
 
 def diagnose_phase(data: PhaseData, train_trials: list[int], test_trials: list[int],
                    counts: dict[int, int], options: DiagnoseOptions, n_frequencies: int,
-                   seed: int) -> dict:
+                   seed: int, names=()) -> dict:
     """The data-amount curve of one phase's model: for each training fraction, out-of-sample (all
     test samples and those without a phase switch) and in-sample one-step error, and the
     out-of-sample H-step error, per dimension."""
@@ -283,12 +318,13 @@ def diagnose_phase(data: PhaseData, train_trials: list[int], test_trials: list[i
                "train_s": sum(counts[t] for t in used) / 40.0}
         if len(train) < 2 or (not options.include_crossed and int((~train.crossed).sum()) < 2):
             row.update(one_step_out=None, one_step_out_noncrossed=None, one_step_in=None,
-                       h_step_out=None, h_windows=0)
+                       h_step_out=None, h_windows=0, loss_quantities_out={})
             rows.append(row)
             continue
         model = fit_model(train, options, n_frequencies, seed)
         h_err, windows = h_step_error(model, test, options.horizon)
-        row.update(one_step_out=_finite_list(one_step_error(model, test)),
+        row.update(loss_quantities_out=loss_quantity_error(model, test, names),
+                   one_step_out=_finite_list(one_step_error(model, test)),
                    one_step_out_noncrossed=_finite_list(one_step_error(model, test_nc)),
                    one_step_in=_finite_list(one_step_error(model, train)),
                    h_step_out=_finite_list(h_err), h_windows=windows)
@@ -311,8 +347,8 @@ def diagnose(run: RunData, options: DiagnoseOptions = DiagnoseOptions()) -> dict
                   "first_test_trial": test_trials[0],
                   "train_s": sum(counts[t] for t in train_trials) / 40.0,
                   "test_s": sum(counts[t] for t in test_trials) / 40.0},
-        "phases": {ph: diagnose_phase(run.phases[ph], train_trials, test_trials, counts, options, M, seed)
-                   for ph in PHASES},
+        "phases": {ph: diagnose_phase(run.phases[ph], train_trials, test_trials, counts, options, M, seed,
+                                      run.names) for ph in PHASES},
         "planner": planner_bound_stats(run.logs),
     }
 
@@ -385,6 +421,9 @@ def format_report(result: dict) -> str:
             vals += [last["one_step_in"][j] if last["one_step_in"] else None,
                      last["h_step_out"][j] if last["h_step_out"] else None]
             lines.append(f"{name:<{width}}" + " ".join(f"{_fmt(v):>14}" for v in vals))
+        lq = " ".join(f"{k} {_fmt(v).strip()}" for k, v in (last.get("loss_quantities_out") or {}).items())
+        if lq:
+            lines.append(f"loss quantities, one-step out at 100%: {lq}")
     pl = result["planner"]
     src = ", ".join(f"{k} {v:.0%}" for k, v in pl["source"].items() if v is not None)
     lines += ["", f"planner: {pl['steps']} logged steps ({src or 'none'})"]

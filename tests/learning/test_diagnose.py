@@ -280,3 +280,26 @@ def test_cli_evaluate_runs_saved_models(tmp_path, capsys):
     assert out["reason"] in ("fall", "back", "target", "timeout")
     assert cli_evaluate.run(_args(cli_evaluate, [str(tmp_path / "nothing")])) == 2
     assert cli_evaluate.run(_args(cli_evaluate, [str(rd.path), "--trials", "0"])) == 2
+
+
+def test_loss_quantities_agree_between_state_formulations():
+    from eed.params import RobotParams
+    from eed.states import STATE_FORMULATIONS
+
+    r = RobotParams()
+    eed_names = STATE_FORMULATIONS["eed"].names()
+    std_names = STATE_FORMULATIONS["standard"].names()
+    x = dict(phi_swg=0.3, psi_swg=-0.2, phi_sup=0.25, psi_sup=0.1, theta_T=-0.05)
+    # standard: P_z = 0.5 m, P_R_dot = -0.2 m/s (E_R = 0.5 m 0.04), P_T_dot = -0.6 (signed E_T < 0), springs
+    springs = np.array([0.01, -0.02, 0.03, 0.0])
+    std = {**x, "phi_swg_dot": 0.0, "psi_swg_dot": 0.0, "phi_sup_dot": 0.0, "psi_sup_dot": 0.0,
+           "P_z": 0.5, "P_R_dot": -0.2, "P_T_dot": -0.6, "theta_spr_1L": springs[0],
+           "theta_spr_2L": springs[1], "theta_spr_1R": springs[2], "theta_spr_2R": springs[3]}
+    E = [r.m * r.g * 0.5, 0.5 * r.m * 0.04, -0.5 * r.m * 0.36,
+         0.5 * float(np.dot(np.asarray(r.spring_constants), springs ** 2))]
+    eed = {**x, "E_g": E[0], "E_R": E[1], "E_T": E[2], "E_S": E[3]}
+    q_std = dg.loss_quantities(std_names, [[std[n] for n in std_names]])
+    q_eed = dg.loss_quantities(eed_names, [[eed[n] for n in eed_names]])
+    assert q_eed["E_sum"][0] == pytest.approx(sum(E), rel=1e-12)
+    assert q_std["E_sum"][0] == pytest.approx(sum(E), rel=1e-12)
+    assert q_std["psi_swg_w"][0] == q_eed["psi_swg_w"][0] == pytest.approx(-0.25)
