@@ -238,10 +238,10 @@ def test_real_quick_attempt_feeds_figs_6_and_8(tmp_path):
     cfg = LearnConfig(seed=0, samples_s=3.0, target_distance=0.5, max_trial_s=1.5)
     run_dir = str(runs / "ours" / "seed_0")
     summary = ex.learn_task(run_dir, cfg.to_json())
-    assert summary["samples_s"] == pytest.approx(3.0)
+    assert 3.0 <= summary["samples_s"] <= 3.0 + 2 / 40  # the loop may end one step past the budget
     assert ex.is_finished(run_dir)
     metrics = ex.read_metrics(run_dir)
-    assert len(metrics) >= 2 and sum(m["samples_s"] for m in metrics) == pytest.approx(3.0)
+    assert len(metrics) >= 2 and sum(m["samples_s"] for m in metrics) == pytest.approx(summary["samples_s"])
     if ex.has_trial_models(run_dir, 0):
         e = ex.evaluate_task(run_dir, 0, 1, "{}", "eval_trial0000")
         assert e["trial"] == 0 and e["distance_m"] >= 0.0
