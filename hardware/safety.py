@@ -18,6 +18,7 @@ controller cannot tell it is there, and cannot get around it when it is given on
 
 from __future__ import annotations
 
+import atexit
 import os
 import select
 import sys
@@ -119,6 +120,7 @@ class KeyboardEStop:
 
             self._saved_tty = termios.tcgetattr(self.fd)
             tty.setcbreak(self.fd)
+            atexit.register(self.stop)  # the terminal is restored even if nobody calls stop()
         self._thread = threading.Thread(target=self._run, name="keyboard-estop", daemon=True)
         self._thread.start()
         return True
