@@ -180,3 +180,27 @@ def test_keyboard_estop_thread_reads_keys_from_a_pipe():
         kb.stop()
         os.close(r)
         os.close(w)
+
+
+def test_keyboard_estop_on_a_real_terminal_uses_cbreak_and_restores_it():
+    import termios
+
+    master, slave = os.openpty()
+    before = termios.tcgetattr(slave)
+    switch = EStopSwitch()
+    kb = KeyboardEStop(switch, fd=slave)
+    try:
+        assert kb.start() is True
+        during = termios.tcgetattr(slave)
+        assert not during[3] & termios.ICANON          # single keys, no Enter needed
+        os.write(master, b"e")                          # no newline
+        deadline = time.monotonic() + 2.0
+        while not switch.engaged and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert switch.engaged
+    finally:
+        kb.stop()
+        after = termios.tcgetattr(slave)
+        os.close(master)
+        os.close(slave)
+    assert after == before
