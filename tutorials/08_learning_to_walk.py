@@ -41,7 +41,7 @@ import numpy as np
 
 from eed import energy
 from eed.learning.config import LearnConfig
-from eed.learning.mbrl import Learner, nominal_entry_speed
+from eed.learning.mbrl import START_SPEED_SPREAD, Learner, nominal_entry_speed
 from eed.learning.rundir import RunDir
 from eed.planner import fast
 
@@ -66,13 +66,15 @@ from _figures import FAST, save
 # with the *same* support leg (so the role swap at DS → SS is not a jump in the data).
 #
 # How does a trial start? The paper does not say (interpretation L1): each trial starts in the DS
-# stance moving at the speed that holds exactly $E^*$,
+# stance moving at about the speed that holds exactly $E^*$ — the nominal speed printed below, times a
+# factor drawn from $U(1 - s, 1 + s)$ by the trial's seed, so that trials differ on flat ground:
 
 # %%
 config = (LearnConfig(samples_s=10.0, target_distance=3.0, n_frequencies=50, seed=0) if FAST
           else LearnConfig(samples_s=120.0, target_distance=20.0, seed=0))
 print(config.to_json())
-print(f"entry speed {nominal_entry_speed(config):.3f} m/s; E* = {energy.target_energy():.3f} J")
+print(f"nominal entry speed {nominal_entry_speed(config):.3f} m/s, spread s = {START_SPEED_SPREAD}; "
+      f"E* = {energy.target_energy():.3f} J")
 
 # %% [markdown]
 # ## 2. Run the loop
@@ -145,20 +147,21 @@ print(f"1^T E along the trial: median {np.median(E_sum):.2f} J against E* = {E_s
 
 # %% [markdown]
 # What we saw when writing this (the non-`EED_FAST` run: 120 s of samples, seed 0, 2-core machine), in
-# two runs of this very notebook:
+# three runs of this very notebook:
 #
-# * run A (machine busy with other jobs): the first trial, exploring inside the state-aware box before
-#   any model existed, already walked the 20 m, and so did trial 2 with the models; the six later trials
-#   fell after 1-19 m and the evaluation trial fell at 5.6 m. One-step error of $\mathbf 1^\top\mathbf E$: median 0.14 J;
-#   plans: median 10 ms, 95th percentile 24 ms.
-# * run B (quieter machine; the figure in `docs/img/tutorial_08_learning.png`): trials 0, 2 and 3 reached
-#   20 m, trial 1 fell at 13.9 m, and the evaluation trial walked 20 m. One-step error: median 0.08 J;
-#   plans: median 5 ms, 95th percentile 14 ms.
+# * runs A and B (an earlier version that started every trial at exactly the nominal speed): in A (machine
+#   busy) the exploring first trial walked the 20 m, and so did trial 2; the six later trials fell after
+#   1-19 m and the evaluation fell at 5.6 m; in B (quieter machine) trials 0, 2 and 3 reached 20 m, trial 1
+#   fell at 13.9 m and the evaluation walked 20 m.
+# * run C (this version, start speeds spread by the trial seed; the figure in
+#   `docs/img/tutorial_08_learning.png`): trial 1 reached 20 m, the others fell or ran out of budget after
+#   7.5-19.2 m, and the evaluation trial fell at 1.4 m. One-step error of $\mathbf 1^\top\mathbf E$: median 0.18 J;
+#   plans: median 8.5 ms, 95th percentile 19 ms.
 #
-# Same seed, different outcomes: the planner stops at a wall-clock deadline, so how much it optimises
-# depends on the machine's load. One run of a quarter of the paper's budget says nothing about success
-# rates — those need the paper's 480 s and many seeds (Fig. 5, 7) — but it shows where to look: the
-# curve, the energy against $E^*$, the prediction error, the planning time.
+# Same seed, different outcomes between A and B: the planner stops at a wall-clock deadline, so how
+# much it optimises depends on the machine's load. A run of a quarter of the paper's budget says
+# nothing about success rates — those need the paper's 480 s and many seeds (Fig. 5, 7) — but it shows
+# where to look: the curve, the energy against $E^*$, the prediction error, the planning time.
 
 # %%
 fig, (ax_c, ax_e, ax_p) = plt.subplots(1, 3, figsize=(13, 3.8), gridspec_kw={"width_ratios": [1, 1.7, 0.9]})

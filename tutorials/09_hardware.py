@@ -195,7 +195,8 @@ assert result.reason in ("fall", "back", "target", "timeout", "joint_limit", "es
 # Read this honestly: from rest, the exploring agent does not get going — when we wrote this it was
 # stopped within a second on both (on the emulated robot by the falling-back condition, $\dot P_x \le -0.75$ m/s,
 # estimated from the noisy encoders; on the replica by a fall). The replica runs of tutorial 08 start
-# each trial *moving* at the speed that holds $E^*$ (interpretation L1), which a robot cannot be reset to.
+# each trial *moving* at about the speed that holds $E^*$ (interpretation L1), which a robot cannot be
+# reset to.
 # How the paper's robot got going is not said; the transitions recorded here still go into the DS and
 # SS buffers like any others.
 
