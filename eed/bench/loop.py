@@ -144,6 +144,7 @@ def run(args) -> int:
             plan_ms.append(float(record["plan_ms"]))
 
     misses_before = env.robot.deadline_misses
+    load_before = os.getloadavg()[0]
     t_run = time.perf_counter()
     trials = _episodes(env, agent, args.steps, seed0=0, on_step=on_step)
     run_s = time.perf_counter() - t_run
@@ -172,6 +173,8 @@ def run(args) -> int:
         "timing": "robot side excluded; steps back to back (not paced at 40 Hz)",
         "wall_s": {"warm_up_and_fit": round(warm_s, 2), "timed_run": round(run_s, 2)},
         "threads": {v: os.environ.get(v) for v in _THREAD_VARS},
+        "load_avg_1min": {"before": round(load_before, 2), "after": round(os.getloadavg()[0], 2),
+                          "cpus": os.cpu_count()},
     }
     tmp.cleanup()
     if args.json:
