@@ -80,6 +80,7 @@ FIG10 = Experiment("fig10", "Fig. 10: CoM peak speed v_p", (
     Variant("alternating", "alternating 0.3 / 0.7 every 5 m", {"speed": "alternating"}, "> 90 %"),
 ), target_distance=30.0, checkpoints=(480.0,))
 
+# Interpretation P4: final models, five evaluation trials at the other speed
 CROSS = (("v0.3", "0.7", "models learned at 0.3 m/s walking at 0.7 m/s", "> 75 %"),
          ("v0.7", "0.3", "models learned at 0.7 m/s walking at 0.3 m/s", "> 75 %"))
 """Fig. 10's cross-performing: (source variant, evaluation speed, label, paper)."""

@@ -161,6 +161,7 @@ def energy_walk(run_dir: str, trial: int) -> dict:
     with np.load(Path(run_dir) / "trials" / f"trial_{trial:04d}.npz") as z:
         t, E = z["log_t"], z["log_E"]
         mu, sd, phase = z["log_pred_E_mean"], z["log_pred_E_std"], z["log_phase"]
+    # Interpretation P3: the one-step prediction of this step's energies, made one step earlier
     ok = np.all(np.isfinite(mu), axis=1)
     stats = []
     for i, name in enumerate(ENERGY_NAMES):
@@ -218,6 +219,7 @@ def swing_samples(run_dirs: list[str], early_s: float, late_s: float) -> dict:
                 break
             with np.load(f) as z:
                 x, phase = z["log_x"], z["log_phase"]
+            # Interpretation P2: each step is early / late by the cumulative sample time at that step
             cum = offset + np.arange(1, len(phase) + 1) / 40.0
             offset = cum[-1] if len(cum) else offset
             ss = phase == 1

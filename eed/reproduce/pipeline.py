@@ -65,6 +65,7 @@ def _evaluations(args, exp, done, checkpoints, executor, evaluate_fn) -> tuple[d
     """Evaluation outcomes ``{(run_dir, d): dict}``: the closing evaluation at the full budget, the
     models after the checkpoint trial otherwise (when the run keeps per-trial models), and Fig. 10's
     cross-performing ``{(run_dir, "cross"): dict}``."""
+    # Interpretation P1: the success at d is an evaluation of the models after the trial reaching d
     evals, jobs, keys = {}, [], []
     for a in done:
         metrics = ex.read_metrics(a.run_dir)

@@ -39,6 +39,7 @@ def bench_pmpc(quick: bool = False, extra: list[str] | None = None) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+# Interpretation P5: medians of interleaved timings (the shared machine's load), ratios as the comparison
 def table2_rows(bench: dict) -> list[dict]:
     """Per state: our iteration time (wall and CPU), speed-up vs the 16-D model, beside the paper's."""
     res = {r["D"]: r for r in bench["results"]}
