@@ -33,11 +33,14 @@ class InProcessRobot:
         self.robot_side_s = 0.0
         """Wall time spent inside the emulator (the robot's side: replica steps, sensor model,
         encoding frames), so that a benchmark can leave it out of the controller's time."""
+        self.robot_side_cpu_s = 0.0
+        """The same in CPU time of this thread (``time.thread_time``)."""
 
     def _deliver(self, datagram: bytes) -> None:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         self.emulator.receive(datagram, ADDRESS, self.now)
         self.robot_side_s += time.perf_counter() - t0
+        self.robot_side_cpu_s += time.thread_time() - c0
 
     def _next(self) -> int:
         self.seq += 1
@@ -53,11 +56,12 @@ class InProcessRobot:
         """Finish the current period (step the replica) and sample the next frame, 1/f later."""
         if self.last_frame is not None:
             self.now += self.emulator.robot.dt
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         if self.emulator.step_pending:
             self.emulator.advance()
         _, datagram = self.emulator.sample(self.now)
         self.robot_side_s += time.perf_counter() - t0
+        self.robot_side_cpu_s += time.thread_time() - c0
         msg = P.decode(datagram)
         if self.guard.check(msg.header.session, msg.header.seq) is not None:  # pragma: no cover
             raise RuntimeError("the emulator sent a frame out of sequence")

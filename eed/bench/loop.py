@@ -12,7 +12,8 @@ emulated robot (:class:`hardware.local.InProcessRobot`: the MuJoCo replica behin
 with sensor noise and 14-bit encoders), with models fitted on an exploration warm-up so that the
 pMPC really plans. Time spent on the robot's side (replica step, sensor model, frame encoding) is
 measured and left out; steps are run back to back, not at wall-clock 40 Hz. A step longer than
-1/f = 25 ms is a deadline miss. Output (JSON)::
+1/f = 25 ms (wall clock) is a deadline miss; ``cpu_ms`` gives the same steps in CPU time of the
+controller's thread, which a machine shared with other work does not inflate. Output (JSON)::
 
     {"median_ms", "p99_ms", "max_ms", "deadline_misses", "steps", "stages": [...],
      "stage_ms": {"act": (energy state + ahead pMPC + controller), "hardware_io": (safety, wire
@@ -68,7 +69,8 @@ def _episodes(env, agent, steps: int, seed0: int, on_step=None):
         frame = env.reset(seed=seed0 + trial)
         agent.begin_trial(frame, trial)
         for _ in range(600):
-            before = robot_side.robot_side_s
+            before, cpu_before = robot_side.robot_side_s, robot_side.robot_side_cpu_s
+            c0 = time.thread_time()
             t0 = time.perf_counter()
             command = agent.act(frame)
             t1 = time.perf_counter()
@@ -76,10 +78,11 @@ def _episodes(env, agent, steps: int, seed0: int, on_step=None):
             t2 = time.perf_counter()
             record = agent.observe(nxt)
             t3 = time.perf_counter()
+            cpu = time.thread_time() - c0 - (robot_side.robot_side_cpu_s - cpu_before)
             io = t2 - t1 - (robot_side.robot_side_s - before)
             P_z, P_x_dot = agent.com_from_support(nxt)
             if on_step is not None:
-                on_step({"step": t3 - t0 - (robot_side.robot_side_s - before), "act": t1 - t0,
+                on_step({"step": t3 - t0 - (robot_side.robot_side_s - before), "cpu": cpu, "act": t1 - t0,
                          "hardware_io": io, "observe": t3 - t2}, record)
             done += 1
             frame = nxt
@@ -131,12 +134,14 @@ def run(args) -> int:
     warm_s = time.perf_counter() - t_warm
 
     step_s: list[float] = []
+    cpu_s: list[float] = []
     parts: dict[str, list[float]] = {"act": [], "hardware_io": [], "observe": []}
     plan_ms: list[float] = []
     sources = {0: 0, 1: 0, 2: 0}
 
     def on_step(t, record):
         step_s.append(t["step"])
+        cpu_s.append(t["cpu"])
         for k in parts:
             parts[k].append(t[k])
         sources[int(record.get("source", 1))] = sources.get(int(record.get("source", 1)), 0) + 1
@@ -159,6 +164,10 @@ def run(args) -> int:
         "steps": int(ms.size),
         "deadline_ms": deadline_ms,
         "stages": STAGES if log is not None else STAGES[:-1],
+        "cpu_ms": {"median": round(1e3 * float(np.median(cpu_s)), 4), "p99": round(1e3 * _percentile(cpu_s, 99), 4),
+                   "over_deadline": int(np.sum(np.asarray(cpu_s) * 1e3 > deadline_ms)),
+                   "note": "CPU time of the controller thread: what the step costs, without the "
+                           "waiting for a CPU that a loaded machine adds to the wall-clock numbers"},
         "stage_ms": {k: {"median": round(1e3 * float(np.median(v)), 4),
                          "p99": round(1e3 * _percentile(v, 99), 4)} for k, v in parts.items()},
         "planned_steps": len(plan_ms),
