@@ -263,6 +263,69 @@ def variant_errors(run, variants, test_fraction: float = 0.25) -> dict:
     return out
 
 
+def cross_validated_errors(run, variants, folds: int = 4) -> dict:
+    """Leave-trials-out cross-validation: every fold of consecutive trials (:func:`diagnose.trial_folds`)
+    is predicted by a model fitted on all other folds; the errors are computed over all samples pooled
+    (per dimension, and for the loss quantities). ``{phase: {variant: {"all": [...], "walking": [...],
+    "loss_quantities": {...}, "loss_quantities_walking": {...}}}}``."""
+    from eed.learning import diagnose as dg
+
+    counts = dg.samples_per_trial(run.phases)
+    fold_trials = dg.trial_folds(counts, folds)
+    base = dg.DiagnoseOptions()
+    out = {}
+    for ph in dg.PHASES:
+        data = run.phases[ph]
+        res = {}
+        for v in variants:
+            parts, preds = [], []
+            for held in fold_trials:
+                mask = np.isin(data.trial, held)
+                if mask.sum() == 0 or (~mask).sum() < 2:
+                    continue
+                model = _variant_model(v, base, run.reasons)(data.subset(~mask))
+                parts.append(data.subset(mask))
+                preds.append(model.predict(parts[-1].X, parts[-1].U)[0])
+            test = dg.PhaseData(*(np.concatenate([getattr(p, a) for p in parts])
+                                  for a in ("X", "U", "Xn", "crossed", "trial")))
+            pred = np.concatenate(preds)
+            walk = np.array([counts[int(t)] >= WALKING_TRIAL_S * 40 for t in test.trial])
+            res[v] = {"all": dg.normalised_rmse(test.Xn - test.X, pred - test.X).tolist(),
+                      "walking": dg.normalised_rmse((test.Xn - test.X)[walk], (pred - test.X)[walk]).tolist(),
+                      "loss_quantities": dg.loss_quantity_error_arrays(test.X, test.Xn, pred, run.names),
+                      "loss_quantities_walking": dg.loss_quantity_error_arrays(
+                          test.X[walk], test.Xn[walk], pred[walk], run.names)}
+        out[ph] = {"n": len(data), "folds": len(fold_trials), "variants": res}
+    return out
+
+
+def cv_tables(roots, variants, folds: int = 4, states=STATES) -> str:
+    """Markdown tables of :func:`cross_validated_errors` on the pooled data sets ``roots``."""
+    from eed.learning import diagnose as dg
+
+    rows, lq, per_dim = [], [], []
+    for s in states:
+        run = dg.pool_runs([dg.load_run(Path(r) / s) for r in roots])
+        res = cross_validated_errors(run, variants, folds)
+        for ph in dg.PHASES:
+            V = res[ph]["variants"]
+            for k in ("all", "walking"):
+                rows.append([s, ph, k] + [float(np.nanmean(V[v][k])) for v in variants])
+            for q in ("E_sum", "psi_swg_w"):
+                lq.append([s, ph, q] + [f"{_num(V[v]['loss_quantities'].get(q))} / "
+                                        f"{_num(V[v]['loss_quantities_walking'].get(q))}" for v in variants])
+            per_dim += [[s, ph, n] + [V[v]["all"][j] for v in variants] for j, n in enumerate(run.names)]
+    n_trials = len(dg.samples_per_trial(run.phases))
+    head = [f"{folds}-fold leave-trials-out cross-validation over {n_trials} trials of "
+            f"{', '.join(str(r) for r in roots)} (pooled)", ""]
+    return "\n".join(head + ["Mean over dimensions (all / walking samples as rows):", ""]
+                     + _md_table(["state", "phase", "samples"] + list(variants), rows)
+                     + ["", "Loss quantities (all / walking):", ""]
+                     + _md_table(["state", "phase", "quantity"] + list(variants), lq)
+                     + ["", "Per dimension (all samples):", ""]
+                     + _md_table(["state", "phase", "dimension"] + list(variants), per_dim))
+
+
 def _num(v) -> str:
     return "-" if v is None or not np.isfinite(v) else f"{v:.2f}"
 
@@ -351,6 +414,8 @@ def main(argv=None) -> int:
     parser.add_argument("--damping", type=float, default=None, help="spring damping, N m s/rad")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quality", metavar="DIR", help="print the model-quality tables of a data set")
+    parser.add_argument("--cv", metavar="DIR,DIR", help="cross-validated tables over these data sets, pooled")
+    parser.add_argument("--folds", type=int, default=4, help="with --cv: number of folds (default 4)")
     parser.add_argument("--quick", action="store_true", help="with --quality: no data-amount curves")
     parser.add_argument("--variants", default=None,
                         help=f"with --quality: comma-separated subset of {','.join(VARIANTS)}")
@@ -364,7 +429,10 @@ def main(argv=None) -> int:
         if unknown:
             parser.error(f"unknown variants {sorted(unknown)}; choose from {list(VARIANTS)}")
         print(quality_tables(args.quality, quick=args.quick, variants=variants))
-    if not (args.out or args.quality):
+    if args.cv:
+        variants = args.variants.split(",") if args.variants else ["M100", "no-search", "linear"]
+        print(cv_tables(args.cv.split(","), variants, args.folds))
+    if not (args.out or args.quality or args.cv):
         parser.print_help()
         return 2
     return 0

@@ -241,12 +241,51 @@ def loss_quantity_error(model, data: PhaseData, names) -> dict[str, float | None
     if len(data) < 2:
         return {}
     mean, _ = model.predict(data.X, data.U)
-    q0, q1, qp = (loss_quantities(names, A) for A in (data.X, data.Xn, mean))
+    return loss_quantity_error_arrays(data.X, data.Xn, mean, names)
+
+
+def loss_quantity_error_arrays(X, Xn, pred, names) -> dict[str, float | None]:
+    """:func:`loss_quantity_error` from the states ``X``, the true ``Xn`` and predicted next states."""
+    q0, q1, qp = (loss_quantities(names, A) for A in (X, Xn, pred))
     out = {}
     for k in q0:
         e = normalised_rmse((q1[k] - q0[k])[:, None], (qp[k] - q0[k])[:, None])[0]
         out[k] = None if not np.isfinite(e) else round(float(e), 4)
     return out
+
+
+def trial_folds(counts: dict[int, int], k: int) -> list[list[int]]:
+    """``k`` folds of whole, consecutive trials with about equal numbers of samples (for a
+    leave-trials-out cross-validation: each fold is held out once, the model fitted on the others)."""
+    trials = sorted(counts)
+    if not 2 <= k <= len(trials):
+        raise ValueError(f"need 2 <= folds <= trials ({len(trials)}), got {k}")
+    total = sum(counts.values())
+    folds: list[list[int]] = [[] for _ in range(k)]
+    acc = 0
+    for t in trials:
+        f = min(int(k * (acc + 0.5 * counts[t]) / total), k - 1)
+        folds[f].append(t)
+        acc += counts[t]
+    return [f for f in folds if f]
+
+
+def pool_runs(runs: list[RunData], stride: int = 100_000) -> RunData:
+    """One :class:`RunData` of several runs of the same state formulation; trial ids become
+    ``i * stride + trial`` for run i, so trials of different runs never share an id."""
+    if not runs or len({r.names for r in runs}) != 1:
+        raise ValueError("pool_runs needs runs of one state formulation")
+    phases = {}
+    for ph in PHASES:
+        parts = [r.phases[ph] for r in runs]
+        to_end = None if any(p.to_end is None for p in parts) else np.concatenate([p.to_end for p in parts])
+        phases[ph] = PhaseData(*(np.concatenate([getattr(p, a) for p in parts])
+                                 for a in ("X", "U", "Xn", "crossed")),
+                               np.concatenate([i * stride + p.trial for i, p in enumerate(parts)]), to_end)
+    reasons = {i * stride + t: v for i, r in enumerate(runs) for t, v in r.reasons.items()}
+    return RunData(config=runs[0].config, names=runs[0].names, phases=phases,
+                   logs=[l for r in runs for l in r.logs], path=",".join(r.path for r in runs),
+                   reasons=reasons)
 
 
 class LinearModel:

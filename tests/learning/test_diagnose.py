@@ -303,3 +303,29 @@ def test_loss_quantities_agree_between_state_formulations():
     assert q_eed["E_sum"][0] == pytest.approx(sum(E), rel=1e-12)
     assert q_std["E_sum"][0] == pytest.approx(sum(E), rel=1e-12)
     assert q_std["psi_swg_w"][0] == q_eed["psi_swg_w"][0] == pytest.approx(-0.25)
+
+
+@given(st.lists(st.integers(1, 500), min_size=4, max_size=30), st.integers(2, 4))
+def test_trial_folds_partition_consecutive_trials(sizes, k):
+    counts = {2 * i: n for i, n in enumerate(sizes)}
+    folds = dg.trial_folds(counts, k)
+    flat = [t for f in folds for t in f]
+    assert flat == sorted(counts)  # a partition into consecutive blocks, in order
+    assert 1 <= len(folds) <= k and all(folds)
+
+
+def test_pool_runs_keeps_trials_apart_and_cross_validation_shape(tmp_path):
+    from eed.learning.datagen import cross_validated_errors
+
+    runs = [dg.load_run(write_synthetic_run(tmp_path / f"r{i}", n_trials=4, seed=i).path) for i in range(2)]
+    pooled = dg.pool_runs(runs)
+    assert len(dg.samples_per_trial(pooled.phases)) == 8
+    assert len(pooled.phases["SS"]) == len(runs[0].phases["SS"]) + len(runs[1].phases["SS"])
+    res = cross_validated_errors(pooled, ["linear"], folds=4)
+    for ph in ("DS", "SS"):
+        v = res[ph]["variants"]["linear"]
+        assert res[ph]["folds"] == 4 and len(v["all"]) == D
+        assert np.nanmean(v["all"]) < 0.6  # the toy dynamics are nearly linear
+        assert set(v["loss_quantities"]) == {"E_sum", "psi_swg_w"}
+    with pytest.raises(ValueError):
+        dg.trial_folds({0: 10}, 2)
