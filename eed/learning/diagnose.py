@@ -495,8 +495,12 @@ def plot_curves(result: dict, path) -> Path:
             ax.set_title(f"{ph} model, {title} out-of-sample")
             ax.set_xlabel("training samples")
             ax.set_ylabel("RMSE / std of true change")
-            ax.set_ylim(0, 1.5)
             ax.grid(alpha=0.3)
+    # up to 5 (no-skill is 1): larger errors leave the plot, the text/JSON output has them
+    top = max([1.5] + [min(float(np.nanmax(l.get_ydata())) * 1.05, 5.0) for a in axes.flat for l in a.lines
+                       if np.any(np.isfinite(l.get_ydata()))])
+    for a in axes.flat:
+        a.set_ylim(0, top)
     axes[0][1].legend(fontsize=7, loc="upper right", ncol=2)
     fig.suptitle(f"{result['run']} ({result['state']} state, M = {result['options']['n_frequencies']})")
     fig.tight_layout()
