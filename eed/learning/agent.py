@@ -138,14 +138,16 @@ class WalkingAgent:
             u, source = u_star, "u*"
         elif pending is not None and pending.phase == gp.phase and pending.support == gp.support:
             u, source = np.clip(pending.u, lo, hi), "plan"
-        elif model is None and self.explore:
+        elif model is None and self.explore and (self.config.plan_phases == "both" or gp.phase == SS):
             u, source = self._rng.uniform(lo, hi), "explore"
         else:
             u, source = u_star, "u*"
         command = controller.control(frame, gp, u, robot=self.robot, gait=self.gait)
         # the control actually commanded, after the clamp, in task space (what the model learns from)
         u_real = self._realised(command, gp)
-        self._pending = self._plan_ahead(gp, x, u_real, mode, rate) if model is not None and mode != "none" else None
+        plans_here = self.config.plan_phases == "both" or gp.phase == SS  # Deviation: L8 (option)
+        self._pending = (self._plan_ahead(gp, x, u_real, mode, rate)
+                         if model is not None and mode != "none" and plans_here else None)
         self._last = {"x": x, "u": u_real, "phase": gp.phase, "support": gp.support, "E": m.E.copy(),
                       "source": source, "pending": pending}
         return command

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from eed.learning.config import CONTROL_SPACES, STATES, TERRAINS, LearnConfig
+from eed.learning.config import CONTROL_SPACES, FITS, PLAN_PHASES, STATES, TERRAINS, LearnConfig
 
 
 class StopRequested(Exception):
@@ -24,6 +24,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--samples", type=float, default=480.0, help="target sample duration, s")
     parser.add_argument("--frequencies", type=int, default=100, help="LGM-FF frequencies M")
+    parser.add_argument("--fit", choices=FITS, default="nlml",
+                        help="model hyperparameters: nlml (paper) or fixed-lengthscales (option L7)")
+    parser.add_argument("--plan-phases", choices=PLAN_PHASES, default="both",
+                        help="plan in both phases (paper) or only in SS with u* in DS (option L8)")
     parser.add_argument("--spring-damping", type=float, default=None,
                         help="override the replica's spring damping, N m s/rad (harder conditions)")
     parser.add_argument("--initial-speed", type=float, default=None,
@@ -47,7 +51,8 @@ def config_from_args(args) -> LearnConfig:
     return LearnConfig(state=args.state, control_space=args.control_space, terrain=args.terrain,
                        speed=args.speed, seed=args.seed, samples_s=args.samples,
                        n_frequencies=args.frequencies, target_distance=args.target_distance,
-                       spring_damping=args.spring_damping, initial_speed=args.initial_speed)
+                       spring_damping=args.spring_damping, initial_speed=args.initial_speed,
+                       fit=args.fit, plan_phases=args.plan_phases)
 
 
 def run(args) -> int:
@@ -71,17 +76,19 @@ def run(args) -> int:
         except ImportError as exc:
             print(f"eed learn --robot: the hardware layer is not available ({exc})", file=sys.stderr)
             return 2
-        env = robot_env(args.robot)
+        env = robot_env(args.robot, log_path=Path(out.path) / "hardware.eedlog")
     else:
         from eed.learning.mbrl import make_env
         env = make_env(config)  # the replica with this run's terrain and spring damping
     viewer = None
-    on_step = None
+    on_step = env.log_step if hasattr(env, "log_step") else None  # planner outputs into the robot log
     if args.view:
         from viz.live import start_live_view
         viewer = start_live_view(host=args.host, port=args.port, max_seconds=args.max_seconds, env=env)
 
         def on_step(record):
+            if hasattr(env, "log_step"):
+                env.log_step(record)
             viewer.push(record)
             if viewer.expired:
                 raise StopRequested(f"--max-seconds {args.max_seconds} reached")
@@ -103,6 +110,8 @@ def run(args) -> int:
     finally:
         if viewer is not None:
             viewer.stop()
+        if hasattr(env, "close"):
+            env.close()
     if args.json:
         print(json.dumps(summary))
     else:

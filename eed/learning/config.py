@@ -15,6 +15,8 @@ from eed.params import param
 
 STATES = ("eed", "tde2", "standard")
 CONTROL_SPACES = ("state-aware", "full", "none")
+FITS = ("nlml", "fixed-lengthscales")
+PLAN_PHASES = ("both", "ss")
 TERRAINS = ("flat", "rough10", "rough15")
 
 
@@ -40,12 +42,21 @@ class LearnConfig:
         "stance moving at the gait's nominal DS entry speed sqrt(2 (E* - E_g,stance) / m) (~0.70 m/s, "
         "the energy Eq. (8) assumes) times U(0.85, 1.15) from the trial's seed; a number fixes the "
         "speed (0 = from rest: Eq. 25 then asks for a 2.7 J kick)")
+    fit: str = param(
+        "nlml", "-", "-",
+        "issue (LGM-FF): 'nlml' fits lengthscales, signal and noise by marginal likelihood; "
+        "'fixed-lengthscales' (option, deviation L7) keeps every lengthscale at sqrt(E) of the normalised "
+        "inputs (LGM-FF's start value) and fits signal and noise only (model_quality.md: the search was unstable)")
+    plan_phases: str = param(
+        "both", "-", "-",
+        "Sec. III-D plans in both phases ('both'); 'ss' (option, deviation L8) applies u* in DS and plans "
+        "only in SS (walking-notes: DS lasts 1-3 steps and no model predicted the DS energy sum)")
     spring_damping: float | None = param(
         None, "c", "N m s/rad", "replica default when None (eed.sim.robot.ReplicaParams); set for the harder condition")
 
     def __post_init__(self) -> None:
         for name, allowed in (("state", STATES), ("control_space", CONTROL_SPACES),
-                              ("terrain", TERRAINS)):
+                              ("terrain", TERRAINS), ("fit", FITS), ("plan_phases", PLAN_PHASES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if self.speed != "alternating":

@@ -81,8 +81,12 @@ def fit_models(dataset: Dataset, config: LearnConfig) -> dict[str, TransitionMod
     for phase in ("DS", "SS"):
         X, U, Xn = dataset.buffer(phase).arrays()
         if len(X) >= MIN_SAMPLES_TO_FIT:
-            models[phase] = TransitionModel(n_frequencies=config.n_frequencies,
-                                            seed=config.seed).fit(X, U, Xn)
+            options = {}
+            if config.fit == "fixed-lengthscales":
+                # Deviation: L7 -- option: no lengthscale search (unit lengthscales on normalised inputs)
+                options["max_search_iterations"] = 0
+            models[phase] = TransitionModel(n_frequencies=config.n_frequencies, seed=config.seed,
+                                            **options).fit(X, U, Xn)
     return models
 
 
@@ -128,7 +132,10 @@ class Learner:
         self.env = env if env is not None else make_env(config)
         from eed.planner import fast
         fast.warm_up()  # compile (or load from numba's cache) the planner kernels before trial 0
-        self.agent = WalkingAgent(config)
+        # Sec. IV-C4: delta = 1.2 rad/s in simulation, 0.6 rad/s on hardware
+        from eed.params import PlannerParams
+        hw = bool(getattr(self.env, "is_hardware", False))
+        self.agent = WalkingAgent(config, delta=PlannerParams().delta_hw if hw else None)
         self.agent.dataset = out.load_dataset(self.agent.layout.dim())
         self.trials = out.metrics()
         self.progress = Progress(config.samples_s, progress)

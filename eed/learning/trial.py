@@ -98,6 +98,9 @@ def run_trial(robot: Robot, agent: Agent, *, trial: int, seed: int, target_dista
         if on_flush is not None and log:
             on_flush(log)
         raise
+    end = getattr(robot, "end_trial", None)
+    if callable(end):
+        end(reason)
     return TrialResult(steps=steps, distance_m=float(_distance(robot)), reason=reason,
                        success=reason == "target", wall_s=time.perf_counter() - t0, log=log)
 
@@ -130,6 +133,8 @@ def _steps(robot, agent, frame, trial, target_distance, max_steps, on_step, on_f
             hip = truth()
             P_z, P_x_dot = hip.z, hip.x_dot  # hip height above the floor z = 0 (terrain <= 15 mm)
         why = termination(distance, P_z, P_x_dot, target_distance)
+        # a robot's safety layer may end the trial itself (joint limit, e-stop: Sec. III-D)
+        why = why or getattr(robot, "trial_end", None)
         if why is not None:
             reason = why
             break

@@ -164,7 +164,8 @@ class LGMFF:
             self.log_l = np.full(E, math.log(math.sqrt(E)))
             # Interpretation (deviations.md M2): one lam = M sn_a^2 / sf_a^2 shared by all outputs.
             self.log_lam = math.log(self.M * 1e-2)
-        self._search_lengthscales(Zn, Yn)
+        if self.max_search_iterations > 0:  # 0: keep the lengthscales (initial sqrt(E), or the last fit)
+            self._search_lengthscales(Zn, Yn)
         Phi, _ = _features(Zn, self._Omega_n())
         self.G = Phi.T @ Phi
         self.B = Phi.T @ Yn
