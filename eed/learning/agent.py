@@ -56,6 +56,18 @@ class _Pending:
     elapsed: float
 
 
+FRAME_FIELDS = ("theta_act (4)", "theta_spr (4)", "theta_act_dot (4)", "theta_spr_dot (4)",
+                "theta_T", "theta_T_dot", "F_foot (2)")
+"""Layout of the logged ``frame`` vector (20 values): the raw sensor frame of step t."""
+
+
+def frame_vector(frame: SensorFrame) -> np.ndarray:
+    """The raw readings of a sensor frame as one vector (``FRAME_FIELDS``), for offline re-analysis
+    of a run in any state formulation."""
+    return np.concatenate([frame.theta_act, frame.theta_spr, frame.theta_act_dot, frame.theta_spr_dot,
+                           [frame.theta_T, frame.theta_T_dot], frame.F_foot])
+
+
 class WalkingAgent:
     """Phase tracking, energy state, ahead pMPC and controller for one robot (see module docstring)."""
 
@@ -149,7 +161,7 @@ class WalkingAgent:
         self._pending = (self._plan_ahead(gp, x, u_real, mode, rate)
                          if model is not None and mode != "none" and plans_here else None)
         self._last = {"x": x, "u": u_real, "phase": gp.phase, "support": gp.support, "E": m.E.copy(),
-                      "source": source, "pending": pending}
+                      "source": source, "pending": pending, "frame": frame_vector(frame)}
         return command
 
     def _realised(self, command: np.ndarray, gp: GaitPhase) -> np.ndarray:
@@ -190,13 +202,14 @@ class WalkingAgent:
                "u": np.pad(last["u"], (0, 2 - last["u"].size)), "E": last["E"],
                "E_star": energy.target_energy(self.robot, self.gait),
                "source": {"plan": 0, "u*": 1, "explore": 2}[last["source"]]}
-        nan4 = np.full(4, np.nan)
+        nan4, nanD = np.full(4, np.nan), np.full(self.layout.dim(), np.nan)
         rec.update(plan_ms=np.nan, plan_evals=0, plan_hit_bound=False, pred_E_mean=nan4,
-                   pred_E_std=nan4)
+                   pred_E_std=nan4, pred_x_mean=nanD, pred_x_var=nanD, frame=last["frame"])
         pend = last["pending"]
         if pend is not None and last["source"] == "plan":
             rec.update(plan_ms=pend.elapsed * 1e3, plan_evals=pend.evaluations,
-                       plan_hit_bound=pend.hit_bound)
+                       plan_hit_bound=pend.hit_bound, pred_x_mean=pend.means[0],
+                       pred_x_var=np.diag(pend.covs[0]).copy())
             # Fig. 6: the model's prediction of this step's state (made one step earlier), energies only
             if "E_g" in self.layout.names():
                 idx = [self.layout.index(n) for n in ("E_g", "E_R", "E_T", "E_S")]

@@ -5,7 +5,10 @@ Layout of ``--out DIR``::
     DIR/config.json             the LearnConfig (a resumed run must match it)
     DIR/trials/trial_0000.npz   one file per finished trial: transition samples per phase
                                 (ds_X, ds_U, ds_Xn, ds_crossed, ds_trial, ss_...) and the per-step
-                                log (log_* arrays: t, qpos, energies, predictions, phase ...)
+                                log (log_* arrays: t, qpos, energies, predictions, phase ...;
+                                log_frame is the raw sensor frame, eed.learning.agent.FRAME_FIELDS;
+                                log_pred_x_mean / log_pred_x_var the model's prediction of x_t
+                                made at t-1, NaN where no plan was used)
     DIR/trials/partial.npz      the trial in progress, rewritten every few seconds of samples, so
                                 a crash (even kill -9) loses at most that much; on resume it is
                                 taken in as an interrupted trial
