@@ -122,7 +122,7 @@ def plot_success(path: Path, title: str, variants, checkpoints: list[float], rat
         for r in rows:
             if r["variant"] != v.name:
                 continue
-            b.plot(r["trial_cum_samples_s"], r["trial_distances_m"], "o-", ms=3, lw=0.6,
+            b.plot(r["trial_cum_samples_s"], r["trial_distances_m"], "o", ms=3, ls="none",
                    color=f"C{i}", alpha=0.7, label=v.label if first else None)
             first = False
     b.set_xlabel("cumulative samples at the end of the trial (s)")
