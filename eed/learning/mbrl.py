@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import sys
 import time
 from typing import Callable
@@ -29,6 +30,7 @@ from eed.learning.dataset import Dataset
 from eed.learning.rundir import RunDir
 from eed.learning.trial import TrialResult, log_arrays, run_trial
 from eed.model.transition import TransitionModel
+from eed.planner.pmpc import PMPCOptions
 
 MIN_SAMPLES_TO_FIT = 10
 """A phase model is fitted once its buffer holds this many samples (LGM-FF needs >= 2)."""
@@ -90,6 +92,15 @@ def fit_models(dataset: Dataset, config: LearnConfig) -> dict[str, TransitionMod
     return models
 
 
+def planner_options(hardware: bool) -> PMPCOptions:
+    """pMPC settings of a run. Interpretation L9: on hardware the plan must be ready within the
+    control period (the 20 ms deadline); a simulation has no real-time clock, so there only the
+    evaluation cap ends a plan and a seed gives the same run however loaded the machine is."""
+    if hardware:
+        return PMPCOptions()
+    return PMPCOptions(deadline=math.inf)
+
+
 def trial_seed(config: LearnConfig, trial: int) -> int:
     """Seed of trial ``trial`` (terrain and exploration): a pure function of the run seed."""
     return int(np.random.SeedSequence([config.seed, trial]).generate_state(1)[0])
@@ -135,7 +146,8 @@ class Learner:
         # Sec. IV-C4: delta = 1.2 rad/s in simulation, 0.6 rad/s on hardware
         from eed.params import PlannerParams
         hw = bool(getattr(self.env, "is_hardware", False))
-        self.agent = WalkingAgent(config, delta=PlannerParams().delta_hw if hw else None)
+        self.agent = WalkingAgent(config, delta=PlannerParams().delta_hw if hw else None,
+                                  pmpc_options=planner_options(hw))
         self.agent.dataset = out.load_dataset(self.agent.layout.dim())
         self.trials = out.metrics()
         self.progress = Progress(config.samples_s, progress)
@@ -216,7 +228,8 @@ class Learner:
 def evaluate_models(config: LearnConfig, models: dict, env, n: int = 1, seed_offset: int = 10_000,
                     on_step=None) -> dict:
     """Run ``n`` evaluation trials; returns the first's outcome plus the success rate over ``n``."""
-    agent = WalkingAgent(config, models, explore=False)
+    agent = WalkingAgent(config, models, explore=False,
+                         pmpc_options=planner_options(bool(getattr(env, "is_hardware", False))))
     results = []
     for i in range(n):
         r = run_trial(env, agent, trial=seed_offset + i, seed=trial_seed(config, seed_offset + i),
