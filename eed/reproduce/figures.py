@@ -177,10 +177,16 @@ def energy_walk(run_dir: str, trial: int) -> dict:
     return {"t": t, "E": E, "mu": mu, "sd": sd, "phase": phase, "ok": ok, "stats": stats}
 
 
-def plot_energy(path: Path, walk: dict, title: str) -> None:
+def plot_energy(path: Path, walk: dict, title: str, window_s: float = 4.0) -> None:
+    """A ``window_s`` window from the middle of the walk (a few steps, as in the paper's Fig. 6)."""
     plt = _plt()
     fig, axes = plt.subplots(5, 1, figsize=(10, 9), sharex=True)
-    t, E, mu, sd, ok = walk["t"], walk["E"], walk["mu"], walk["sd"], walk["ok"]
+    t = walk["t"]
+    t0 = max(float(t[0]), 0.5 * (float(t[0]) + float(t[-1])) - 0.5 * window_s)
+    sel = (t >= t0) & (t <= t0 + window_s)
+    t, E, mu, sd, ok = t[sel], walk["E"][sel], walk["mu"][sel], walk["sd"][sel], walk["ok"][sel]
+    phase = walk["phase"][sel]
+    title = f"{title}; {t0:.1f}-{t0 + window_s:.1f} s shown"
     for i, ax in enumerate(axes[:4]):
         ax.plot(t, E[:, i], "k-", lw=1, label="actual")
         m = np.where(ok, mu[:, i], np.nan)
@@ -192,7 +198,7 @@ def plot_energy(path: Path, walk: dict, title: str) -> None:
     axes[-1].plot(t, np.where(ok, mu.sum(1), np.nan), "C1-", lw=0.8, label="predicted mean")
     axes[-1].set_ylabel("sum (J)")
     for ax in axes:
-        ds = walk["phase"] == 0
+        ds = phase == 0
         ax.fill_between(t, 0, 1, where=ds, transform=ax.get_xaxis_transform(), color="0.85", lw=0)
     axes[0].legend(fontsize=7, loc="upper right")
     axes[-1].set_xlabel("time (s); grey = DS")

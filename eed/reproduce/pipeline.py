@@ -152,14 +152,14 @@ def _fig6(args, exp, atts, done, checkpoints, evals, out, command) -> dict:
     walk = figures.energy_walk(rd, trial)
     what = "a trial that reached the target" if reached else "NO trial reached the target; the trial with the most planned steps"
     png, csv, md = out / "fig6.png", out / "fig6.csv", out / "fig6.md"
-    figures.plot_energy(png, walk, f"Fig. 6: energy state, actual vs one-step predicted ({rd}, trial {trial}: {what})")
+    figures.plot_energy(png, walk, f"Fig. 6: energy, actual vs one-step predicted ({Path(rd).parent.name}/{Path(rd).name}, trial {trial}: {what})")
     tables.write_csv(csv, [{"run_dir": rd, "trial": trial, "reached_target": reached, **s} for s in walk["stats"]])
     body = [[s["energy"], s["steps"], f"{s['rmse_J']:.3f}", f"{s['mean_abs_J']:.3f}",
              f"{s['mean_pred_std_J']:.3f}", f"{100 * s['within_2sd']:.0f} %" if s["within_2sd"] == s["within_2sd"] else "-"]
             for s in walk["stats"]]
     text = (f"### {exp.title}\n\nPaper: the predicted mean follows the actual energy exchange and captures the "
             f"energy loss in DS (qualitative, Fig. 6). Ours: {rd}, trial {trial} ({what}).\n\n"
-            + tables.markdown_table(["energy", "planned steps", "one-step RMSE (J)", "mean |E| (J)",
+            + tables.markdown_table(["energy", "planned steps", "one-step RMSE (J)", "mean abs(E) (J)",
                                      "mean predicted sd (J)", "within ±2 sd"], body)
             + f"\n{tables.provenance(command)}.\n")
     md.write_text(text)

@@ -84,7 +84,9 @@ def cpu_model() -> str:
 
 def provenance(command: str) -> str:
     """Machine, date and command of a measurement."""
-    return (f"Measured {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} on {platform.node() or 'host'} "
+    verb = ("Drawn from run directories measured earlier (--analyse-only)" if "--analyse-only" in command
+            else "Measured")
+    return (f"{verb} {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} on {platform.node() or 'host'} "
             f"({cpu_model()}, {os.cpu_count()} cores, "
             f"load average {os.getloadavg()[0]:.1f}), command `{command}`")
 
