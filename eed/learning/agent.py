@@ -104,7 +104,13 @@ class WalkingAgent:
 
     def begin_trial(self, frame: SensorFrame, trial: int) -> None:
         psi_w = [measure(frame, leg, self.robot).sup.psi_w for leg in (0, 1)]
-        self.tracker = PhaseTracker.start(psi_w[0], psi_w[1], frame.F_foot, self.gait)
+        try:
+            self.tracker = PhaseTracker.start(psi_w[0], psi_w[1], frame.F_foot, self.gait)
+        except ValueError:
+            # Interpretation L10: on rough ground the settled robot may stand on one foot only (the
+            # rear foot over a lower tile): the gait starts in SS on the loaded foot.
+            loaded = int(np.argmax(np.abs(frame.F_foot)))
+            self.tracker = PhaseTracker(GaitPhase(SS, loaded), self.gait)
         self._rng = np.random.default_rng([self.config.seed, trial])
         self._pending = None
         self._last = None

@@ -128,3 +128,25 @@ def test_short_learning_run_saves_everything_and_resumes_after_ctrl_c(tmp_path):
     assert len(out.trial_files()) == len(summary["trials"]) >= 2
     assert set(summary["evaluation"]) >= {"success", "distance_m", "reason"}
     assert (out.models / "ss.npz").exists() or (out.models / "ds.npz").exists()
+
+
+def test_trial_starts_in_single_support_when_the_rear_foot_is_unloaded():
+    # Rough terrain: after settling the rear (left) foot may hang over a lower tile (L10).
+    from eed import kinematics
+    from eed.learning.agent import WalkingAgent
+    from eed.observation import SensorFrame
+    from eed.params import DEG
+
+    t1r, t2r = kinematics.local_from_task(14 * DEG, 14 * DEG)
+    t1f, t2f = kinematics.local_from_task(14 * DEG, -14 * DEG)
+    frame = SensorFrame(t=0.0, theta_act=np.array([t1r, t2r, t1f, t2f]), theta_spr=np.zeros(4),
+                        theta_act_dot=np.zeros(4), theta_spr_dot=np.zeros(4), theta_T=0.0,
+                        theta_T_dot=0.0, F_foot=np.array([0.0, 110.0]))
+    agent = WalkingAgent(LearnConfig())
+    agent.begin_trial(frame, trial=0)
+    assert agent.tracker.phase == "SS" and agent.tracker.support == 1
+    frame2 = SensorFrame(**{**frame.__dict__, "F_foot": np.array([60.0, 50.0])})
+    agent.begin_trial(frame2, trial=1)
+    assert agent.tracker.phase == "DS" and agent.tracker.support == 0  # the rear leg supports in DS
+    command = agent.act(frame2)
+    assert command.shape == (4,) and np.all(np.abs(command) <= 6.0)
