@@ -1,4 +1,4 @@
-"""``eed reproduce table2|fig5|fig6|fig7|fig8|fig9|fig10``: the paper's Table II and Figs. 5-10
+"""``eed reproduce table2|fig5|fig6|fig7|fig8|fig9|fig10|value``: the paper's Table II and Figs. 5-10
 (Sec. V-A) as measured on the MuJoCo replica, each beside the paper's values.
 
 * ``table2``: time per pMPC iteration of Eq. (2) (one H-step moment-matching prediction, Eq. 1, with
@@ -6,6 +6,8 @@
 * ``fig5`` (state formulation), ``fig7`` (control space), ``fig9`` (terrain), ``fig10`` (speed and
   cross-performing): sweeps of learning attempts from scratch (Sec. III-D), one run directory per
   attempt under ``<runs>/<variant>/seed_<k>``; success rate at sample durations.
+* ``value`` (not a figure of the paper): issue 5's test that learning adds value, ours vs "No pMPC"
+  on the same seeds in the harder conditions (v_p = 0.7, 0-15 mm terrain, springs damped 3x less).
 * ``fig6`` (actual vs predicted energy state) and ``fig8`` (swing trajectories early vs late) from
   the trial logs of our approach's attempts.
 
@@ -22,7 +24,7 @@ import shlex
 import sys
 from pathlib import Path
 
-TARGETS = ("table2", "fig5", "fig6", "fig7", "fig8", "fig9", "fig10")
+TARGETS = ("table2", "fig5", "fig6", "fig7", "fig8", "fig9", "fig10", "value")
 
 
 def add_arguments(parser) -> None:

@@ -87,12 +87,33 @@ CROSS = (("v0.3", "0.7", "models learned at 0.3 m/s walking at 0.7 m/s", "> 75 %
 CROSS_TRIALS = 5
 """Fig. 10 caption: "average walking distance over five trials"."""
 
+# Issue 5's "learning must add value": ours vs No pMPC on the same seeds in the harder conditions the
+# issue names (all three, fixed before any outcome of this sweep was seen). Not a figure of the paper.
+VALUE_CONDITIONS = (
+    ("v0.7", "v_p = 0.7 m/s", {"speed": "0.7"}),
+    ("rough15", "0-15 mm terrain (10 m walks, as Fig. 9)", {"terrain": "rough15", "target_distance": 10.0}),
+    ("damp3", "springs damped 3x less (0.468 N m s/rad)", {"spring_damping": 0.468}),
+)
+VALUE_METHODS = (
+    ("nopmpc", "No pMPC (u* applied)", {"control_space": "none"}),
+    ("ours", "Ours (paper-faithful)", {}),
+    ("fixed", "Ours, --fit fixed-lengthscales (L7)", {"fit": "fixed-lengthscales"}),
+)
+VALUE = Experiment("value", "Learning adds value? Ours vs No pMPC on the same seeds", tuple(
+    Variant(f"{m}-{c}", f"{mlabel}; {clabel}", {**mo, **co})
+    for c, clabel, co in VALUE_CONDITIONS for m, mlabel, mo in VALUE_METHODS), checkpoints=(480.0,))
+VALUE_TRIALS = 3
+"""Evaluation walks per attempt with its final models: the closing evaluation (trial 10 000) and
+evaluation trials 10 001, 10 002; their starts are drawn from the attempt's seed, so the variants of
+one seed walk from the same starts."""
+
 FIG6_8_VARIANT = Variant("ours", "Ours (energy state, state-aware)", {})
 """Figs. 6 and 8 show runs of our approach (the same runs as Fig. 7's "ours" when --runs points there)."""
 
 EXPERIMENTS = {"fig5": FIG5, "fig7": FIG7, "fig9": FIG9, "fig10": FIG10,
                "fig6": Experiment("fig6", "Fig. 6: actual vs predicted energy state", (FIG6_8_VARIANT,)),
-               "fig8": Experiment("fig8", "Fig. 8: swing-leg trajectories early vs late", (FIG6_8_VARIANT,))}
+               "fig8": Experiment("fig8", "Fig. 8: swing-leg trajectories early vs late", (FIG6_8_VARIANT,)),
+               "value": VALUE}
 
 
 @dataclass(frozen=True)
@@ -177,10 +198,12 @@ def _cache(run_dir: str, name: str) -> Path:
     return Path(run_dir) / "reproduce" / f"{name}.json"
 
 
-def evaluate_task(run_dir: str, trial: int | None, n: int, overrides_json: str, cache_name: str) -> dict:
+def evaluate_task(run_dir: str, trial: int | None, n: int, overrides_json: str, cache_name: str,
+                  seed_offset: int = 10_000) -> dict:
     """Evaluate the models saved after ``trial`` (None: the final models) of a finished run in ``n``
-    fresh trials without learning, under the run's config with ``overrides`` (e.g. another speed);
-    cached in ``<run_dir>/reproduce/<cache_name>.json``."""
+    fresh trials without learning (evaluation trials ``seed_offset ...``; 10 000 is the closing
+    evaluation's), under the run's config with ``overrides`` (e.g. another speed); cached in
+    ``<run_dir>/reproduce/<cache_name>.json``."""
     from eed.learning.cli_evaluate import load_models
     from eed.learning.mbrl import evaluate_models, make_env
     from eed.learning.rundir import RunDir
@@ -198,7 +221,7 @@ def evaluate_task(run_dir: str, trial: int | None, n: int, overrides_json: str, 
         models = {ph.upper(): TransitionModel.from_dict(a) for ph, a in arrays.items()}
     if not models and config.control_space != "none":
         raise FileNotFoundError(f"{run_dir}: no models saved for trial {trial}")
-    result = evaluate_models(config, models, make_env(config), n=n)
+    result = evaluate_models(config, models, make_env(config), n=n, seed_offset=seed_offset)
     if "success_rate" not in result:
         result["success_rate"] = float(result["success"])
         result["distances_m"] = [result["distance_m"]]

@@ -37,7 +37,9 @@ def run_target(args, command: str, executor=None, learn_fn=None, evaluate_fn=Non
     checkpoints = _checkpoints(args, exp, budget)
     evals, eval_failed = _evaluations(args, exp, done, checkpoints, executor, evaluate_fn or ex.evaluate_task)
     failed += eval_failed
-    handler = {"fig6": _fig6, "fig8": _fig8}.get(args.target, _success_figure)
+    from eed.reproduce.value import value_figure
+
+    handler = {"fig6": _fig6, "fig8": _fig8, "value": value_figure}.get(args.target, _success_figure)
     result = handler(args, exp, atts, done, checkpoints, evals, out, command)
     result["failed"] = failed
     result["attempts"] = {"planned": len(atts), "finished": len(done)}
@@ -81,6 +83,11 @@ def _evaluations(args, exp, done, checkpoints, executor, evaluate_fn) -> tuple[d
                     continue
                 jobs.append((a.run_dir, k, 1, "{}", f"eval_trial{k:04d}"))
                 keys.append((a.run_dir, d))
+        if exp.name == "value":
+            name = "value_extra"  # the walks after the closing evaluation (trial 10 000)
+            if not (args.analyse_only and not (Path(a.run_dir) / "reproduce" / f"{name}.json").exists()):
+                jobs.append((a.run_dir, None, ex.VALUE_TRIALS - 1, "{}", name, 10_001))
+                keys.append((a.run_dir, "value"))
         if exp.name == "fig10":
             for source, speed, _, _ in ex.CROSS:
                 if a.variant == source:

@@ -1,0 +1,116 @@
+"""``eed reproduce value``: does learning add value? Issue 5's paired test, not a figure of the paper.
+
+For each harder condition the issue names (v_p = 0.7 m/s, 0-15 mm terrain, springs damped 3x less),
+three methods learn from scratch with the same seeds: "No pMPC" (u* of Eq. 26-28 applied, Sec. V-A2),
+ours (energy state, state-aware control space, Sec. III-D) and ours with the fixed-lengthscale fit
+(deviation L7). Each attempt's final models then walk ``VALUE_TRIALS`` evaluation trials whose starts
+are drawn from the attempt's seed, so the three methods of one seed walk from the same starts.
+
+The measure is the per-seed success rate over those walks; the value of learning in a condition is the
+mean over seeds of (ours - No pMPC), with a 95 % bootstrap interval over seeds (paired: the seeds are
+resampled together). The issue's target: at least +30 percentage points in at least one condition.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from eed.reproduce import experiments as ex
+from eed.reproduce import figures, tables
+
+BOOTSTRAP = 4000
+"""Bootstrap resamples of the seeds for the interval of the paired difference."""
+
+
+def seed_rates(rows: list[dict], variant: str) -> dict[int, float]:
+    """``{seed: success rate over its evaluation walks}`` of one variant (attempts with evaluations)."""
+    return {r["seed"]: r["value_success_rate"] for r in rows
+            if r["variant"] == variant and r.get("value_success_rate") is not None}
+
+
+def paired_difference(a: dict[int, float], b: dict[int, float], seed: int = 0) -> tuple[float, float, float, int]:
+    """Mean over the seeds both hold of ``a - b`` and its 95 % bootstrap interval: (mean, lo, hi, n)."""
+    seeds = sorted(set(a) & set(b))
+    if not seeds:
+        return float("nan"), float("nan"), float("nan"), 0
+    d = np.array([a[s] - b[s] for s in seeds])
+    rng = np.random.default_rng(seed)
+    boot = d[rng.integers(0, len(d), size=(BOOTSTRAP, len(d)))].mean(axis=1)
+    return float(d.mean()), float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5)), len(seeds)
+
+
+def _successes(result: dict) -> list[bool]:
+    """The per-walk outcomes of an evaluation result (``evaluate_models`` gives the rate for n > 1)."""
+    n = len(result["distances_m"])
+    k = round(result["success_rate"] * n)
+    return [True] * k + [False] * (n - k)
+
+
+def value_figure(args, exp, atts, done, checkpoints, evals, out: Path, command: str) -> dict:
+    """Rows (one per attempt), the paired table per condition, the PNG and the markdown."""
+    rows = []
+    for a in atts:
+        if not Path(a.run_dir, "metrics.jsonl").exists():
+            continue
+        r = figures.attempt_row(a, checkpoints, evals)
+        e, closing = evals.get((a.run_dir, "value")), ex.read_summary(a.run_dir)
+        if e is not None and closing is not None:
+            ev = closing["evaluation"]
+            walks = [bool(ev["success"])] + _successes(e)
+            r.update(value_success_rate=float(np.mean(walks)), value_walks=len(walks),
+                     value_distances_m=[ev["distance_m"]] + list(e["distances_m"]))
+        rows.append(r)
+    tables.write_csv(out / "value.csv", rows)
+    header = ["Condition"] + [label for _, label, _ in ex.VALUE_METHODS] + [
+        "ours - No pMPC (pp, 95 % CI)", "fixed - No pMPC (pp, 95 % CI)"]
+    body, summary = [], {}
+    for cond, clabel, _ in ex.VALUE_CONDITIONS:
+        rates = {m: seed_rates(rows, f"{m}-{cond}") for m, _, _ in ex.VALUE_METHODS}
+        cells = []
+        for m, _, _ in ex.VALUE_METHODS:
+            rs = rates[m]
+            walks = [r for r in rows if r["variant"] == f"{m}-{cond}" and "value_distances_m" in r]
+            k = sum(round(r["value_success_rate"] * r["value_walks"]) for r in walks)
+            n = sum(r["value_walks"] for r in walks)
+            cells.append(f"{tables.rate_text(k, n)} ({len(rs)} seeds)" if rs else "-")
+        diffs = {}
+        for m in ("ours", "fixed"):
+            mean, lo, hi, n = paired_difference(rates[m], rates["nopmpc"])
+            diffs[m] = {"mean_pp": 100 * mean, "lo_pp": 100 * lo, "hi_pp": 100 * hi, "seeds": n}
+            cells.append("-" if n == 0 else f"{100 * mean:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}] (n = {n})")
+        body.append([clabel] + cells)
+        summary[cond] = {"rates": {m: rates[m] for m in rates}, "differences": diffs}
+    _plot(out / "value.png", summary, f"{exp.title} ({len(done)} finished attempts, "
+          f"{atts[0].config.samples_s:g} s of samples, {ex.VALUE_TRIALS} evaluation walks each)")
+    text = (f"### {exp.title}\n\nSuccess of the evaluation walks (final models, {ex.VALUE_TRIALS} walks per "
+            "attempt from starts drawn from its seed), and the mean over seeds of the per-seed difference "
+            "with a paired 95 % bootstrap interval. Issue 5's target: ours >= +30 pp over No pMPC in at "
+            "least one condition.\n\n" + tables.markdown_table(header, body)
+            + f"\n{tables.provenance(command)}.\n")
+    (out / "value.md").write_text(text)
+    return {"markdown": text, "files": [str(out / "value.png"), str(out / "value.csv"), str(out / "value.md")],
+            "rows": rows, "summary": summary}
+
+
+def _plot(path: Path, summary: dict, title: str) -> None:
+    """Per condition, every seed's success rate of each method (dots) and their mean (bars)."""
+    plt = figures._plt()
+    fig, ax = plt.subplots(figsize=(9, 4))
+    methods = ex.VALUE_METHODS
+    width = 0.8 / len(methods)
+    for c, (cond, clabel, _) in enumerate(ex.VALUE_CONDITIONS):
+        for i, (m, mlabel, _) in enumerate(methods):
+            rs = summary[cond]["rates"][m]
+            x = c + (i - (len(methods) - 1) / 2) * width
+            if rs:
+                v = 100 * np.array(list(rs.values()))
+                ax.bar(x, v.mean(), width, color=f"C{i}", alpha=0.5, label=mlabel if c == 0 else None)
+                jitter = np.linspace(-0.25, 0.25, len(v)) * width
+                ax.plot(x + jitter, v, "o", ms=3, color=f"C{i}")
+    ax.set_xticks(range(len(ex.VALUE_CONDITIONS)), [cl for _, cl, _ in ex.VALUE_CONDITIONS], fontsize=8)
+    ax.set_ylabel("success rate of the evaluation walks (%)")
+    ax.set_ylim(-5, 110)
+    ax.legend(fontsize=7)
+    figures._save(fig, path, title)
