@@ -270,3 +270,48 @@ def test_quick_fig7_end_to_end(tmp_path):
     text = (tmp_path / "fig7.md").read_text()
     assert "No pMPC" in text and "/2 = " in text
     assert len((tmp_path / "fig7.csv").read_text().splitlines()) == 7
+
+
+# --- issue 5's value sweep -------------------------------------------------------------------------------
+
+
+def test_paired_difference_pairs_seeds_and_brackets_the_mean():
+    from eed.reproduce.value import paired_difference
+
+    ours = {0: 1.0, 1: 2 / 3, 2: 1.0, 3: 0.0}
+    base = {0: 0.0, 1: 0.0, 2: 1 / 3, 9: 1.0}  # seed 3 / 9 unpaired: left out
+    mean, lo, hi, n = paired_difference(ours, base)
+    assert n == 3
+    assert mean == pytest.approx((1.0 + 2 / 3 + 2 / 3) / 3)
+    assert 2 / 3 - 1e-12 <= lo <= mean <= hi <= 1.0 + 1e-12
+    assert paired_difference(ours, {})[3] == 0
+
+
+def fake_value_evaluate(run_dir, trial, n, overrides_json, cache_name, seed_offset=10_000):
+    """Two extra walks: both succeed for ours' even seeds, none otherwise."""
+    EVALS.append((Path(run_dir).parent.name, Path(run_dir).name, trial, cache_name, n, seed_offset))
+    ok = Path(run_dir).parent.name.startswith("ours") and Path(run_dir).name in ("seed_0", "seed_2")
+    return {"success": ok, "distance_m": 1.0, "reason": "fall", "success_rate": float(ok),
+            "distances_m": [1.0] * n}
+
+
+def test_value_sweep_pairs_ours_with_no_pmpc_on_the_same_seeds(tmp_path):
+    CALLS.clear()
+    EVALS.clear()
+    args = parse("value", "--attempts", "3", "--samples", "120", "--out", str(tmp_path), "--workers", "1")
+    r = pipeline.run_target(args, "test", learn_fn=fake_learn, evaluate_fn=fake_value_evaluate)
+    assert len(CALLS) == 27 and not r["failed"]
+    # each attempt: the closing evaluation (trial 10 000) plus two walks from trial 10 001
+    assert {e[3:] for e in EVALS} == {("value_extra", 2, 10_001)}
+    s = r["summary"]["v0.7"]
+    # fake_learn: ours walks its closing evaluation on even seeds, No pMPC never
+    assert s["rates"]["ours"] == {0: 1.0, 1: 0.0, 2: 1.0}
+    assert s["rates"]["nopmpc"] == {0: 0.0, 1: 0.0, 2: 0.0}
+    assert s["differences"]["ours"]["mean_pp"] == pytest.approx(200 / 3)
+    assert s["differences"]["ours"]["seeds"] == 3
+    md = (tmp_path / "value.md").read_text()
+    assert "6/9 = 67 % (3 seeds)" in md and "+67" in md
+    cfgs = {a.variant: a.config for a in ex.attempts(ex.VALUE, tmp_path, 1, 120.0)}
+    assert cfgs["ours-rough15"].target_distance == 10.0 and cfgs["ours-rough15"].terrain == "rough15"
+    assert cfgs["fixed-damp3"].fit == "fixed-lengthscales" and cfgs["fixed-damp3"].spring_damping == 0.468
+    assert cfgs["nopmpc-v0.7"].control_space == "none" and cfgs["nopmpc-v0.7"].speed == "0.7"
