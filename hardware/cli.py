@@ -1,9 +1,11 @@
 """``eed hardware emulate|probe|report``: the emulated robot on UDP, and a link check against any robot.
 
-``eed hardware emulate --port PORT [--host 127.0.0.1] [--seed S] [--max-seconds T] [--log PATH] [--stand-in] [--realtime]``
-serves the replica behind :mod:`hardware.protocol` (see :mod:`hardware.emulator`). It prints one
-JSON line ``{"event": "listening", "host", "port", "stand_in"}`` when bound and a JSON report of
-its counters when it stops.
+``eed hardware emulate --port PORT [--host 127.0.0.1] [--seed S] [--max-seconds T] [--log PATH] [--stand-in] [--no-realtime] [--cpus LIST]``
+serves the replica behind :mod:`hardware.protocol` (see :mod:`hardware.emulator`), as a robot
+driver would run: SCHED_FIFO priority 30 on the last CPU where permitted, else nice -10, else
+as it is (:func:`hardware.realtime.enter_realtime`; ``--no-realtime`` leaves it alone). It prints
+one JSON line ``{"event": "listening", "host", "port", "stand_in", "realtime"}`` when bound and a
+JSON report of its counters when it stops.
 
 ``eed hardware report LOG`` prints the numbers of a controller-side trial log (steps, control-step
 time median / p99, deadline misses, how trials ended).
@@ -27,8 +29,12 @@ def add_arguments(parser) -> None:
     emu.add_argument("--seed", type=int, default=None, help="seed of noise, latency and replica")
     emu.add_argument("--max-seconds", type=float, default=None, help="stop after this long")
     emu.add_argument("--log", default=None, help="write every frame sent to this trial log")
-    emu.add_argument("--realtime", action="store_true",
-                     help="run at SCHED_FIFO priority 10 if permitted, as a robot driver would")
+    emu.add_argument("--realtime", action="store_true", default=True,
+                     help="(default) SCHED_FIFO priority 30 if permitted, else nice -10, as a robot driver would")
+    emu.add_argument("--no-realtime", dest="realtime", action="store_false",
+                     help="keep the normal scheduling (and CPU affinity)")
+    emu.add_argument("--cpus", default="auto",
+                     help="CPUs to pin the emulator to, e.g. '1' or '0,1' (default auto: the last CPU; '' = no pinning)")
     emu.add_argument("--stand-in", action="store_true",
                      help="use the labelled stand-in dynamics even if eed.sim exists")
     probe = sub.add_parser("probe", help="check the link to a robot (sends zero commands only)")
@@ -52,8 +58,15 @@ def run(args) -> int:
 def _emulate(args) -> int:
     from hardware.emulator import Emulator, make_replica, serve
 
+    from hardware.realtime import RealtimeParams, enter_realtime, parse_cpus, robot_cpus
+
+    try:
+        cpus = robot_cpus() if args.cpus == "auto" else parse_cpus(args.cpus)
+    except ValueError as exc:
+        print(f"eed hardware emulate: {exc}", file=sys.stderr)
+        return 2
     emulator = Emulator(make_replica(stand_in=args.stand_in), seed=args.seed)
-    realtime = _set_realtime() if args.realtime else None
+    realtime = (enter_realtime(RealtimeParams().robot_priority, cpus).as_dict() if args.realtime else None)
 
     def ready(port: int) -> None:
         print(json.dumps({"event": "listening", "host": args.host, "port": port,
@@ -78,17 +91,6 @@ def _emulate(args) -> int:
             log.close()
     print(json.dumps({"event": "stopped", **report}), flush=True)
     return 0
-
-
-def _set_realtime(priority: int = 10) -> str:
-    """SCHED_FIFO for this process (the kernel's RT throttling still leaves others 5 %)."""
-    import os
-
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-        return f"SCHED_FIFO {priority}"
-    except (AttributeError, PermissionError, OSError) as exc:
-        return f"not available: {exc}"
 
 
 def _probe(args) -> int:

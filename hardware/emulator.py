@@ -286,12 +286,19 @@ class Emulator:
             return np.zeros(4), STATUS_FAULT
         if self.estopped:
             return np.zeros(4), STATUS_ESTOP
-        if t_sample + self.robot.dt - self.t_cmd > self.params.watchdog_timeout:
+        if t_sample + self.robot.dt - self.t_cmd > self.params.watchdog_timeout:  # also in `commanded`
             return np.zeros(4), STATUS_WATCHDOG_HOLD
         u = clamp_actuator_velocities(self.u_cmd, self._sensor.theta, self.robot)
         if not np.array_equal(u, self.u_cmd):
             self.clamped += 1
         return u, 0
+
+    @property
+    def commanded(self) -> bool:
+        """A controller is commanding the period sampled last: no e-stop, no fault, and the
+        watchdog would let its last command act (the test of :meth:`applied_command`)."""
+        return (not self.fault and not self.estopped
+                and self._t_sample + self.robot.dt - self.t_cmd <= self.params.watchdog_timeout)
 
     def sample(self, now: float) -> tuple[HardwareFrame, bytes]:
         """Sample the sensors at ``now`` = t_k; returns the frame and its SENSOR_FRAME datagram.
@@ -381,7 +388,9 @@ def serve(emulator: Emulator, host: str = "127.0.0.1", port: int = 0, max_second
     emulator ``latency_in`` after arrival, outbound frames leave ``latency_out`` after sampling.
     After a sample the replica is stepped as soon as the command answering that frame arrives, or at
     ``step_deadline = t_k + dt - step_margin`` with the last valid command (watchdog permitting).
-    Returns :meth:`Emulator.report` plus the tick overruns and the periods stepped without an answer.
+    Returns :meth:`Emulator.report` plus the tick overruns and the periods stepped without an answer
+    (all of them, and those while a controller was commanding, i.e. not in a watchdog hold: the
+    robot's view of late commands; :mod:`hardware.safety` defines the controller's deadline miss).
     """
     dt = emulator.robot.dt
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -397,6 +406,7 @@ def serve(emulator: Emulator, host: str = "127.0.0.1", port: int = 0, max_second
     due_in = due_out = -math.inf  # jittered delays never reorder a link (each direction is FIFO)
     step_deadline = -math.inf
     late_commands = 0
+    late_while_commanded = 0  # the same, only while a controller is commanding (no watchdog hold)
     try:
         while max_seconds is None or clock() - t0 < max_seconds:
             now = clock()
@@ -427,6 +437,8 @@ def serve(emulator: Emulator, host: str = "127.0.0.1", port: int = 0, max_second
                         emulator.rejected["send_failed"] += 1
             if emulator.step_pending and (emulator.answered or now >= step_deadline):
                 late_commands += not emulator.answered
+                commanded = emulator.commanded
+                late_while_commanded += commanded and not emulator.answered
                 emulator.advance()
                 if log is not None:
                     log.append({"kind": "period", **emulator.last_period})
@@ -446,4 +458,5 @@ def serve(emulator: Emulator, host: str = "127.0.0.1", port: int = 0, max_second
         pass
     finally:
         sock.close()
-    return {**emulator.report(), "tick_overruns": overruns, "periods_without_answer": late_commands}
+    return {**emulator.report(), "tick_overruns": overruns, "periods_without_answer": late_commands,
+            "periods_without_answer_while_commanded": late_while_commanded}

@@ -7,18 +7,27 @@ unchanged:
 * ``reset(seed) -> SensorFrame``: start a trial on the robot (RESET; on hardware the operator has
   placed the robot), first frame;
 * ``step(u) -> SensorFrame``: send four actuator velocities through the safety layer, then block for
-  the robot's next 40 Hz frame (the robot is the clock; the agent's compute between two steps is
-  what the 25 ms deadline counts);
+  the robot's next 40 Hz frame (the robot is the clock; the time from a frame's arrival to its
+  command is what the 25 ms deadline counts, :mod:`hardware.safety`);
+* ``send_now(u)``: the ahead scheme of Sec. III-D on hardware -- send the command of this period
+  as soon as it is known, *before* planning the next one; the following ``step(u)`` with the same
+  command then only waits for the next frame. A loop that plans before it returns the command
+  (``WalkingAgent.act`` today) puts the whole pMPC inside the latency; one that calls ``send_now``
+  between the command and the plan leaves only the energy state and the controller there;
 * ``distance``: the distance walked along the boom, d = r_boom * accumulated IMU z-rotation (Sec. V-B);
 * ``trial_end``: None, or why the safety layer ended the trial on hardware (``"joint_limit"``,
   ``"estop"``; Sec. III-D) -- the loop should stop the trial when it is set.
 
 Every frame, command and timing is appended to a :class:`hardware.log.TrialLog` as it happens.
+While a trial runs, automatic garbage collection is off (:class:`hardware.realtime.TrialGC`), and
+:func:`robot_env` gives the controller real-time priority where the OS permits
+(:func:`hardware.realtime.enter_realtime`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import time
 from pathlib import Path
@@ -28,6 +37,8 @@ import numpy as np
 from eed.observation import SensorFrame
 from hardware.interface import BoomParams, HardwareFrame, YawAccumulator, distance_walked
 from hardware.log import TrialLog
+from hardware.realtime import (RealtimeParams, RealtimeStatus, StealClock, TrialGC, controller_cpus,
+                               enter_realtime)
 from hardware.safety import KeyboardEStop, SafeRobot
 
 
@@ -41,7 +52,7 @@ class HardwareEnv:
     """Marker for the learning loop (e.g. to use PlannerParams.delta_hw = 0.6 rad/s, Sec. IV-C4)."""
 
     def __init__(self, robot: SafeRobot, log: TrialLog | None = None, boom: BoomParams = BoomParams(),
-                 terrain: str = "flat") -> None:
+                 terrain: str = "flat", trial_gc: TrialGC | None = None) -> None:
         if not isinstance(robot, SafeRobot):
             raise TypeError("HardwareEnv needs the robot behind the safety layer (hardware.safety.SafeRobot)")
         self.robot = robot
@@ -53,7 +64,22 @@ class HardwareEnv:
         self.trial = 0
         self._end_logged = False
         self._t_step = time.monotonic()
+        self._sent: np.ndarray | None = None
+        self._t_sent = 0.0
         self.keyboard: KeyboardEStop | None = None
+        self.gc = trial_gc if trial_gc is not None else TrialGC(enabled=False)
+        """With ``TrialGC()`` (as :func:`robot_env` passes): collection off while a trial runs
+        (collect + freeze at reset, back on at end_trial / close). Off by default, because a
+        caller that never ends its trials would leave the process without collection."""
+        self.realtime: RealtimeStatus | None = None
+        self.realtime_wanted = False
+        """Enter real-time scheduling at the first :meth:`reset`, in the thread that runs the loop
+        (a thread's policy and affinity are its own: threads started before, e.g. a viewer's,
+        keep theirs; threads started later by the loop inherit them)."""
+        self.steal = StealClock()
+        """Hypervisor steal of this process's CPUs, logged per step (the part of a late step no
+        code or scheduling inside the machine can remove)."""
+        self._steal_last = math.nan
 
     def _sensor(self, frame: HardwareFrame) -> SensorFrame:
         """The frame for the learner, with the hardware-only readings in ``extras``."""
@@ -70,6 +96,13 @@ class HardwareEnv:
             if value is not None:
                 raise ValueError(f"a robot cannot be reset with {key}={value!r}")
         self.wait_for_rearm()
+        if self.realtime_wanted and self.realtime is None:
+            self.realtime = enter_realtime(RealtimeParams().controller_priority, controller_cpus())
+            self.steal.close()
+            self.steal = StealClock(self.realtime.cpus)
+            if self.log is not None:
+                self.log.event("realtime", **self.realtime.as_dict())
+        self.gc.begin()  # a full collection now, none inside the 40 Hz loop
         frame = self.robot.start_trial(seed=seed, terrain=self.terrain, initial_speed=float(initial_speed))
         self.trial = frame.trial
         self._end_logged = False
@@ -80,21 +113,53 @@ class HardwareEnv:
             self.log.trial_start(frame.trial, seed=seed, terrain=self.terrain, initial_speed=initial_speed)
             self.log.sensor(frame)
         self._t_step = time.monotonic()
+        self._sent = None
+        self._steal_last = self.steal.read() if self.log is not None else math.nan
         return self._sensor(frame)
 
-    def step(self, u_act) -> SensorFrame:
+    def send_now(self, u_act) -> np.ndarray:
+        """Send the command answering the current frame now (through the safety layer) and return
+        what went to the wire; :meth:`step` with the same command then does not send it again."""
+        self._misses_before = self.robot.deadline_misses
         t0 = time.monotonic()
-        misses = self.robot.deadline_misses
         sent = self.robot.send(u_act)
-        t1 = time.monotonic()
+        self._t_sent, self._t_send_call = time.monotonic(), t0
+        self._sent, self._u_requested = sent, np.array(u_act, dtype=float)
+        self._latency = self.robot.last_latency
+        return sent
+
+    def step(self, u_act) -> SensorFrame:
+        """Send ``u_act`` (unless :meth:`send_now` already sent it for this frame), then block for
+        the next frame. Its ``timing`` record (s): ``compute`` frame read -> command sent,
+        ``latency`` frame arrival -> command sent (what the deadline counts), ``send`` the send
+        call, ``after`` command sent -> this call (work done after sending: the plan, with
+        send_now), ``wait`` blocked for the next frame, ``steal`` hypervisor steal of the
+        controller's CPUs since the previous command (covers this command's latency; 10 ms ticks;
+        NaN where unknown), ``misses``
+        the safety layer's running deadline-miss count."""
+        t_call = time.monotonic()
+        requested = np.array(u_act, dtype=float)
+        early = self._sent is not None and np.array_equal(requested, self._u_requested, equal_nan=True)
+        if not early:
+            self.send_now(requested)
+        sent, t0, t1 = self._sent, self._t_send_call, self._t_sent
+        misses = self._misses_before
+        latency = self._latency
+        # steal since the previous command: covers this command's latency window, off its path
+        steal_now = self.steal.read() if self.log is not None else math.nan
+        steal, self._steal_last = steal_now - self._steal_last, steal_now
+        t_read0 = time.monotonic()
         frame = self.robot.read()
         t2 = time.monotonic()
+        self._sent = None
         self.yaw.update(frame.imu_yaw)
         if self.log is not None:
             self.log.command(frame.seq, u_act, sent, answered=self.frame.seq,
-                             deadline_miss=self.robot.deadline_misses > misses)
+                             deadline_miss=self.robot.deadline_misses > misses, sent_early=early)
             self.log.sensor(frame)
-            self.log.timing(frame.seq, compute=t0 - self._t_step, send=t1 - t0, wait=t2 - t1)
+            self.log.timing(frame.seq, compute=t0 - self._t_step, send=t1 - t0, after=t_call - t1 if early else 0.0,
+                            wait=t2 - t_read0, latency=latency if latency is not None else float("nan"),
+                            misses=self.robot.deadline_misses, steal=steal)
             if self.robot.trial_end is not None and not self._end_logged:
                 self.log.event(self.robot.trial_end, trial=self.trial)
                 self._end_logged = True
@@ -140,10 +205,14 @@ class HardwareEnv:
     def end_trial(self, reason: str) -> None:
         """Record the end of a trial and hold the robot (zero velocity) until the next reset."""
         self.robot.send(np.zeros(4))
+        self._sent = None
+        self.gc.end()
         if self.log is not None:
             self.log.trial_end(self.trial, reason, distance=self.distance, **self.robot.report())
 
     def close(self) -> None:
+        self.gc.end()
+        self.steal.close()
         try:
             self.robot.close()
         finally:
@@ -158,18 +227,27 @@ def default_log_path() -> Path:
     return Path("runs") / "hardware" / time.strftime("robot-%Y%m%d-%H%M%S.eedlog", time.gmtime())
 
 
+def realtime_from_environment() -> bool:
+    """``EED_HW_REALTIME=0`` turns the controller's real-time setup off (default on)."""
+    return os.environ.get("EED_HW_REALTIME", "1").strip().lower() not in ("0", "no", "off", "false")
+
+
 def robot_env(address: str, log_path: str | os.PathLike | None = None, timeout: float = 1.0,
-              keyboard: bool = True) -> HardwareEnv:
+              keyboard: bool = True, realtime: bool | None = None) -> HardwareEnv:
     """Connect to the robot at HOST:PORT behind the safety layer. Every trial is logged as it runs
     to ``log_path`` (default :func:`default_log_path`; a run directory should pass its own). With
-    ``keyboard`` and a terminal on stdin, 'e'/space = e-stop, 'r' = re-arm, 'q' = quit."""
+    ``keyboard`` and a terminal on stdin, 'e'/space = e-stop, 'r' = re-arm, 'q' = quit.
+    ``realtime`` (default: :func:`realtime_from_environment`): at the first trial the loop's thread
+    gets SCHED_FIFO priority 20 pinned to CPU 0, or nice -10, or stays as it is; one line on stderr
+    and a ``realtime`` event in the log say which."""
     from hardware.udp_robot import open_robot
 
     path = Path(log_path) if log_path is not None else default_log_path()
     path.parent.mkdir(parents=True, exist_ok=True)
     robot = open_robot(address, timeout=timeout)
     log = TrialLog(path, meta={"source": "robot", "address": address, "boom": dataclasses.asdict(BoomParams())})
-    env = HardwareEnv(robot, log=log)
+    env = HardwareEnv(robot, log=log, trial_gc=TrialGC())
+    env.realtime_wanted = realtime if realtime is not None else realtime_from_environment()
     if keyboard:
         kb = KeyboardEStop(robot.switch)
         if kb.start():

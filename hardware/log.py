@@ -208,20 +208,51 @@ class LogContents:
 
 def summary(contents: LogContents, deadline: float = 0.025) -> dict:
     """Numbers of a controller-side log (written by :class:`hardware.learning.HardwareEnv`):
-    steps, control-step compute time (frame read -> command sent) median / p99 / max in ms,
-    deadline misses (compute > ``deadline``), trials and how they ended."""
-    timing = contents.of_kind("timing")
-    compute = np.array([r["compute"] for r in timing if "compute" in r]) * 1e3
+    steps, trials and how they ended; control-step compute time (frame read -> command sent) and
+    latency (frame arrival -> command sent) median / p99 / max in ms; deadline misses as
+    :mod:`hardware.safety` defines them: steps with latency > ``deadline`` plus frames never
+    answered (a gap in the frame sequence numbers answered within a trial, ``frames_skipped``).
+    Logs written before latencies were recorded count compute > ``deadline`` instead."""
+    compute, latency, steal, skipped = [], [], [], 0
+    last_seq = None
+    for r in contents.records:
+        kind = r.get("kind")
+        if kind == "trial_start":
+            last_seq = None
+        elif kind == "sensor" and last_seq is None:
+            last_seq = r.get("seq")             # the trial's first frame
+        elif kind == "timing":
+            if "compute" in r:
+                compute.append(r["compute"])
+            if "latency" in r and np.isfinite(r["latency"]):
+                latency.append(r["latency"])
+                steal.append(r.get("steal", np.nan))
+            if last_seq is not None and "seq" in r:
+                skipped += max(0, int(r["seq"]) - int(last_seq) - 1)
+            last_seq = r.get("seq")
+    compute_ms, latency_ms = np.array(compute) * 1e3, np.array(latency) * 1e3
     ends: dict[str, int] = {}
     for r in contents.of_kind("trial_end"):
         ends[r["reason"]] = ends.get(r["reason"], 0) + 1
-    out = {"steps": int(compute.size), "trials": len(contents.of_kind("trial_start")),
+    out = {"steps": int(compute_ms.size), "trials": len(contents.of_kind("trial_start")),
            "trial_ends": ends, "events": {}, "truncated": contents.truncated}
     for r in contents.of_kind("event"):
         out["events"][r["name"]] = out["events"].get(r["name"], 0) + 1
-    if compute.size:
-        out.update(compute_ms_median=float(np.median(compute)), compute_ms_p99=float(np.percentile(compute, 99)),
-                   compute_ms_max=float(compute.max()), deadline_misses=int(np.sum(compute > 1e3 * deadline)))
+    if compute_ms.size:
+        out.update(compute_ms_median=float(np.median(compute_ms)),
+                   compute_ms_p99=float(np.percentile(compute_ms, 99)), compute_ms_max=float(compute_ms.max()))
+    if latency_ms.size:
+        late = int(np.sum(latency_ms > 1e3 * deadline))
+        out.update(latency_ms_median=float(np.median(latency_ms)),
+                   latency_ms_p99=float(np.percentile(latency_ms, 99)), latency_ms_max=float(latency_ms.max()),
+                   late_steps=late, frames_skipped=skipped, deadline_misses=late + skipped,
+                   late_steps_with_steal=int(np.sum((latency_ms > 1e3 * deadline) & (np.array(steal) > 0))),
+                   steal_s_total=float(np.nansum(steal)),
+                   deadline_definition="latency (frame arrival -> command sent) > 1/f, or a frame never "
+                                       "answered (hardware.safety)")
+    elif compute_ms.size:
+        out.update(deadline_misses=int(np.sum(compute_ms > 1e3 * deadline)),
+                   deadline_definition="compute (frame read -> command sent) > 1/f (log without latencies)")
     return out
 
 

@@ -7,8 +7,20 @@ Implements, for every command a controller sends:
 * the hardware termination of Sec. III-D: a joint outside theta1 in [36.5, 143.5] deg or
   theta2 in [-40.5, 83.5] deg ends the trial, and from then on the layer commands a safe hold
   (zero actuator velocity) until a new trial starts;
-* the 40 Hz deadline: a command sent later than 1/f = 25 ms after the frame it answers was read is
-  counted as a deadline miss (and still sent, clamped: the robot's watchdog is the backstop);
+* the 40 Hz deadline (defined here, and only here; everything else counts with
+  :func:`is_deadline_miss` or reads :attr:`SafeRobot.deadline_misses`):
+
+  - the **control-step latency** of frame k is ``t_send(k) - t_arrival(k)``: from the moment frame
+    k reached the controller's host (the kernel's receive stamp when the link gives one,
+    :attr:`hardware.udp_robot.UdpRobot.last_arrival`; else when the frame was read) to the moment
+    the command answering it was handed to the link. A frame that waited in the socket because the
+    controller was still busy with the previous one is timed from its arrival;
+  - a **deadline miss** is a frame whose command left later than 1/f = 25 ms after it arrived
+    (it is still sent, clamped: the robot's watchdog is the backstop), or a frame that was never
+    answered because a newer one had already arrived when the controller read
+    (``frames_superseded`` of the link);
+  - the robot's own view (the emulator's ``periods_without_answer``: periods it stepped before the
+    answering command arrived) is reported beside it, not mixed into it;
 * the operator e-stop (keyboard thread and a callable hook for the viser page): latched; after it
   only zero commands leave, until an operator :meth:`SafeRobot.rearm`.
 
@@ -47,6 +59,12 @@ class SafetyParams:
         0.100, "-", "s",
         "issue 7: no valid command for 100 ms -> the robot holds position (chosen there)",
     )
+
+
+def is_deadline_miss(latency: float, deadline: float = SafetyParams().deadline) -> bool:
+    """A control step of ``latency`` s (frame arrival -> command sent) missed its deadline when
+    ``latency > deadline`` (1/f = 25 ms): the module docstring defines the terms."""
+    return bool(latency > deadline)
 
 
 class EStopSwitch:
@@ -170,9 +188,15 @@ class SafeRobot:
         self.clock = clock
         self.last_frame: HardwareFrame | None = None
         self._t_read: float | None = None
+        """Arrival time of the frame the next command answers (None: already answered)."""
+        self.last_latency: float | None = None
+        """Control-step latency of the last answered frame, s (module docstring)."""
+        self.frames_skipped = 0
+        """Frames never answered: superseded in the link by a newer one (each is a deadline miss)."""
         self._estop_sent = False
         self.trial_end: str | None = None
         self.deadline_misses = 0
+        self._superseded_seen = int(getattr(robot, "frames_superseded", 0))
         self.counts: Counter[str] = Counter()
         self.last_sent: np.ndarray = ZERO.copy()
 
@@ -209,8 +233,9 @@ class SafeRobot:
         ``clamp_actuator_velocities(u, theta)`` with theta = theta^act + theta^spr of the last
         frame (Eq. 38). A non-finite or misshapen command sends zeros, then raises CommandError.
         """
-        if self._t_read is not None and self.clock() - self._t_read > self.safety.deadline:
-            self.deadline_misses += 1
+        if self._t_read is not None:
+            self.last_latency = self.clock() - self._t_read
+            self.deadline_misses += is_deadline_miss(self.last_latency, self.safety.deadline)
         self._t_read = None  # one command per frame counts against its deadline
         if self.switch.engaged:
             self._engage_estop()
@@ -240,15 +265,29 @@ class SafeRobot:
         self.counts["rearm"] += 1
 
     def report(self) -> dict:
-        return {"deadline_misses": self.deadline_misses, "trial_end": self.trial_end,
+        return {"deadline_misses": self.deadline_misses, "frames_skipped": self.frames_skipped,
+                "trial_end": self.trial_end,
                 "estop": self.switch.engaged, "estop_reason": self.switch.reason,
                 **{f"commands_{k}": v for k, v in sorted(self.counts.items())}}
 
     # --- internals ----------------------------------------------------------------------------
+    def _arrival(self) -> float:
+        """Arrival time of the frame just read: the link's own stamp when it keeps one on this
+        layer's clock (:attr:`UdpRobot.last_arrival`), else now."""
+        arrival = getattr(self.robot, "last_arrival", None)
+        if arrival is not None and getattr(self.robot, "clock", None) is self.clock:
+            return min(float(arrival), self.clock())
+        return self.clock()
+
     def _observe(self, frame: HardwareFrame) -> None:
         # Interpretation (deviations.md H4): limits on theta = theta_act + theta_spr (Eq. 38).
         self.last_frame = frame
-        self._t_read = self.clock()
+        self._t_read = self._arrival()
+        skipped = int(getattr(self.robot, "frames_superseded", 0)) - self._superseded_seen
+        if skipped > 0:
+            self._superseded_seen += skipped
+            self.frames_skipped += skipped
+            self.deadline_misses += skipped
         if self.trial_end is None and not within_joint_limits(frame.sensor.theta, self.robot_params):
             self.trial_end = "joint_limit"
             self.counts["joint_limit"] += 1

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import random
 import socket
+import struct
+import sys
 import time
 from collections import Counter
 
@@ -22,6 +24,30 @@ from hardware.safety import SafeRobot
 
 class RobotTimeout(TimeoutError):
     """No valid sensor frame arrived within the read timeout."""
+
+
+# Linux: SO_TIMESTAMPNS (= SCM_TIMESTAMPNS) asks the kernel to stamp each datagram on arrival with
+# CLOCK_REALTIME as a struct timespec; Python's socket module does not export the constant.
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35 if sys.platform.startswith("linux") else None)
+_TIMESPEC = struct.Struct("@qq")
+
+
+def kernel_arrival(ancdata, clock=time.monotonic) -> float | None:
+    """Arrival time of a datagram on ``clock`` (s) from its SO_TIMESTAMPNS ancillary data, or None.
+
+    The kernel stamps CLOCK_REALTIME; it is moved onto the monotonic clock by the offset between
+    the two read now (both clocks advance at the same rate over one period; only a wall-clock step
+    in between would show, and is refused below)."""
+    if SO_TIMESTAMPNS is None or clock is not time.monotonic:
+        return None
+    for level, kind, data in ancdata:
+        if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS and len(data) >= _TIMESPEC.size:
+            sec, nsec = _TIMESPEC.unpack_from(data)
+            offset = time.clock_gettime(time.CLOCK_REALTIME) - time.monotonic()
+            t = sec + nsec * 1e-9 - offset
+            now = time.monotonic()
+            return t if now - 10.0 < t <= now + 1e-3 else None
+    return None
 
 
 def parse_address(address: str, default_port: int = 9740) -> tuple[str, int]:
@@ -51,6 +77,13 @@ class UdpRobot:
         self.rejected: Counter[str] = Counter()
         self.frames_superseded = 0
         self.last_frame: HardwareFrame | None = None
+        self.last_arrival: float | None = None
+        """When ``last_frame`` reached this host, on ``clock``: the kernel's receive stamp when the
+        socket gives one (``kernel_stamps``), else when ``recvmsg`` returned. A frame that waited in
+        the socket while the controller was busy is thus timed from its arrival, not from when it
+        was read (see :mod:`hardware.safety`: what a deadline miss is)."""
+        self.kernel_stamps = False
+        self._arrival = 0.0
         self.sock: socket.socket | None = None
 
     def _next_seq(self) -> int:
@@ -65,6 +98,12 @@ class UdpRobot:
     def connect(self) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1" if self.address[0] in ("127.0.0.1", "localhost") else "0.0.0.0", 0))
+        if SO_TIMESTAMPNS is not None and self.clock is time.monotonic:
+            try:
+                self.sock.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
+                self.kernel_stamps = True
+            except OSError:
+                self.kernel_stamps = False
         self.heartbeat()
 
     def heartbeat(self) -> None:
@@ -77,6 +116,7 @@ class UdpRobot:
             self.sock = None
 
     def _recv_frame(self, deadline: float, block: bool) -> HardwareFrame | None:
+        """Next valid frame (its kernel arrival time in ``self._arrival``), or None."""
         assert self.sock is not None
         while True:
             remaining = deadline - self.clock()
@@ -84,9 +124,15 @@ class UdpRobot:
                 return None
             self.sock.settimeout(max(remaining, 1e-4) if block else 0.0)
             try:
-                data, addr = self.sock.recvfrom(65536)
+                if self.kernel_stamps:
+                    data, ancdata, _, addr = self.sock.recvmsg(65536, socket.CMSG_SPACE(_TIMESPEC.size))
+                    arrival = kernel_arrival(ancdata, self.clock)
+                else:
+                    data, addr = self.sock.recvfrom(65536)
+                    arrival = None
             except (socket.timeout, BlockingIOError):
                 return None
+            self._arrival = arrival if arrival is not None else self.clock()
             try:
                 msg = P.decode(data)
             except P.ProtocolError as exc:
@@ -109,10 +155,12 @@ class UdpRobot:
         frame = self._recv_frame(self.clock() + self.timeout, block=True)
         if frame is None:
             raise RobotTimeout(f"no sensor frame from {self.address} within {self.timeout} s")
+        arrival = self._arrival
         while (newer := self._recv_frame(0.0, block=False)) is not None:
             self.frames_superseded += 1
-            frame = newer
+            frame, arrival = newer, self._arrival
         self.last_frame = frame
+        self.last_arrival = arrival
         return frame
 
     def send(self, theta_act_dot_cmd) -> None:
@@ -141,12 +189,13 @@ class UdpRobot:
             resend = min(deadline, self.clock() + 0.2)
             while (frame := self._recv_frame(resend, block=True)) is not None:
                 if frame.trial > previous:
-                    self.last_frame = frame
+                    self.last_frame, self.last_arrival = frame, self._arrival
                     return frame
         raise RobotTimeout(f"robot at {self.address} did not start a new trial")
 
     def report(self) -> dict:
-        return {"frames_rejected": dict(self.rejected), "frames_superseded": self.frames_superseded}
+        return {"frames_rejected": dict(self.rejected), "frames_superseded": self.frames_superseded,
+                "kernel_arrival_stamps": self.kernel_stamps}
 
 
 def open_robot(address: str, timeout: float = 1.0, **safety_kwargs) -> SafeRobot:

@@ -52,6 +52,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-log", action="store_true", help="leave the trial log out of the step")
     parser.add_argument("--json", action="store_true", help="print only the JSON document")
     parser.add_argument("--no-reexec", action="store_true", help="do not re-run with BLAS on one thread")
+    parser.add_argument("--realtime", action="store_true",
+                        help="SCHED_FIFO 20 on CPU 0 if permitted (else nice -10), as eed learn --robot runs")
+    parser.add_argument("--send-before-plan", action="store_true",
+                        help="send each command before the ahead plan is computed (the order Sec. III-D "
+                             "implies; a prototype of a change asked of eed.learning, see the module doc)")
 
 
 def _percentile(values, q: float) -> float:
@@ -59,8 +64,42 @@ def _percentile(values, q: float) -> float:
     return float(np.percentile(np.asarray(values), q)) if len(values) else float("nan")
 
 
-def _episodes(env, agent, steps: int, seed0: int, on_step=None):
-    """Run trials back to back for ``steps`` control steps; yields per-step controller seconds."""
+class PlanTimer:
+    """Wraps one agent's ``_realised`` and ``_plan_ahead`` (instance attributes only; the agent's
+    code is unchanged) to time the ahead pMPC apart from the rest of ``act``, and, with
+    ``send_first``, to send the command through ``env.send_now`` before the plan starts."""
+
+    def __init__(self, agent, env, send_first: bool) -> None:
+        self.plan_s = 0.0
+        self.sent_at: float | None = None
+        self.command = None
+        realised, plan_ahead = agent._realised, agent._plan_ahead
+
+        def _realised(command, gp):
+            self.command = command
+            return realised(command, gp)
+
+        def _plan_ahead(*a, **k):
+            if send_first and self.command is not None:
+                env.send_now(self.command)
+                self.sent_at = time.perf_counter()
+            t = time.perf_counter()
+            try:
+                return plan_ahead(*a, **k)
+            finally:
+                self.plan_s += time.perf_counter() - t
+
+        agent._realised, agent._plan_ahead = _realised, _plan_ahead
+
+    def begin_step(self) -> None:
+        self.plan_s, self.sent_at, self.command = 0.0, None, None
+
+
+def _episodes(env, agent, steps: int, seed0: int, on_step=None, timer: PlanTimer | None = None):
+    """Run trials back to back for ``steps`` control steps; ``on_step`` gets per-step seconds:
+    ``step`` (frame read -> command sent, the control-step latency without link delays), ``cpu``,
+    ``act``, ``plan`` (ahead pMPC inside act), ``hardware_io``, ``observe``, ``cycle`` (the whole
+    step, plan and record included, robot side excluded)."""
     from eed.learning.trial import termination
 
     robot_side = env.robot.robot  # the InProcessRobot under the safety layer
@@ -69,21 +108,31 @@ def _episodes(env, agent, steps: int, seed0: int, on_step=None):
         frame = env.reset(seed=seed0 + trial)
         agent.begin_trial(frame, trial)
         for _ in range(600):
+            if timer is not None:
+                timer.begin_step()
             before, cpu_before = robot_side.robot_side_s, robot_side.robot_side_cpu_s
             c0 = time.thread_time()
             t0 = time.perf_counter()
             command = agent.act(frame)
             t1 = time.perf_counter()
+            robot_in_act = robot_side.robot_side_s - before  # a command sent early, inside act
             nxt = env.step(command)
             t2 = time.perf_counter()
             record = agent.observe(nxt)
             t3 = time.perf_counter()
             cpu = time.thread_time() - c0 - (robot_side.robot_side_cpu_s - cpu_before)
-            io = t2 - t1 - (robot_side.robot_side_s - before)
+            robot_s = robot_side.robot_side_s - before
+            io = t2 - t1 - (robot_s - robot_in_act)
+            sent_early = timer is not None and timer.sent_at is not None
+            cycle = t3 - t0 - robot_s
+            # sent early: frame read -> command handed to the link (its delivery into the
+            # in-process robot is the robot's side); otherwise the whole cycle, as always
+            step_s = timer.sent_at - t0 - robot_in_act if sent_early else cycle
             P_z, P_x_dot = agent.com_from_support(nxt)
             if on_step is not None:
-                on_step({"step": t3 - t0 - (robot_side.robot_side_s - before), "cpu": cpu, "act": t1 - t0,
-                         "hardware_io": io, "observe": t3 - t2}, record)
+                on_step({"step": step_s, "cpu": cpu,
+                         "act": t1 - t0 - robot_in_act, "plan": timer.plan_s if timer is not None else float("nan"),
+                         "hardware_io": io, "observe": t3 - t2, "cycle": cycle}, record)
             done += 1
             frame = nxt
             if done >= steps or env.trial_end or termination(env.distance, P_z, P_x_dot, 8.23):
@@ -95,8 +144,9 @@ def _episodes(env, agent, steps: int, seed0: int, on_step=None):
 def run(args) -> int:
     if not args.no_reexec and any(os.environ.get(v) != "1" for v in _THREAD_VARS):
         env = dict(os.environ, **{v: "1" for v in _THREAD_VARS})
-        argv = [f"--steps={args.steps}", f"--warm-samples={args.warm_samples}", f"--seed={args.seed}",
-                "--no-reexec"] + ["--json"] * args.json + ["--no-log"] * args.no_log
+        argv = ([f"--steps={args.steps}", f"--warm-samples={args.warm_samples}", f"--seed={args.seed}",
+                 "--no-reexec"] + ["--json"] * args.json + ["--no-log"] * args.no_log
+                + ["--realtime"] * args.realtime + ["--send-before-plan"] * args.send_before_plan)
         sys.stdout.flush()
         os.execve(sys.executable, [sys.executable, "-m", "eed.bench.loop", *argv], env)
     import numpy as np
@@ -114,14 +164,22 @@ def run(args) -> int:
         print("eed bench loop: --steps must be >= 1", file=sys.stderr)
         return 2
     config = LearnConfig(seed=args.seed, target_distance=8.23)
+    realtime = None
+    if args.realtime:
+        from hardware.realtime import RealtimeParams, controller_cpus, enter_realtime
+        realtime = enter_realtime(RealtimeParams().controller_priority, controller_cpus(),
+                                  log=None if args.json else print).as_dict()
     tmp = tempfile.TemporaryDirectory(prefix="eed-bench-loop-")
     log = None if args.no_log else TrialLog(os.path.join(tmp.name, "bench.eedlog"), meta={"bench": "loop"})
-    env = HardwareEnv(SafeRobot(InProcessRobot(Emulator(SimReplica(), seed=args.seed))), log=log)
+    from hardware.realtime import TrialGC
+    env = HardwareEnv(SafeRobot(InProcessRobot(Emulator(SimReplica(), seed=args.seed))), log=log,
+                      trial_gc=TrialGC())  # no collection inside a trial, as robot_env runs
 
     # warm-up: explore, then fit the DS and SS models so that the timed steps plan ahead
     t_warm = time.perf_counter()
     agent = WalkingAgent(config)
-    _episodes(env, agent, int(round(args.warm_samples * 40)), seed0=10_000)
+    timer = PlanTimer(agent, env, send_first=args.send_before_plan)
+    _episodes(env, agent, int(round(args.warm_samples * 40)), seed0=10_000, timer=timer)
     warm_steps = len(agent.dataset)
     models = fit_models(agent.dataset, config)
     agent.set_models(models)
@@ -130,12 +188,12 @@ def run(args) -> int:
         fast.warm_up()
     except ImportError:
         pass
-    _episodes(env, agent, 80, seed0=20_000)  # untimed: first plans, caches
+    _episodes(env, agent, 80, seed0=20_000, timer=timer)  # untimed: first plans, caches
     warm_s = time.perf_counter() - t_warm
 
     step_s: list[float] = []
     cpu_s: list[float] = []
-    parts: dict[str, list[float]] = {"act": [], "hardware_io": [], "observe": []}
+    parts: dict[str, list[float]] = {"act": [], "plan": [], "hardware_io": [], "observe": [], "cycle": []}
     plan_ms: list[float] = []
     sources = {0: 0, 1: 0, 2: 0}
 
@@ -151,23 +209,33 @@ def run(args) -> int:
     misses_before = env.robot.deadline_misses
     load_before = os.getloadavg()[0]
     t_run = time.perf_counter()
-    trials = _episodes(env, agent, args.steps, seed0=0, on_step=on_step)
+    trials = _episodes(env, agent, args.steps, seed0=0, on_step=on_step, timer=timer)
     run_s = time.perf_counter() - t_run
     env.close()
     ms = np.asarray(step_s) * 1e3
+    cycle_ms = np.asarray(parts["cycle"]) * 1e3
     deadline_ms = 1e3 * env.robot.safety.deadline
+    # a miss: the command later than 1/f after its frame; with the command sent before the plan, also
+    # a cycle longer than 1/f (the next frame would then wait for the controller: hardware.safety)
+    late = (ms > deadline_ms) | ((cycle_ms > deadline_ms) if args.send_before_plan else False)
     doc = {
         "median_ms": round(float(np.median(ms)), 4),
         "p99_ms": round(_percentile(ms, 99), 4),
         "max_ms": round(float(ms.max()), 4),
-        "deadline_misses": int(np.sum(ms > deadline_ms)),
+        "deadline_misses": int(np.sum(late)),
         "steps": int(ms.size),
         "deadline_ms": deadline_ms,
         "stages": STAGES if log is not None else STAGES[:-1],
         "cpu_ms": {"median": round(1e3 * float(np.median(cpu_s)), 4), "p99": round(1e3 * _percentile(cpu_s, 99), 4),
                    "over_deadline": int(np.sum(np.asarray(cpu_s) * 1e3 > deadline_ms)),
-                   "note": "CPU time of the controller thread: what the step costs, without the "
-                           "waiting for a CPU that a loaded machine adds to the wall-clock numbers"},
+                   "note": "CPU time of the controller thread (whole cycle): what the step costs, without "
+                           "the waiting for a CPU that other processes add; hypervisor steal still counts "
+                           "in it (hardware.realtime.StealClock)"},
+        "order": ("command sent before the ahead plan (--send-before-plan): median/p99 are frame read -> "
+                  "command sent; misses also count cycles > 1/f" if args.send_before_plan else
+                  "command returned by act after the ahead plan (eed.learning today): median/p99 are the "
+                  "whole cycle"),
+        "realtime": realtime,
         "stage_ms": {k: {"median": round(1e3 * float(np.median(v)), 4),
                          "p99": round(1e3 * _percentile(v, 99), 4)} for k, v in parts.items()},
         "planned_steps": len(plan_ms),

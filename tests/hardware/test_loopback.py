@@ -160,8 +160,10 @@ def test_watchdog_holds_within_100_ms_after_the_controller_is_killed(tmp_path):
                       "answered_fraction": answered, "tick_overruns": report["tick_overruns"]}))
 
 
-def test_robot_env_over_udp_logs_every_step(tmp_path):
+def test_robot_env_over_udp_logs_every_step(tmp_path, monkeypatch):
     from hardware.learning import robot_env
+
+    monkeypatch.setenv("EED_HW_REALTIME", "0")  # keep the test process at its normal scheduling
 
     emu = EmulatorProcess(max_seconds=20)
     try:

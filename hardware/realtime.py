@@ -1,0 +1,205 @@
+"""Real-time setup of the 40 Hz processes: scheduling class, CPU affinity, garbage collection (Sec. IV-A1).
+
+The paper's controller runs at f = 40 Hz on an on-board i7-4700EQ (Sec. IV-A1); its deadline is
+one period, 1/f = 25 ms (what a "deadline miss" is: :mod:`hardware.safety`). On a shared machine
+three things put a 40 Hz step late that have nothing to do with its own work, and this module
+removes them where the operating system permits:
+
+* **other processes** (other work, the learning experiments of others, even at ``nice 19``, and
+  the emulator on the same 2 cores): ``SCHED_FIFO`` priority for the controller and for the robot
+  (emulator or driver) makes the kernel run them as soon as they are runnable. Fallback chain, each
+  step reported in one log line: ``SCHED_FIFO`` -> ``nice(-10)`` -> unchanged. The kernel's RT
+  throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) still leaves other
+  processes 5 % of each CPU, so a runaway real-time process cannot lock the machine up;
+* **moving between CPUs**: optional affinity (``os.sched_setaffinity``), the robot on one CPU and
+  the controller on another, so that neither waits for the other;
+* **the garbage collector**: a full (generation 2) collection of the learning process took 32-480 ms
+  on this machine (measured with ``gc.callbacks`` during ``eed learn --robot``). :class:`TrialGC`
+  collects and freezes the heap when a trial starts and disables automatic collection while it
+  runs; collection is re-enabled when the trial ends (model fitting runs between trials).
+  Reference counting still frees everything that is not in a reference cycle.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import os
+import sys
+from dataclasses import dataclass
+
+from eed.params import param
+
+
+@dataclass(frozen=True)
+class RealtimeParams:
+    """Scheduling of the two 40 Hz processes (none of it is in the paper: chosen here)."""
+
+    robot_priority: int = param(
+        30, "-", "-", "chosen here: SCHED_FIFO priority of the robot side (emulator or driver), above "
+        "the controller's, as a driver's I/O thread would be")
+    controller_priority: int = param(
+        20, "-", "-", "chosen here: SCHED_FIFO priority of the controller (eed learn --robot)")
+    nice_fallback: int = param(
+        -10, "-", "-", "chosen here: nice value when SCHED_FIFO is not permitted")
+
+
+@dataclass(frozen=True)
+class RealtimeStatus:
+    """What :func:`enter_realtime` obtained: the scheduling policy (``"SCHED_FIFO"``, ``"nice"``,
+    ``"none"``), its priority or nice value, the CPUs the process may run on, and a message."""
+
+    policy: str
+    level: int
+    cpus: tuple[int, ...]
+    message: str
+
+    def as_dict(self) -> dict:
+        return {"policy": self.policy, "level": self.level, "cpus": list(self.cpus),
+                "message": self.message}
+
+
+def parse_cpus(spec: str | None) -> tuple[int, ...] | None:
+    """``"1"`` or ``"0,1"`` -> (1,) / (0, 1); None or ``""`` -> None (keep the current affinity).
+    Raises ValueError for anything else, and for CPUs this machine does not have."""
+    if spec is None or spec.strip() == "":
+        return None
+    try:
+        cpus = tuple(sorted({int(part) for part in spec.split(",")}))
+    except ValueError:
+        raise ValueError(f"CPU list must be comma-separated integers, got {spec!r}") from None
+    n = os.cpu_count() or 1
+    if any(c < 0 or c >= n for c in cpus):
+        raise ValueError(f"CPU list {spec!r} names a CPU outside 0..{n - 1}")
+    return cpus
+
+
+def enter_realtime(priority: int, cpus: tuple[int, ...] | None = None,
+                   nice_fallback: int = RealtimeParams().nice_fallback, log=print) -> RealtimeStatus:
+    """Give this process ``SCHED_FIFO`` at ``priority`` (1-99), else ``nice(nice_fallback)``, else
+    nothing; pin it to ``cpus`` if given. Never raises for a refusal: each refusal is reported in
+    the one line passed to ``log`` (default ``print``; None = silent) and in the returned status."""
+    notes = []
+    if cpus is not None:
+        try:
+            os.sched_setaffinity(0, cpus)
+        except (AttributeError, OSError) as exc:
+            notes.append(f"affinity {list(cpus)} refused ({exc})")
+    try:
+        current = tuple(sorted(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        current = tuple(range(os.cpu_count() or 1))
+    policy, level = "none", 0
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+        policy, level = "SCHED_FIFO", int(priority)
+    except (AttributeError, OSError) as exc:
+        notes.append(f"SCHED_FIFO {priority} refused ({exc})")
+        try:
+            now = os.nice(0)
+            os.nice(nice_fallback - now)
+            policy, level = "nice", os.nice(0)
+        except OSError as exc2:
+            notes.append(f"nice {nice_fallback} refused ({exc2}); running at the normal priority")
+            policy, level = "none", os.nice(0)
+    message = f"real-time: {policy} {level} on CPUs {list(current)}" + (
+        "; " + "; ".join(notes) if notes else "")
+    if log is not None:
+        log(message, file=sys.stderr, flush=True) if log is print else log(message)
+    return RealtimeStatus(policy=policy, level=level, cpus=current, message=message)
+
+
+def controller_cpus() -> tuple[int, ...] | None:
+    """Default CPU of the controller: CPU 0 when the machine has 2 or more (the robot gets the
+    last, :func:`robot_cpus`); None (no pinning) on a single CPU."""
+    n = os.cpu_count() or 1
+    return (0,) if n >= 2 else None
+
+
+def robot_cpus() -> tuple[int, ...] | None:
+    """Default CPU of the emulated robot: the last CPU when there are 2 or more, else None."""
+    n = os.cpu_count() or 1
+    return (n - 1,) if n >= 2 else None
+
+
+class TrialGC:
+    """Garbage collection outside the 40 Hz loop: :meth:`begin` (trial start) runs a full
+    collection, freezes the surviving heap (``gc.freeze``: later collections skip it) and disables
+    automatic collection; :meth:`end` (trial end, or close) re-enables it. ``pauses`` counts the
+    collections that ran while a trial was active anyway (e.g. an explicit ``gc.collect()``)."""
+
+    def __init__(self, enabled: bool = True) -> None:
+        self.enabled = enabled
+        self.active = False
+        self.collected = 0
+        self._was_enabled = gc.isenabled()
+
+    def begin(self) -> None:
+        if not self.enabled:
+            return
+        if not self.active:
+            self._was_enabled = gc.isenabled()
+        self.collected += gc.collect()
+        gc.freeze()
+        gc.disable()
+        self.active = True
+
+    def end(self) -> None:
+        if not self.active:
+            return
+        gc.unfreeze()
+        if self._was_enabled:
+            gc.enable()
+        self.active = False
+
+
+class StealClock:
+    """Time the hypervisor took from this virtual machine's CPUs ("steal", the 8th value of a
+    ``cpuN`` line of ``/proc/stat``, in USER_HZ = 100 ticks/s), summed over ``cpus`` (default: the
+    CPUs this process may run on). A guest cannot prevent steal: when the host deschedules a vCPU,
+    even a SCHED_FIFO thread on it stops, and ``time.thread_time`` counts the gap as CPU time
+    (measured here: a fixed 0.33 ms computation at SCHED_FIFO took 80 ms once, as /proc/stat's
+    steal of its CPU rose by 8 ticks). Logged per control step so that late steps can be told
+    apart from slow code. ``read()`` costs ~0.14 ms; it returns seconds, or NaN when unavailable."""
+
+    TICK = 0.01
+
+    def __init__(self, cpus: tuple[int, ...] | None = None, path: str = "/proc/stat") -> None:
+        if cpus is None:
+            try:
+                cpus = tuple(sorted(os.sched_getaffinity(0)))
+            except (AttributeError, OSError):
+                cpus = ()
+        self.names = {f"cpu{c}".encode() for c in cpus}
+        try:
+            self._fd: int | None = os.open(path, os.O_RDONLY)
+        except OSError:
+            self._fd = None
+
+    @property
+    def available(self) -> bool:
+        return self._fd is not None and bool(self.names)
+
+    def read(self) -> float:
+        if not self.available:
+            return math.nan
+        try:
+            data = os.pread(self._fd, 1 << 16, 0)
+        except OSError:
+            return math.nan
+        return parse_steal(data, self.names) * self.TICK
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+def parse_steal(data: bytes, names: set[bytes]) -> int:
+    """Sum of the steal ticks (8th number) of the ``cpuN`` lines of ``/proc/stat`` named in ``names``."""
+    total = 0
+    for line in data.split(b"\n"):
+        fields = line.split()
+        if fields and fields[0] in names and len(fields) > 8:
+            total += int(fields[8])
+    return total

@@ -1,0 +1,346 @@
+"""Real-time setup (priority fallback, affinity, GC outside trials, steal), and the one definition of
+a deadline miss: latency from a frame's arrival, frames never answered, commands sent before the plan."""
+
+import gc
+import math
+import os
+import socket
+import struct
+import time
+import weakref
+
+import numpy as np
+import pytest
+
+from hardware import protocol as P
+from hardware import realtime as R
+from hardware.emulator import Emulator, StandInDynamics
+from hardware.learning import HardwareEnv
+from hardware.local import InProcessRobot
+from hardware.log import TrialLog, read_log, summary
+from hardware.safety import SafeRobot, SafetyParams, is_deadline_miss
+from hardware.udp_robot import UdpRobot, kernel_arrival
+from tests.hardware.hw_strategies import make_frame
+
+
+# --- scheduling: SCHED_FIFO -> nice -> unchanged, each refusal reported ------------------------------
+
+def _refuse(*_a, **_k):
+    raise PermissionError(1, "Operation not permitted")
+
+
+def test_enter_realtime_uses_sched_fifo_when_permitted(monkeypatch):
+    calls = []
+    monkeypatch.setattr(R.os, "sched_setscheduler", lambda pid, pol, prm: calls.append((pid, pol, prm.sched_priority)))
+    monkeypatch.setattr(R.os, "sched_setaffinity", lambda pid, cpus: calls.append(("aff", tuple(cpus))))
+    monkeypatch.setattr(R.os, "sched_getaffinity", lambda pid: {0})
+    lines = []
+    st = R.enter_realtime(20, cpus=(0,), log=lines.append)
+    assert st.policy == "SCHED_FIFO" and st.level == 20 and st.cpus == (0,)
+    assert calls == [("aff", (0,)), (0, os.SCHED_FIFO, 20)]
+    assert lines == ["real-time: SCHED_FIFO 20 on CPUs [0]"]
+
+
+def test_enter_realtime_falls_back_to_nice_then_to_nothing_and_says_so(monkeypatch):
+    monkeypatch.setattr(R.os, "sched_setscheduler", _refuse)
+    niceness = [0]
+
+    def nice(inc):
+        niceness[0] += inc
+        return niceness[0]
+
+    monkeypatch.setattr(R.os, "nice", nice)
+    lines = []
+    st = R.enter_realtime(20, nice_fallback=-10, log=lines.append)
+    assert (st.policy, st.level) == ("nice", -10) and niceness[0] == -10
+    assert len(lines) == 1 and "SCHED_FIFO 20 refused" in lines[0] and lines[0].startswith("real-time: nice -10")
+
+    def nice_refused(inc):
+        if inc != 0:
+            raise PermissionError(1, "Operation not permitted")
+        return 0
+
+    monkeypatch.setattr(R.os, "nice", nice_refused)
+    monkeypatch.setattr(R.os, "sched_setaffinity", _refuse)
+    lines.clear()
+    st = R.enter_realtime(20, cpus=(0,), log=lines.append)
+    assert (st.policy, st.level) == ("none", 0)
+    assert len(lines) == 1
+    for part in ("affinity [0] refused", "SCHED_FIFO 20 refused", "nice -10 refused", "normal priority"):
+        assert part in lines[0]
+    assert st.as_dict()["policy"] == "none"
+
+
+def test_cpu_lists_are_checked():
+    assert R.parse_cpus(None) is None and R.parse_cpus(" ") is None
+    assert R.parse_cpus("0") == (0,)
+    assert R.parse_cpus(f"{os.cpu_count() - 1},0") == tuple(sorted({0, os.cpu_count() - 1}))
+    with pytest.raises(ValueError, match="integers"):
+        R.parse_cpus("a,b")
+    with pytest.raises(ValueError, match="outside"):
+        R.parse_cpus(str(os.cpu_count()))
+    if os.cpu_count() >= 2:
+        assert R.controller_cpus() == (0,) and R.robot_cpus() == (os.cpu_count() - 1,)
+
+
+# --- garbage collection outside the 40 Hz loop ------------------------------------------------------
+
+class _Cycle:
+    pass
+
+
+def test_trial_gc_disables_collection_during_a_trial_and_collects_at_the_next_start():
+    was = gc.isenabled()
+    tgc = R.TrialGC()
+    try:
+        tgc.begin()
+        assert not gc.isenabled() and tgc.active
+        a = _Cycle()
+        a.self = a                       # a reference cycle: only the collector frees it
+        alive = weakref.ref(a)
+        del a
+        for _ in range(20_000):          # allocations that would trigger automatic collections
+            [object() for _ in range(3)]
+        assert alive() is not None       # no collection ran inside the "trial"
+        tgc.end()
+        assert gc.isenabled() == was and not tgc.active
+        tgc.begin()                      # the next trial starts with a full collection
+        assert alive() is None and tgc.collected >= 1
+    finally:
+        tgc.end()
+    assert gc.isenabled() == was
+    off = R.TrialGC(enabled=False)
+    off.begin()
+    assert gc.isenabled() == was and not off.active
+
+
+# --- hypervisor steal ----------------------------------------------------------------------------
+
+def test_steal_is_parsed_per_cpu_and_nan_when_unavailable(tmp_path):
+    stat = (b"cpu  10 0 5 100 0 0 0 9 0 0\ncpu0 5 0 2 50 0 0 0 7 0 0\ncpu1 5 0 3 50 0 0 0 2 0 0\n"
+            b"intr 1 2 3\n")
+    assert R.parse_steal(stat, {b"cpu0"}) == 7 and R.parse_steal(stat, {b"cpu0", b"cpu1"}) == 9
+    path = tmp_path / "stat"
+    path.write_bytes(stat)
+    clock = R.StealClock(cpus=(1,), path=str(path))
+    assert clock.available and clock.read() == pytest.approx(0.02)
+    path.write_bytes(stat.replace(b"0 0 0 2 0 0\n", b"0 0 0 5 0 0\n"))
+    assert clock.read() == pytest.approx(0.05)     # pread from offset 0 sees the new contents
+    clock.close()
+    assert math.isnan(clock.read())
+    assert math.isnan(R.StealClock(cpus=(0,), path=str(tmp_path / "missing")).read())
+    if os.path.exists("/proc/stat"):
+        live = R.StealClock()
+        assert live.read() >= 0.0
+        live.close()
+
+
+# --- the deadline miss (hardware.safety defines it) ------------------------------------------------
+
+def test_a_miss_is_a_latency_beyond_one_period():
+    d = SafetyParams().deadline
+    assert d == pytest.approx(0.025)
+    assert not is_deadline_miss(0.025) and is_deadline_miss(0.0251) and not is_deadline_miss(0.001)
+
+
+class QueuedLink:
+    """A Robot link that keeps its own arrival stamps on the safety layer's clock, and counts the
+    frames it dropped as superseded (like UdpRobot)."""
+
+    def __init__(self, clock, frames):
+        self.clock = clock
+        self.frames = list(frames)
+        self.last_arrival = None
+        self.frames_superseded = 0
+        self.sent = 0
+
+    def connect(self):
+        pass
+
+    def close(self):
+        pass
+
+    def read(self):
+        frame, arrival, dropped = self.frames.pop(0)
+        self.last_arrival = arrival
+        self.frames_superseded += dropped
+        return frame
+
+    def start_trial(self, seed=None, terrain="flat", initial_speed=0.0):
+        return self.read()
+
+    def send(self, u):
+        self.sent += 1
+
+    def estop(self):
+        pass
+
+
+def test_latency_counts_from_the_frames_arrival_and_skipped_frames_are_misses():
+    now = [1.0]
+    clock = lambda: now[0]  # noqa: E731
+    # frame 1 arrived 20 ms before it was read (the controller was busy), frame 2 on time,
+    # frame 5 arrived after frames 3 and 4 had been dropped unanswered
+    link = QueuedLink(clock, [(make_frame(seq=1), 0.980, 0), (make_frame(seq=2), 1.030, 0),
+                              (make_frame(seq=5), 1.100, 2)])
+    safe = SafeRobot(link, clock=clock)
+    safe.read()
+    now[0] += 0.010                      # 10 ms of compute: 30 ms after arrival
+    safe.send(np.zeros(4))
+    assert safe.last_latency == pytest.approx(0.030) and safe.deadline_misses == 1
+    now[0] = 1.030
+    safe.read()
+    now[0] += 0.005
+    safe.send(np.zeros(4))
+    assert safe.last_latency == pytest.approx(0.005) and safe.deadline_misses == 1
+    now[0] = 1.101
+    safe.read()
+    now[0] += 0.002
+    safe.send(np.zeros(4))
+    assert safe.deadline_misses == 3 and safe.frames_skipped == 2
+    assert safe.report()["frames_skipped"] == 2
+
+
+def test_a_link_on_another_clock_is_timed_from_the_read():
+    now = [5.0]
+    link = QueuedLink(time.monotonic, [(make_frame(seq=1), 0.0, 0)])   # stamps on another clock
+    safe = SafeRobot(link, clock=lambda: now[0])
+    safe.read()
+    now[0] += 0.004
+    safe.send(np.zeros(4))
+    assert safe.last_latency == pytest.approx(0.004) and safe.deadline_misses == 0
+
+
+def test_kernel_arrival_stamps_are_parsed_and_moved_to_the_monotonic_clock():
+    from hardware.udp_robot import SO_TIMESTAMPNS
+    if SO_TIMESTAMPNS is None:
+        pytest.skip("no SO_TIMESTAMPNS on this platform")
+    real = time.clock_gettime(time.CLOCK_REALTIME) - 0.050      # 50 ms ago, on the wall clock
+    sec = int(real)
+    anc = [(socket.SOL_SOCKET, SO_TIMESTAMPNS, struct.pack("@qq", sec, int((real - sec) * 1e9)))]
+    t = kernel_arrival(anc)
+    assert time.monotonic() - t == pytest.approx(0.050, abs=0.005)
+    assert kernel_arrival(anc, clock=lambda: 0.0) is None           # only for the monotonic clock
+    assert kernel_arrival([]) is None
+    old = [(socket.SOL_SOCKET, SO_TIMESTAMPNS, struct.pack("@qq", sec - 3600, 0))]
+    assert kernel_arrival(old) is None                               # a wall-clock step: refused
+
+
+def test_a_frame_queued_in_the_socket_is_timed_from_its_arrival_over_udp():
+    robot_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    robot_sock.bind(("127.0.0.1", 0))
+    link = UdpRobot("127.0.0.1", robot_sock.getsockname()[1], timeout=1.0)
+    try:
+        link.connect()
+        _, addr = robot_sock.recvfrom(4096)                          # the heartbeat: where to send
+        safe = SafeRobot(link)
+        robot_sock.sendto(P.encode_sensor_frame(make_frame(seq=1), session=77), addr)
+        time.sleep(0.060)                                            # the controller is busy
+        t_read = time.monotonic()
+        safe.read()
+        safe.send(np.zeros(4))
+        if link.kernel_stamps:
+            assert t_read - link.last_arrival >= 0.050
+            assert safe.last_latency >= 0.050 and safe.deadline_misses == 1
+        else:  # no kernel stamps: timed from the read
+            assert safe.last_latency < 0.025
+        for seq in (2, 3, 4):                                        # three frames, one read
+            robot_sock.sendto(P.encode_sensor_frame(make_frame(seq=seq), session=77), addr)
+        time.sleep(0.02)
+        assert safe.read().seq == 4 and safe.frames_skipped == 2
+        assert link.report()["kernel_arrival_stamps"] == link.kernel_stamps
+    finally:
+        link.close()
+        robot_sock.close()
+
+
+# --- the command sent before the plan (HardwareEnv.send_now) ----------------------------------------
+
+def test_send_now_sends_once_and_step_then_only_waits_for_the_next_frame(tmp_path):
+    log = TrialLog(tmp_path / "early.eedlog")
+    emulator = Emulator(StandInDynamics(), seed=0)
+    env = HardwareEnv(SafeRobot(InProcessRobot(emulator)), log=log, trial_gc=R.TrialGC())
+    env.reset(seed=0)
+    assert not gc.isenabled()            # collection is off while the trial runs
+    for k in range(10):
+        u = np.full(4, 0.1 * k)
+        if k % 2 == 0:
+            sent = env.send_now(u)
+            assert np.array_equal(sent, u)
+        env.step(u)
+    env.end_trial("test")
+    assert gc.isenabled()
+    env.close()
+    # one per step (a resend after send_now would make it 15), + the holds of end_trial and close
+    assert emulator.accepted["COMMAND"] == 10 + 2
+    c = read_log(tmp_path / "early.eedlog")
+    assert [r["sent_early"] for r in c.of_kind("command")] == [k % 2 == 0 for k in range(10)]
+    timing = c.of_kind("timing")
+    assert all(r["latency"] >= 0 and r["after"] >= 0 for r in timing)
+    assert "steal" in timing[0] and timing[-1]["misses"] == 0
+
+
+def test_summary_counts_late_steps_and_gaps_in_the_answered_frames(tmp_path):
+    log = TrialLog(tmp_path / "s.eedlog")
+    log.trial_start(1)
+    log.sensor(make_frame(seq=10))
+    for seq, latency in ((11, 0.004), (12, 0.030), (15, 0.003), (16, 0.010)):   # 13, 14 skipped
+        log.timing(seq, compute=latency, latency=latency, steal=0.01 if seq == 12 else 0.0)
+    log.trial_start(2)                   # a new trial: its first frame starts a new count
+    log.sensor(make_frame(seq=40))
+    log.timing(41, compute=0.002, latency=0.002, steal=0.0)
+    log.close()
+    out = summary(read_log(tmp_path / "s.eedlog"))
+    assert out["steps"] == 5 and out["late_steps"] == 1 and out["frames_skipped"] == 2
+    assert out["deadline_misses"] == 3 and out["late_steps_with_steal"] == 1
+    assert out["latency_ms_max"] == pytest.approx(30.0) and out["steal_s_total"] == pytest.approx(0.01)
+
+
+def test_emulator_knows_when_a_controller_is_commanding():
+    emu = Emulator(StandInDynamics(), seed=0)
+    emu.receive(P.encode_heartbeat(session=5, seq=1, stamp=0.0), "c", 0.0)
+    emu.sample(0.0)
+    assert not emu.commanded                                         # no command yet: watchdog hold
+    emu.receive(P.encode_command(np.zeros(4), session=5, seq=2, stamp=0.0, sensor_seq=1), "c", 0.002)
+    assert emu.commanded
+    emu.advance()
+    emu.sample(0.2)                                                  # 200 ms later: the watchdog holds
+    assert not emu.commanded
+
+
+def test_robot_env_enters_real_time_at_the_first_trial_and_logs_it(tmp_path):
+    """In a child process (the test process keeps its scheduling): the loop's thread gets SCHED_FIFO,
+    or the nice fallback, or nothing; the log's ``realtime`` event and stderr say which."""
+    import json
+    import subprocess
+    import sys
+    import textwrap
+
+    from tests.hardware.test_loopback import EmulatorProcess
+
+    emu = EmulatorProcess(max_seconds=20)
+    code = textwrap.dedent(f"""
+        import gc, json, os, numpy as np
+        from hardware.learning import robot_env
+        env = robot_env("127.0.0.1:{emu.port}", log_path={str(tmp_path / "rt.eedlog")!r}, keyboard=False)
+        env.reset(seed=0)
+        inside = (os.sched_getscheduler(0), sorted(os.sched_getaffinity(0)), gc.isenabled())
+        env.step(np.zeros(4)); env.end_trial("test"); env.close()
+        print(json.dumps({{"policy": inside[0], "cpus": inside[1], "gc_in_trial": inside[2],
+                          "gc_after": gc.isenabled()}}))
+    """)
+    try:
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                             env={**os.environ, "EED_HW_REALTIME": "1"})
+    finally:
+        emu.kill()
+    assert out.returncode == 0, out.stderr[-2000:]
+    child = json.loads(out.stdout.strip().splitlines()[-1])
+    event = [r for r in read_log(tmp_path / "rt.eedlog").of_kind("event") if r["name"] == "realtime"]
+    assert len(event) == 1 and event[0]["policy"] in ("SCHED_FIFO", "nice", "none")
+    assert "real-time: " + event[0]["policy"] in out.stderr
+    if event[0]["policy"] == "SCHED_FIFO":
+        assert child["policy"] == os.SCHED_FIFO and event[0]["level"] == R.RealtimeParams().controller_priority
+    if os.cpu_count() >= 2 and "affinity" not in event[0]["message"]:
+        assert child["cpus"] == [0] == event[0]["cpus"]
+    assert child["gc_in_trial"] is False and child["gc_after"] is True
