@@ -9,6 +9,11 @@ Threads: producers push frames into a source and never wait; one viewer thread p
 (:meth:`ViewerApp._tick`), poses the scene ~30 times a second and refreshes the plots ~10 times a
 second. GUI callbacks run on viser's thread pool; their exceptions (which viser only prints) are
 captured in :attr:`ViewerApp.errors`.
+
+A red E-STOP button heads the controls when the app is given an ``estop`` (:mod:`viz.estop`): it
+engages the producer's e-stop (the safety layer's switch on a robot, a halt in the simulation), the
+line under it shows the state (also when the e-stop was engaged elsewhere, e.g. the keyboard) and
+a Re-arm button appears.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ import numpy as np
 
 from eed.energy import target_energy
 from eed.params import GaitParams, RobotParams
+from viz.estop import EStop, estop_markdown
 from viz.plots import EnergyPlots
 from viz.scene import MujocoScene
 from viz.sources import ReplaySource, Source, ViewFrame
@@ -33,6 +39,9 @@ from viz.sources import ReplaySource, Source, ViewFrame
 CAMERA_OFFSET = np.array([0.35, -1.6, 0.35])
 """Side view: camera position relative to the point it looks at (m)."""
 CAMERA_TARGET_Z = 0.3
+FOLLOW_STEP = 0.05
+"""Camera follow moves the camera when the CoM has moved this far in x (m): each move is a separate
+message batch per client, so moving it every frame doubled the batches the browser handled."""
 LOOPBACK_NAMES = ("localhost", "localhost.localdomain", "ip6-localhost")
 
 
@@ -74,7 +83,8 @@ class ViewerApp:
     def __init__(self, model, source: Source | Mapping[str, Source], *, host: str = "127.0.0.1",
                  port: int = 8080, on_gait_speed: Callable[[float], None] | None = None,
                  v_p: float = GaitParams().v_p, scene_hz: float = 30.0, plot_hz: float = 10.0,
-                 follow: bool = True, window: int = 400, verbose: bool = True) -> None:
+                 follow: bool = True, window: int = 400, verbose: bool = True,
+                 estop: EStop | None = None) -> None:
         self.model = model
         self.sources: dict[str, Source] = (dict(source) if isinstance(source, Mapping)
                                            else {source.name: source})
@@ -89,6 +99,9 @@ class ViewerApp:
         self.window = window
         self.verbose = verbose
         self.errors: list[str] = []
+        self.estop = estop
+        self._estop_shown: bool | None = None
+        self._estop_lock = threading.Lock()
         self.frames_received = 0
         self.scene_updates = 0
         self.last_frame: ViewFrame | None = None
@@ -192,6 +205,14 @@ class ViewerApp:
     # -- GUI -----------------------------------------------------------------------------------
     def _build_gui(self) -> None:
         gui = self.server.gui
+        self.gui_estop = gui.add_button("E-STOP", color="red", icon="hand-stop",
+                                        disabled=self.estop is None,
+                                        hint="operator emergency stop (latched until re-armed)")
+        self.gui_estop.on_click(self._guard("estop", self._on_estop))
+        self.gui_rearm = gui.add_button("Re-arm", color="gray", visible=False,
+                                        hint="the robot / simulation is safe: release the e-stop")
+        self.gui_rearm.on_click(self._guard("rearm", self._on_rearm))
+        self.gui_estop_state = gui.add_markdown(estop_markdown(self.estop))
         gui.add_markdown("**eed** live view: walker and energy exchange (Eq. 18 vs E*, Eq. 19)")
         self.gui_source = gui.add_dropdown("source", tuple(self.sources), initial_value=self.source_name)
         self.gui_source.on_update(self._guard("source", self._on_source))
@@ -247,6 +268,27 @@ class ViewerApp:
             self._clear()
         self.gui_state.content = self._state_text()
 
+    def _on_estop(self, event) -> None:
+        if self.estop is None:
+            return
+        self.estop.trigger("viser page")
+        self._show_estop()
+
+    def _on_rearm(self, event) -> None:
+        if self.estop is not None:
+            self.estop.rearm()
+        self._show_estop()
+
+    def _show_estop(self) -> None:
+        """Bring the e-stop line and the Re-arm button in line with the e-stop's state."""
+        with self._estop_lock:
+            engaged = bool(self.estop is not None and self.estop.engaged)
+            if engaged == self._estop_shown:
+                return
+            self._estop_shown = engaged
+            self.gui_estop_state.content = estop_markdown(self.estop)
+            self.gui_rearm.visible = engaged
+
     def _on_speed(self, event) -> None:
         self.v_p = float(self.gui_speed.value)
         self.gui_estar.content = self._estar_text()
@@ -295,6 +337,7 @@ class ViewerApp:
             self._stop.wait(max(delay, 0.0))
 
     def _tick(self) -> None:
+        self._show_estop()  # it may have been engaged elsewhere (keyboard, code): show it
         frames = self.source.poll()
         if frames:
             prev = self.last_frame
@@ -338,7 +381,7 @@ class ViewerApp:
     def _follow(self, com: np.ndarray) -> None:
         """Keep every client's camera on a side view of the CoM, moving with it along x."""
         x = float(com[0])
-        if self._follow_x is not None and abs(x - self._follow_x) < 0.01:
+        if self._follow_x is not None and abs(x - self._follow_x) < FOLLOW_STEP:
             return
         self._follow_x = x
         for client in self.server.get_clients().values():

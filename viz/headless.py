@@ -86,6 +86,105 @@ CANVAS_DIGEST_JS = """(index) => {
 """Page function: a hash of uPlot canvas ``index``'s pixels and how many are drawn (not white)."""
 
 
+CLIENT_METER_JS = """(() => {
+  // Installed before the page's scripts: counts what the viser client really receives and draws.
+  const m = window.__eedMeter = {batches: [], renders: []};
+  const Orig = window.Worker;
+  window.Worker = class extends Orig {
+    constructor(...args) {
+      super(...args);
+      this.addEventListener('message', (e) => {
+        const d = e.data;
+        if (!d || d.type !== 'message_batch') return;
+        let pose = 0;
+        for (const msg of d.messages)
+          if (msg.type === 'SetPositionMessage' || msg.type === 'SetOrientationMessage') pose++;
+        m.batches.push([performance.now(), d.messages.length, pose]);
+      });
+    }
+  };
+  for (const C of [window.WebGL2RenderingContext, window.WebGLRenderingContext]) {
+    if (!C) continue;
+    const clear = C.prototype.clear;
+    C.prototype.clear = function (mask) {  // three.js clears once per rendered frame
+      m.renders.push(performance.now());
+      return clear.call(this, mask);
+    };
+  }
+})();"""
+"""Init script: records, in the page, every message batch the viser websocket worker hands to the
+page (time, messages, pose messages) and every WebGL frame drawn (one ``clear`` per frame)."""
+
+
+def install_client_meter(context) -> None:
+    """Add :data:`CLIENT_METER_JS` to every page opened in ``context`` from now on."""
+    context.add_init_script(CLIENT_METER_JS)
+
+
+def client_meter(page, since_ms: float = 0.0, windows=None) -> dict:
+    """Client-side rates from :data:`CLIENT_METER_JS` since ``since_ms`` (page clock, ms): pose
+    batches received per second, WebGL frames rendered per second, and *distinct* scene frames
+    rendered per second (renders with a pose batch received since the previous render). With
+    ``windows`` (a list of ``(start_ms, end_ms)`` on the page clock, e.g. when the walker moved),
+    the rates are over those windows only."""
+    data = page.evaluate("(t0) => { const m = window.__eedMeter; if (!m) return null; "
+                         "return {now: performance.now(), "
+                         "batches: m.batches.filter(b => b[0] >= t0), "
+                         "renders: m.renders.filter(r => r >= t0)}; }", since_ms)
+    if data is None:
+        raise RuntimeError("the client meter is not installed (install_client_meter before open)")
+    return meter_rates(data["batches"], data["renders"],
+                       windows if windows is not None else [(since_ms, data["now"])])
+
+
+def meter_rates(batches, renders, windows) -> dict:
+    """Rates per second of the ``windows`` (``(start_ms, end_ms)`` pairs) from batch rows
+    ``(t_ms, n_messages, n_pose)`` and render times (ms): see :func:`client_meter`."""
+    import numpy as np
+
+    pose_t = np.array(sorted(b[0] for b in batches if b[2] > 0), dtype=float)
+    batch_t = np.array(sorted(b[0] for b in batches), dtype=float)
+    r = np.sort(np.asarray(renders, dtype=float))
+    prev = np.concatenate(([-np.inf], r[:-1]))
+    # a render shows a new pose if a pose batch landed in (previous render, this render]
+    fresh = (np.searchsorted(pose_t, r, side="right") > np.searchsorted(pose_t, prev, side="right")
+             if len(r) else np.zeros(0, bool))
+    span = n_batch = n_pose = n_render = n_fresh = 0.0
+    for a, b in windows:
+        span += max(b - a, 0.0) / 1e3
+        n_batch += np.count_nonzero((batch_t >= a) & (batch_t < b))
+        n_pose += np.count_nonzero((pose_t >= a) & (pose_t < b))
+        inside = (r >= a) & (r < b)
+        n_render += np.count_nonzero(inside)
+        n_fresh += np.count_nonzero(inside & fresh)
+    span = max(span, 1e-9)
+    pose_rows = [b[1] for b in batches if b[2] > 0]
+    return {"seconds": round(span, 2), "batches_per_s": round(n_batch / span, 1),
+            "pose_batches_per_s": round(n_pose / span, 1),
+            "renders_per_s": round(n_render / span, 1),
+            "distinct_frames_per_s": round(n_fresh / span, 1),
+            "messages_per_pose_batch": round(float(np.mean(pose_rows)) if pose_rows else 0.0, 1)}
+
+
+def flow_windows(stamps, max_gap: float = 0.1, min_len: float = 0.5) -> list[tuple[float, float]]:
+    """``(start, end)`` spans (same clock as ``stamps``, s) where successive producer steps came
+    less than ``max_gap`` s apart -- the walker was moving -- of at least ``min_len`` s."""
+    import numpy as np
+
+    t = np.sort(np.asarray(stamps, dtype=float))
+    if len(t) < 2:
+        return []
+    breaks = np.flatnonzero(np.diff(t) >= max_gap)
+    starts = np.concatenate(([0], breaks + 1))
+    ends = np.concatenate((breaks, [len(t) - 1]))
+    return [(float(t[a]), float(t[b])) for a, b in zip(starts, ends) if t[b] - t[a] >= min_len]
+
+
+def page_clock(page) -> float:
+    """The page's ``performance.now()``, ms."""
+    return float(page.evaluate("performance.now()"))
+
+
 def uplot_digest(page, index: int = 0) -> dict | None:
     """``{hash, ink, width, height}`` of the ``index``-th uPlot canvas on the page."""
     return page.evaluate(CANVAS_DIGEST_JS, index)

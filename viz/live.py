@@ -6,12 +6,17 @@ The control loop calls :meth:`LiveView.push` from its own thread. It never block
 that drops the oldest frame) and never raises: a record it cannot convert is counted in
 ``bad_records`` and its first errors are kept in ``errors``.
 
+The page's E-STOP button (:mod:`viz.estop`) engages ``self.estop``: for a robot the safety layer's
+switch, for the replica a :class:`viz.estop.SimEStop` that :meth:`LiveView.hold` honours -- the
+control loop calls ``hold()`` once per step and halts there while the e-stop is engaged.
+
 ``push`` takes a :class:`viz.sources.ViewFrame` or the learning loop's step record (a dict, see
 :func:`frame_from_record`).
 """
 
 from __future__ import annotations
 
+import sys
 import threading
 import traceback
 from collections.abc import Callable, Mapping
@@ -58,13 +63,16 @@ class LiveView:
     def __init__(self, env=None, *, host: str = "127.0.0.1", port: int = 8080,
                  max_seconds: float | None = None,
                  on_gait_speed: Callable[[float], None] | None = None, dt: float = 0.025,
-                 maxlen: int = 256, verbose: bool = True) -> None:
+                 maxlen: int = 256, verbose: bool = True, estop=None) -> None:
         from viz.app import ViewerApp
+        from viz.estop import estop_for
 
         if env is None:
             from eed.sim import WalkerEnv
             env = WalkerEnv()
         self.env = env
+        self.verbose = verbose
+        self.estop = estop if estop is not None else estop_for(env)
         model = getattr(env, "model", None)
         if model is None:  # a robot without a MuJoCo model (hardware): draw the replica's
             from eed.sim import WalkerEnv
@@ -72,7 +80,7 @@ class LiveView:
         self.dt = dt
         self.source = QueueSource("live learning", maxlen=maxlen)
         self.app = ViewerApp(model, self.source, host=host, port=port, on_gait_speed=on_gait_speed,
-                             verbose=verbose).start()
+                             verbose=verbose, estop=self.estop).start()
         self.pushed = 0
         self.bad_records = 0
         self.errors: list[str] = []
@@ -104,6 +112,18 @@ class LiveView:
             self.bad_records += 1
             if len(self.errors) < 5:
                 self.errors.append(traceback.format_exc())
+
+    def hold(self) -> bool:
+        """Called by the control loop once per step: while a simulation e-stop is engaged, block
+        (until Re-arm, or until ``--max-seconds`` runs out); a robot's e-stop is the safety layer's
+        business and never blocks here. True if it held."""
+        if not (self.estop.halts_loop and self.estop.engaged):
+            return False
+        if self.verbose:
+            print(f"eed viewer: e-stop engaged ({self.estop.reason}): the run is halted, its samples are "
+                  "kept; Re-arm on the page continues, Ctrl-C ends it (then eed learn --resume DIR)",
+                  file=sys.stderr, flush=True)
+        return self.estop.hold(give_up=lambda: self.expired)
 
     def stop(self) -> None:
         if self._timer is not None:

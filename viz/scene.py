@@ -8,11 +8,17 @@ Poses come either from ``qpos`` (this module runs ``mj_fwdPosition`` on its *own
 the simulator's data is never shared between threads) or from ready world poses
 (``body_xpos``/``body_xquat``, e.g. from the hardware's kinematics). All handle updates of one frame
 are sent together inside ``server.atomic()``, under ``self.lock``.
+
+Cost per frame (measured with ``eed bench view --browser``, viz/README.md): one position and one
+orientation message per *drawn* body that moved (bodies without a drawn geom get no frame), the
+contact points when they change, and the CoM trail at most every ``trail_period`` seconds (the
+trail is a few hundred line segments the browser rebuilds on every update).
 """
 
 from __future__ import annotations
 
 import threading
+import time
 
 import mujoco
 import numpy as np
@@ -94,7 +100,8 @@ class MujocoScene:
     """
 
     def __init__(self, server, model: mujoco.MjModel, *, root: str = "/mj", trail_len: int = 400,
-                 footprints: int = 64, visible_groups: tuple[int, ...] = (0, 1, 2)) -> None:
+                 footprints: int = 64, visible_groups: tuple[int, ...] = (0, 1, 2),
+                 trail_period: float = 0.2, clock=time.monotonic) -> None:
         self.server = server
         self.model = model
         self.data = mujoco.MjData(model)
@@ -107,9 +114,15 @@ class MujocoScene:
         self.trail = RingBuffer(trail_len, 3)
         self.footprints = RingBuffer(footprints, 3)
         self._in_contact: set[int] = set()
+        self.trail_period = float(trail_period)
+        self._clock = clock
+        self._trail_sent = -float("inf")   # clock time of the last trail update sent
+        self._trail_dirty = False
         self._build()
         self._sent_xpos = self.data.xpos.copy()
         self._sent_xquat = self.data.xquat.copy()
+        self._drawn = np.zeros(model.nbody, dtype=bool)
+        self._drawn[list(self.body_frames)] = True
 
     # -- construction --------------------------------------------------------------------------
     def _geom_visible(self, g: int) -> bool:
@@ -151,13 +164,14 @@ class MujocoScene:
         for b in range(m.nbody):
             name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b) or f"body{b}"
             path = f"{self.root}/world" if b == 0 else f"{self.root}/b{b}_{name}"
-            if b > 0:
+            geoms = [g for g in range(int(m.body_geomadr[b]), int(m.body_geomadr[b] + m.body_geomnum[b]))
+                     if m.body_geomadr[b] >= 0 and self._geom_visible(g)]
+            if b > 0 and geoms:  # a body with nothing drawn needs no frame (nor its pose messages)
                 self.body_frames[b] = scene.add_frame(
                     path, show_axes=False, position=self.data.xpos[b].copy(),
                     wxyz=self.data.xquat[b].copy())
-            for g in range(int(m.body_geomadr[b]), int(m.body_geomadr[b] + m.body_geomnum[b])):
-                if m.body_geomadr[b] >= 0 and self._geom_visible(g):
-                    self._add_geom(g, path)
+            for g in geoms:
+                self._add_geom(g, path)
         self.trail_handle = scene.add_line_segments(
             f"{self.root}/com_trail", points=np.zeros((1, 2, 3), np.float32),
             colors=(40, 40, 40), thickness=0.006, visible=False)
@@ -226,25 +240,25 @@ class MujocoScene:
         new_trail = len(self.trail) == 0 or np.linalg.norm(self.trail.last() - com) > 2e-3
         if new_trail:
             self.trail.push(com)
+            self._trail_dirty = True
         onsets = set(contact_geoms) - self._in_contact
         for g, p in zip(contact_geoms, contacts):
             if g in onsets:
                 self.footprints.push(p)
         self._in_contact = set(contact_geoms)
         # send only the bodies that moved (terrain tiles and a resting robot cost nothing)
-        moved = (np.abs(xpos - self._sent_xpos).max(axis=1) > 1e-6) | (
-            np.abs(xquat - self._sent_xquat).max(axis=1) > 1e-7)
+        moved = self._drawn & ((np.abs(xpos - self._sent_xpos).max(axis=1) > 1e-6) | (
+            np.abs(xquat - self._sent_xquat).max(axis=1) > 1e-7))
+        now = self._clock()
         with self.server.atomic():
-            for b in np.flatnonzero(moved[1:]) + 1:
+            for b in np.flatnonzero(moved):
                 handle = self.body_frames[b]
                 handle.position = xpos[b]
                 handle.wxyz = xquat[b]
             self._sent_xpos[moved] = xpos[moved]
             self._sent_xquat[moved] = xquat[moved]
-            if new_trail and len(self.trail) >= 2:
-                pts = self.trail.view().astype(np.float32)
-                self.trail_handle.points = np.stack((pts[:-1], pts[1:]), axis=1)
-                self.trail_handle.visible = True
+            if self._trail_dirty and now - self._trail_sent >= self.trail_period:
+                self._send_trail(now)
             if len(contacts):
                 self.contact_handle.points = contacts.astype(np.float32)
             self.contact_handle.visible = bool(len(contacts))
@@ -253,10 +267,25 @@ class MujocoScene:
                 self.footprint_handle.visible = True
         return com
 
+    def _send_trail(self, now: float) -> None:
+        self._trail_dirty = False
+        if len(self.trail) >= 2:
+            pts = self.trail.view().astype(np.float32)
+            self.trail_handle.points = np.stack((pts[:-1], pts[1:]), axis=1)
+            self.trail_handle.visible = True
+            self._trail_sent = now
+
+    def flush_trail(self) -> None:
+        """Send trail points still held back by ``trail_period`` now."""
+        with self.lock:
+            if self._trail_dirty:
+                self._send_trail(self._clock())
+
     def clear_trails(self) -> None:
         with self.lock:
             self.trail.clear()
             self.footprints.clear()
             self._in_contact = set()
+            self._trail_dirty = False
             self.trail_handle.visible = False
             self.footprint_handle.visible = False

@@ -185,8 +185,11 @@ class Producer:
     times real time (0 = as fast as possible), pushing each frame to ``sink`` (e.g.
     ``QueueSource.push``). Records each step's compute time (step + frame + push) in ``step_times``."""
 
-    def __init__(self, walker, sink, *, rate: float = 1.0, max_steps: int | None = None) -> None:
+    def __init__(self, walker, sink, *, rate: float = 1.0, max_steps: int | None = None,
+                 estop=None) -> None:
         self.walker, self.sink, self.rate, self.max_steps = walker, sink, rate, max_steps
+        self.estop = estop
+        """A :class:`viz.estop.SimEStop` (or None): while engaged, the walker is not stepped."""
         self.step_times: list[float] = []
         self.late = 0
         self.error: BaseException | None = None
@@ -207,6 +210,9 @@ class Producer:
             next_t = time.perf_counter()
             n = 0
             while not self._stop.is_set() and (self.max_steps is None or n < self.max_steps):
+                if self.estop is not None and self.estop.hold(give_up=self._stop.is_set):
+                    next_t = time.perf_counter()  # halted: restart the clock, no late steps
+                    continue
                 t0 = time.perf_counter()
                 with self.lock:
                     self.walker.step()
@@ -249,8 +255,10 @@ def start_demo(*, host: str = "127.0.0.1", port: int = 0, start_producer: bool =
     from viz.sources import QueueSource
 
     walker = ToyWalker() if walker is None else walker
+    from viz.estop import SimEStop
+
     source = QueueSource(name)
-    producer = Producer(walker, source.push)
+    producer = Producer(walker, source.push, estop=SimEStop())
     demo = Demo(app=None, source=source, producer=producer, walker=walker)
 
     def on_gait_speed(v_p: float) -> None:
@@ -259,7 +267,7 @@ def start_demo(*, host: str = "127.0.0.1", port: int = 0, start_producer: bool =
         demo.speeds.append(v_p)
 
     demo.app = ViewerApp(walker.model, source, host=host, port=port, on_gait_speed=on_gait_speed,
-                         verbose=verbose).start()
+                         verbose=verbose, estop=producer.estop).start()
     if start_producer:
         producer.start()
     return demo

@@ -90,6 +90,7 @@ def run(args) -> int:
             if hasattr(env, "log_step"):
                 env.log_step(record)
             viewer.push(record)
+            viewer.hold()  # the page's E-STOP halts the simulated run here (a robot's: the safety layer)
             if viewer.expired:
                 raise StopRequested(f"--max-seconds {args.max_seconds} reached")
     try:

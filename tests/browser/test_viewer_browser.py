@@ -122,6 +122,35 @@ def test_camera_follow_toggle(viewer):
     assert wait_for(lambda: app.follow, timeout=5)
 
 
+def test_estop_button_halts_the_producer_and_rearm_resumes(viewer):
+    page, app, producer = viewer["page"], viewer["app"], viewer["producer"]
+    walker = producer.walker
+    button = page.get_by_role("button", name="E-STOP", exact=True)
+    assert button.is_visible() and button.is_enabled()
+    rgb = page.evaluate("(el) => getComputedStyle(el).backgroundColor", button.element_handle())
+    r, g, b = (int(float(v)) for v in rgb[rgb.index("(") + 1:rgb.index(")")].split(",")[:3])
+    assert r > 150 and r > g + 60 and r > b + 60, f"the E-STOP button is not red: {rgb}"
+    assert page.get_by_role("button", name="Re-arm", exact=True).count() == 0 or not \
+        page.get_by_role("button", name="Re-arm", exact=True).is_visible()
+
+    button.click()
+    assert wait_for(lambda: producer.estop.engaged, timeout=5), "the E-STOP click did not arrive"
+    assert producer.estop.reason == "viser page"
+    page.get_by_text("E-STOP ENGAGED").wait_for(timeout=5000)   # the page shows the state
+    time.sleep(0.2)
+    t_halted = float(walker.data.time)
+    time.sleep(0.5)
+    assert float(walker.data.time) == t_halted, "the walker moved while e-stopped"
+
+    rearm = page.get_by_role("button", name="Re-arm", exact=True)
+    rearm.wait_for(state="visible", timeout=5000)
+    rearm.click()
+    assert wait_for(lambda: not producer.estop.engaged, timeout=5), "the Re-arm click did not arrive"
+    assert wait_for(lambda: float(walker.data.time) > t_halted + 0.1, timeout=5)
+    page.get_by_text("e-stop: armed").wait_for(timeout=5000)
+    assert app.errors == []
+
+
 def test_replica_model_renders(viewer):
     """The MuJoCo replica (tendons, terrain tiles on mocap bodies) in a second page."""
     from viz.replica import ReplicaWalker
