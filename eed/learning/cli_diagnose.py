@@ -37,11 +37,16 @@ def add_arguments(parser) -> None:
                         help="lower bound of the lengthscales, normalised units (default 0.05, the loop's)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
     parser.add_argument("--plot", default=None, metavar="FILE", help="write a PNG of error vs data")
+    parser.add_argument("--sensitivity", action="store_true",
+                        help="instead: the final models' control sensitivity d x_{t+1}/d u against the "
+                             "simulator's (central differences of the replica along a u*-driven trial)")
 
 
 def run(args) -> int:
     from eed.learning import diagnose as dg
 
+    if args.sensitivity:
+        return _sensitivity(args)
     try:
         options = dg.DiagnoseOptions(fractions=_fractions(args.fractions), test_fraction=args.test_fraction,
                                      horizon=args.horizon, n_frequencies=args.frequencies,
@@ -57,4 +62,18 @@ def run(args) -> int:
         dg.plot_curves(result, args.plot)
         result["plot"] = str(args.plot)
     print(dg.to_json(result) if args.json else dg.format_report(result))
+    return 0
+
+
+def _sensitivity(args) -> int:
+    import json
+
+    from eed.learning import sensitivity as sn
+
+    try:
+        report = sn.control_sensitivity(args.dir)
+    except (ValueError, FileNotFoundError, KeyError) as exc:
+        print(f"eed diagnose: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps(report) if args.json else sn.format_sensitivity(report))
     return 0

@@ -98,6 +98,9 @@ VALUE_METHODS = (
     ("nopmpc", "No pMPC (u* applied)", {"control_space": "none"}),
     ("ours", "Ours (paper-faithful)", {}),
     ("fixed", "Ours, --fit fixed-lengthscales (L7)", {"fit": "fixed-lengthscales"}),
+    # added at 12:10 UTC before any of its outcomes, after `eed diagnose --sensitivity` showed the 9-D
+    # model's response to the swing controls has a coin-flip sign while TDE2's (with rates) is right
+    ("tde2ss", "TDE2 state, planning in SS only (L8)", {"state": "tde2", "plan_phases": "ss"}),
 )
 VALUE = Experiment("value", "Learning adds value? Ours vs No pMPC on the same seeds", tuple(
     Variant(f"{m}-{c}", f"{mlabel}; {clabel}", {**mo, **co})

@@ -29,8 +29,9 @@ def run_target(args, command: str, executor=None, learn_fn=None, evaluate_fn=Non
     if executor is None:
         executor = make_executor(args.executor, args.address, args.workers)
     failed = []
+    chosen = _chosen_variants(args, exp)
     if not args.analyse_only:
-        todo = [a for a in atts if not ex.is_finished(a.run_dir)]
+        todo = [a for a in atts if not ex.is_finished(a.run_dir) and a.variant in chosen]
         outcomes = executor.map(learn_fn or ex.learn_task, [(a.run_dir, a.config.to_json()) for a in todo])
         failed += [{"run_dir": a.run_dir, "error": o["error"]} for a, o in zip(todo, outcomes) if not o["ok"]]
     done = [a for a in atts if ex.is_finished(a.run_dir)]
@@ -46,6 +47,17 @@ def run_target(args, command: str, executor=None, learn_fn=None, evaluate_fn=Non
     for f in failed:
         print(f"eed reproduce: attempt {f['run_dir']} failed:\n{f['error']}", file=__import__("sys").stderr)
     return result
+
+
+def _chosen_variants(args, exp: ex.Experiment) -> set[str]:
+    names = {v.name for v in exp.variants}
+    if not getattr(args, "variants", None):
+        return names
+    chosen = {v.strip() for v in args.variants.split(",") if v.strip()}
+    unknown = chosen - names
+    if unknown or not chosen:
+        raise ValueError(f"--variants: unknown {sorted(unknown)}; {exp.name} has {sorted(names)}")
+    return chosen
 
 
 def _checkpoints(args, exp: ex.Experiment, budget: float) -> list[float]:

@@ -41,6 +41,36 @@ def paired_difference(a: dict[int, float], b: dict[int, float], seed: int = 0) -
     return float(d.mean()), float(np.percentile(boot, 2.5)), float(np.percentile(boot, 97.5)), len(seeds)
 
 
+def objective_stats(run_dirs: list[str]) -> dict:
+    """How well the steps achieved what the losses ask (Eq. 21 in DS, Eq. 23 in SS), over every
+    learning trial's steps that were planned or applied u* (not the first trial's exploration):
+    RMS of phi_swg - phi* and psi^w_swg - S_psi (deg) in SS, and mean |E_sum - E*| (J) in DS.
+    If the planner tracks no better than u*, its model is not helping it reach its own objective."""
+    from eed.gait.reference import swing_reference
+    from eed.learning.rundir import RunDir
+    from eed.states import STATE_FORMULATIONS
+
+    e_phi, e_psi, e_E = [], [], []
+    for rd in run_dirs:
+        layout = STATE_FORMULATIONS[RunDir(rd).config().state]
+        idx = [layout.index(n) for n in ("psi_sup", "theta_T", "phi_swg", "psi_swg")]
+        for f in sorted((Path(rd) / "trials").glob("trial_*.npz")):
+            with np.load(f) as z:
+                x, phase, source, E, E_star = (z[k] for k in ("log_x", "log_phase", "log_source", "log_E",
+                                                             "log_E_star"))
+            keep = source != 2  # 0 plan, 1 u*, 2 explore
+            ss, ds = keep & (phase == 1), keep & (phase == 0)
+            psi_sup, theta_T, phi_swg, psi_swg = (x[ss, i] for i in idx)
+            ref = swing_reference(psi_sup + theta_T)
+            e_phi.append(np.degrees(phi_swg - ref.phi))
+            e_psi.append(np.degrees(psi_swg + theta_T - ref.psi_w))
+            e_E.append(np.abs(E[ds].sum(axis=1) - E_star[ds]))
+    cat = [np.concatenate(a) if a else np.zeros(0) for a in (e_phi, e_psi, e_E)]
+    rms = [float(np.sqrt(np.mean(c ** 2))) if c.size else float("nan") for c in cat[:2]]
+    return {"ss_steps": int(cat[0].size), "rms_phi_deg": rms[0], "rms_psi_deg": rms[1],
+            "ds_steps": int(cat[2].size), "mean_abs_dE_J": float(cat[2].mean()) if cat[2].size else float("nan")}
+
+
 def _successes(result: dict) -> list[bool]:
     """The per-walk outcomes of an evaluation result (``evaluate_models`` gives the rate for n > 1)."""
     n = len(result["distances_m"])
@@ -63,8 +93,9 @@ def value_figure(args, exp, atts, done, checkpoints, evals, out: Path, command: 
                      value_distances_m=[ev["distance_m"]] + list(e["distances_m"]))
         rows.append(r)
     tables.write_csv(out / "value.csv", rows)
+    learners = [m for m, _, _ in ex.VALUE_METHODS if m != "nopmpc"]
     header = ["Condition"] + [label for _, label, _ in ex.VALUE_METHODS] + [
-        "ours - No pMPC (pp, 95 % CI)", "fixed - No pMPC (pp, 95 % CI)"]
+        f"{m} - No pMPC (pp, 95 % CI)" for m in learners]
     body, summary = [], {}
     for cond, clabel, _ in ex.VALUE_CONDITIONS:
         rates = {m: seed_rates(rows, f"{m}-{cond}") for m, _, _ in ex.VALUE_METHODS}
@@ -76,18 +107,33 @@ def value_figure(args, exp, atts, done, checkpoints, evals, out: Path, command: 
             n = sum(r["value_walks"] for r in walks)
             cells.append(f"{tables.rate_text(k, n)} ({len(rs)} seeds)" if rs else "-")
         diffs = {}
-        for m in ("ours", "fixed"):
+        for m in learners:
             mean, lo, hi, n = paired_difference(rates[m], rates["nopmpc"])
             diffs[m] = {"mean_pp": 100 * mean, "lo_pp": 100 * lo, "hi_pp": 100 * hi, "seeds": n}
             cells.append("-" if n == 0 else f"{100 * mean:+.0f} [{100 * lo:+.0f}, {100 * hi:+.0f}] (n = {n})")
         body.append([clabel] + cells)
         summary[cond] = {"rates": {m: rates[m] for m in rates}, "differences": diffs}
+    obj_rows = []
+    for cond, clabel, _ in ex.VALUE_CONDITIONS:
+        for m, mlabel, _ in ex.VALUE_METHODS:
+            dirs = [a.run_dir for a in done if a.variant == f"{m}-{cond}"]
+            if dirs:
+                o = objective_stats(dirs)
+                summary[cond].setdefault("objective", {})[m] = o
+                obj_rows.append([clabel, mlabel, len(dirs), o["ss_steps"], f"{o['rms_phi_deg']:.2f}",
+                                 f"{o['rms_psi_deg']:.2f}", o["ds_steps"], f"{o['mean_abs_dE_J']:.3f}"])
     _plot(out / "value.png", summary, f"{exp.title} ({len(done)} finished attempts, "
           f"{atts[0].config.samples_s:g} s of samples, {ex.VALUE_TRIALS} evaluation walks each)")
     text = (f"### {exp.title}\n\nSuccess of the evaluation walks (final models, {ex.VALUE_TRIALS} walks per "
             "attempt from starts drawn from its seed), and the mean over seeds of the per-seed difference "
             "with a paired 95 % bootstrap interval. Issue 5's target: ours >= +30 pp over No pMPC in at "
             "least one condition.\n\n" + tables.markdown_table(header, body)
+            + "\nWhat the steps achieved of the losses' objectives (every learning trial's planned or u* "
+            "steps, not the first trial's exploration; smaller is better): the swing leg's tracking of "
+            "the references in SS (Eq. 23) and the energy error in DS (Eq. 21).\n\n"
+            + tables.markdown_table(["Condition", "Method", "attempts", "SS steps", "RMS phi_swg - phi* (deg)",
+                                     "RMS psi^w_swg - S_psi (deg)", "DS steps", "mean abs(E_sum - E*) (J)"],
+                                    obj_rows)
             + f"\n{tables.provenance(command)}.\n")
     (out / "value.md").write_text(text)
     return {"markdown": text, "files": [str(out / "value.png"), str(out / "value.csv"), str(out / "value.md")],
