@@ -93,6 +93,9 @@ VALUE_CONDITIONS = (
     ("v0.7", "v_p = 0.7 m/s", {"speed": "0.7"}),
     ("rough15", "0-15 mm terrain (10 m walks, as Fig. 9)", {"terrain": "rough15", "target_distance": 10.0}),
     ("damp3", "springs damped 3x less (0.468 N m s/rad)", {"spring_damping": 0.468}),
+    # not a harder condition: issue 5's flat-ground target (>= 90 % of seeds after <= 120 s), measured
+    # the same paired way (added 12:12 UTC)
+    ("flat", "flat ground, default replica (the 90 % target)", {}),
 )
 VALUE_METHODS = (
     ("nopmpc", "No pMPC (u* applied)", {"control_space": "none"}),
