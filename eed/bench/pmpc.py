@@ -10,7 +10,8 @@ all run warm and see the same machine load (the ratios are side by side); wall-c
 times are both reported, because a shared machine's load inflates wall-clock medians. ``plan20`` is a
 cold-started plan with the tolerances at 0, so that L-BFGS-B runs to 20 evaluations (the target
 "a whole 9-D plan with >= 20 evaluations"); ``plan_ms`` is a warm-started plan with the default
-options along a synthetic trajectory (as in the 40 Hz loop).
+options along a synthetic trajectory (as in the 40 Hz loop). ``--profile`` prints instead the time
+split of one fast-path evaluation by stage (``eed.bench.pmpc_profile``).
 BLAS is pinned to one thread (the process re-executes itself with OPENBLAS_NUM_THREADS=1 if needed):
 threaded BLAS slows these small matrices down.
 """
@@ -39,6 +40,8 @@ def add_arguments(parser) -> None:
                         help="M values for the accuracy-vs-cost sweep on the energy-state data ('' skips it)")
     parser.add_argument("--refit-N", type=int, default=19200, help="samples of the refit timing (480 s at 40 Hz)")
     parser.add_argument("--sample-sizes", default="1000,20000", help="N of the planning-cost-vs-N comparison")
+    parser.add_argument("--profile", action="store_true",
+                        help="only the time split of one fast-path evaluation by stage (eed.bench.pmpc_profile)")
     parser.add_argument("--no-reexec", action="store_true", help=argparse.SUPPRESS)
 
 
@@ -145,7 +148,7 @@ def run(args) -> int:
         env = dict(os.environ, **{v: "1" for v in _THREAD_VARS})
         argv = [f"--M={args.M}", f"--H={args.H}", f"--N={args.N}", f"--repeats={args.repeats}",
                 f"--plans={args.plans}", f"--sweep-M={args.sweep_M}", f"--refit-N={args.refit_N}",
-                f"--sample-sizes={args.sample_sizes}", "--no-reexec"] + ["--json"] * args.json + ["--quick"] * args.quick
+                f"--sample-sizes={args.sample_sizes}", "--no-reexec"] + ["--json"] * args.json + ["--quick"] * args.quick + ["--profile"] * args.profile
         sys.stdout.flush()
         os.execve(sys.executable, [sys.executable, "-m", "eed.bench.pmpc", *argv], env)
     import numpy as np
@@ -165,6 +168,12 @@ def run(args) -> int:
         X, Uc, Xn = _synthetic(D, U, args.N, seed=D)
         cases.append((TransitionModel(args.M, seed=0).fit(X, Uc, Xn),
                       _loss(D, H, target=float(np.mean(Xn[:, -4:].sum(1))) + 0.2)))
+    if args.profile:
+        from eed.bench import pmpc_profile
+        doc = pmpc_profile.profile(cases, H, rounds=3 if args.quick else 15)
+        doc.update(load_average=os.getloadavg()[0], settings={"N": args.N, "M": args.M, "H": H})
+        print(json.dumps(doc) if args.json else pmpc_profile.format_profile(doc) + f"\nload average {doc['load_average']:.2f}")
+        return 0
     results = []
     for (name, D), (model, loss), it_row in zip(STATES, cases, _iteration_timings(cases, H, args.repeats, rng)):
         row = {"state": name, "D": D, "U": U, "M": args.M, "H": H, **it_row}

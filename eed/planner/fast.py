@@ -3,16 +3,36 @@
 Implements the same mathematics as :func:`eed.planner.pmpc.objective_numpy` (forward moment matching,
 ``eed.model.transition.step_forward``; adjoint, ``step_backward``; expected loss,
 ``eed.planner.losses.expected_loss``) for the 40 Hz loop. Differences are only in *how*:
-the exponentials are computed once per unordered pair (i, j), the elementwise work of the trace
-``tr(A^-1 Q)`` and its adjoint is fused into one loop over (i, j), matrix products go to BLAS through
-``np.dot``, and all buffers are allocated once per call. Tests hold it equal to the reference to 1e-10
-(values and gradients). Compiled with ``cache=True``; the first call in a fresh environment compiles
-(a few seconds), :func:`warm_up` does that explicitly.
+
+* no per-pair libm call: ``Ap = kappa_i kappa_j cosh P_ij``, ``Am = kappa_i kappa_j sinh P_ij`` by a
+  Taylor series plus doublings (:func:`_pairs_forward`), so the pair loops vectorise;
+* the model-uncertainty term ``tau = tr(A^-1 Q)`` (``eed.model.moments.uncertainty_trace``) and its
+  adjoint are done in the forward pair pass, with these identities (``Bsc`` the sin-row/cos-column block
+  of ``A^-1``, ``Bcc``, ``Bss`` symmetrised, ``c = cos q``, ``s = sin q``)::
+
+      gamma_c,i = (dtau/dc_i)/2 = sum_j c_j (Ap Bcc + Am Bss)_ij + s_j (Ap Bsc^T - Am Bsc)_ij
+      gamma_s,i = (dtau/ds_i)/2 = sum_j s_j (Ap Bss + Am Bcc)_ij + c_j (Ap Bsc - Am Bsc^T)_ij
+      tau = sum_i c_i gamma_c,i + s_i gamma_s,i,      dtau/dd_i = -(c_i gamma_c,i + s_i gamma_s,i)
+
+  (the last because ``kappa_i kappa_j = exp(-(d_i + d_j)/2)`` and Ap, Am are symmetric), and
+  ``Z = dtau/dP = Kp * Am + Km * Ap`` symmetrised (``Kp``, ``Km`` of ``uncertainty_trace``; only the
+  symmetric part of dL/dP reaches dL/dS_x, since ``P = Omega_x S_x Omega_x^T``), so the reverse pair
+  pass is ``g_P = g_Ap * Am + g_Am * Ap + g_tau Z`` (:func:`_pairs_backward`);
+* per-feature arrays are stored transposed, (D, M) with the M features contiguous, and every
+  (M, M) x (M, D) product is formed as ``(D, M) x (M, M)`` (``Ap`` and ``g_P`` are symmetric): OpenBLAS
+  handles an (M, M) x (M, 13) product slower than (M, M) x (M, 16), and a transposed view operand
+  slower than a contiguous one (``eed bench pmpc --profile`` measures both);
+* matrix products go to BLAS through ``np.dot(a, b, out)`` into buffers allocated once per
+  (M, D, H) and thread.
+
+Tests hold it equal to the reference to 1e-10 (values and gradients). Compiled with ``cache=True``;
+the first call in a fresh environment compiles (a few seconds), :func:`warm_up` does that explicitly.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 from typing import NamedTuple
 
 import numba
@@ -27,26 +47,29 @@ _V_MIN = 1e-12   # = eed.planner.losses.V_MIN
 
 
 class Packed(NamedTuple):
-    """Contiguous arrays of a fitted model, split into state and control columns."""
+    """Contiguous arrays of a fitted model: state/control columns of ``Omega``, features along rows of
+    the transposed (D, M) / (U, M) arrays, and the blocks of ``A^-1`` in the form the pair pass uses."""
 
-    Ox: np.ndarray
-    Ou: np.ndarray
-    b: np.ndarray
-    Wc: np.ndarray
-    Ws: np.ndarray
+    Ox: np.ndarray     # (M, D) state columns of Omega
+    OxT: np.ndarray    # (D, M)
+    OuT: np.ndarray    # (U, M) control columns of Omega, transposed
+    b: np.ndarray      # (M,)
+    WcT: np.ndarray    # (D, M)
+    WsT: np.ndarray    # (D, M)
     y_mean: np.ndarray
     noise_var: np.ndarray
-    Bcc: np.ndarray
-    Bss: np.ndarray
-    Bsc: np.ndarray
-    BscT: np.ndarray
+    Bcc: np.ndarray    # (M, M) symmetric part of the cos-cos block of A^-1
+    Bss: np.ndarray    # (M, M) symmetric part of the sin-sin block
+    Bsc: np.ndarray    # (M, M) sin-row, cos-column block
+    BscT: np.ndarray   # (M, M) its transpose
 
 
 def pack(a: LGMFFArrays, D: int) -> Packed:
-    """Split ``Omega`` into the state (first D) and control columns, all C-contiguous float64."""
+    """Split ``Omega`` into the state (first D) and control columns; all arrays C-contiguous float64."""
     c = np.ascontiguousarray
-    return Packed(c(a.Omega[:, :D]), c(a.Omega[:, D:]), c(a.b), c(a.Wc), c(a.Ws), c(a.y_mean),
-                  c(a.noise_var), c(a.Bcc), c(a.Bss), c(a.Bsc), c(a.Bsc.T))
+    return Packed(c(a.Omega[:, :D]), c(a.Omega[:, :D].T), c(a.Omega[:, D:].T), c(a.b), c(a.Wc.T), c(a.Ws.T),
+                  c(a.y_mean), c(a.noise_var), c(0.5 * (a.Bcc + a.Bcc.T)), c(0.5 * (a.Bss + a.Bss.T)),
+                  c(a.Bsc), c(a.Bsc.T))
 
 
 @numba.njit(cache=True)
@@ -110,21 +133,14 @@ def _cosh_sinh_taylor(r):
     return ch, sh
 
 
-@numba.njit(cache=True, fastmath=_FLAGS, inline="always")
-def _trace_term(ap, am, ci, si, cj, sj, bcc, bss, bsc):
-    """``Ap_ij Kp_ij + Am_ij Km_ij``, the (i, j) term of tr(A^-1 Q) (``eed.model.moments.uncertainty_trace``)."""
-    return ap * (ci * cj * bcc + si * sj * bss + 2.0 * si * cj * bsc) \
-        + am * (si * sj * bcc + ci * cj * bss - 2.0 * ci * sj * bsc)
-
-
 @numba.njit(cache=True, fastmath=_FLAGS)
-def _pairs_forward(P, kap, dmax, c, s, Bcc, Bss, Bsc, Ap, Am):
-    """``Ap = (Em + Ep)/2 = kappa_i kappa_j cosh P_ij``, ``Am = (Em - Ep)/2 = kappa_i kappa_j sinh P_ij``
-    and ``tau = tr(A^-1 Q)``, with no libm call or division so that the loops vectorise.
+def _pairs_forward(P, dmax, kap, Ap, Am):
+    """``Ap = kappa_i kappa_j cosh P_ij``, ``Am = kappa_i kappa_j sinh P_ij`` with no libm call or division
+    (the loops vectorise). Needs ``kappa_i kappa_j > _KK_MIN``.
 
-    ``|P_ij| <= (d_i + d_j)/2 <= dmax``: cosh, sinh by their Taylor series at ``P / 2^n``
-    (``dmax / 2^n <= 0.27``), then n doublings ``cosh 2y = cosh^2 y + sinh^2 y``,
-    ``sinh 2y = 2 sinh y cosh y`` (relative error ~ 2^n eps). Needs ``kappa_i kappa_j > _KK_MIN``.
+    ``|P_ij| <= (d_i + d_j)/2 <= dmax``: Taylor series at ``P / 2^n`` (``dmax / 2^n <= 0.27``), then n
+    doublings ``cosh 2y = cosh^2 y + sinh^2 y``, ``sinh 2y = 2 sinh y cosh y`` (relative error ~ 2^n eps);
+    the factor ``kappa_i kappa_j`` goes into the last of these passes.
     """
     M = P.shape[0]
     n = 0
@@ -133,175 +149,254 @@ def _pairs_forward(P, kap, dmax, c, s, Bcc, Bss, Bsc, Ap, Am):
         n += 1
         scale *= 0.5
     for i in range(M):
+        ki = kap[i] if n == 0 else 1.0
         for j in range(M):
-            Ap[i, j], Am[i, j] = _cosh_sinh_taylor(P[i, j] * scale)
-    for _ in range(n):
+            kk = ki * kap[j] if n == 0 else 1.0
+            ch, sh = _cosh_sinh_taylor(P[i, j] * scale)
+            Ap[i, j] = kk * ch
+            Am[i, j] = kk * sh
+    for m in range(n):
+        last = m == n - 1
         for i in range(M):
+            ki = kap[i] if last else 1.0
             for j in range(M):
+                kk = ki * kap[j] if last else 1.0
                 ch = Ap[i, j]
                 sh = Am[i, j]
-                Ap[i, j] = ch * ch + sh * sh
-                Am[i, j] = 2.0 * sh * ch
-    return _scale_and_trace(Ap, Am, kap, c, s, Bcc, Bss, Bsc)
+                Ap[i, j] = kk * (ch * ch + sh * sh)
+                Am[i, j] = kk * (2.0 * sh * ch)
+
+
+_LOG_FLUSH = -575.0
+"""``exp(x)`` for ``x < _LOG_FLUSH`` (``< 1e-249``) is set to 0 in :func:`_pairs_forward_safe`."""
+
+
+@numba.njit(cache=True, fastmath=_FLAGS, inline="always")
+def _exp_flushed(x):
+    """``exp(x)``, or 0 when it is below 1e-249 (and no libm call then)."""
+    return math.exp(x) if x > _LOG_FLUSH else 0.0
 
 
 @numba.njit(cache=True, fastmath=_FLAGS)
-def _scale_and_trace(Ap, Am, kap, c, s, Bcc, Bss, Bsc):
-    """``Ap *= kappa_i kappa_j``, ``Am *= kappa_i kappa_j``; returns ``tau = tr(A^-1 Q)``."""
-    M = Ap.shape[0]
-    tau = 0.0
-    for i in range(M):
-        ki = kap[i]
-        ci = c[i]
-        si = s[i]
-        for j in range(M):
-            kk = ki * kap[j]
-            ap = kk * Ap[i, j]
-            am = kk * Am[i, j]
-            Ap[i, j] = ap
-            Am[i, j] = am
-            tau += _trace_term(ap, am, ci, si, c[j], s[j], Bcc[i, j], Bss[i, j], Bsc[i, j])
-    return tau
+def _pairs_forward_safe(P, d, Ap, Am):
+    """As :func:`_pairs_forward` with ``Em = exp(P - (d_i + d_j)/2)``, ``Ep = exp(-P - (d_i + d_j)/2)`` by
+    libm, ``Ap = (Em + Ep)/2``, ``Am = (Em - Ep)/2`` (for very uncertain inputs, where kappa_i kappa_j
+    underflows).
 
-
-@numba.njit(cache=True, fastmath=_FLAGS)
-def _pairs_forward_safe(P, d, c, s, Bcc, Bss, Bsc, Ap, Am):
-    """As :func:`_pairs_forward` with ``Em = exp(P - (d_i + d_j)/2)``, ``Ep = exp(-P - (d_i + d_j)/2)``
-    by libm (for very uncertain inputs, where kappa_i kappa_j underflows)."""
+    Terms below 1e-249 are set to 0 (``_exp_flushed``): otherwise subnormal numbers (below 2.2e-308)
+    appear in Ap, Am and in their products, and each operation on one costs ~100 cycles (the 3-step
+    rollouts of a learnt 9-D model spent most of their time there). The change, < 1e-249 per entry
+    next to ``Ap_ii >= 1/2``, is far below the rounding of every result.
+    """
     M = P.shape[0]
     for i in range(M):
         for j in range(M):
             h = 0.5 * (d[i] + d[j])
-            em = math.exp(P[i, j] - h)
-            ep = math.exp(-P[i, j] - h)
+            em = _exp_flushed(P[i, j] - h)
+            ep = _exp_flushed(-P[i, j] - h)
             Ap[i, j] = 0.5 * (em + ep)
             Am[i, j] = 0.5 * (em - ep)
-    return _scale_and_trace(Ap, Am, np.ones(M), c, s, Bcc, Bss, Bsc)
 
 
 @numba.njit(cache=True, fastmath=_FLAGS)
-def _pairs_backward(g_Ap, g_Am, g_tau, Ap, Am, c, s, Bcc, Bss, Bsc, BscT, g_P, g_c, g_s, g_d):
-    """Adjoint of the pair pass: adds the trace terms to g_Ap, g_Am, then through ``Em = Ap + Am``,
-    ``Ep = Ap - Am`` (``dEm/dP = Em``, ``dEp/dP = -Ep``, both ``-1/2`` per d_i, d_j): writes g_P and adds
-    into g_c, g_s, g_d."""
+def _trace_pass(Ap, Am, c, s, Bcc, Bss, Bsc, BscT, Z, gam_c, gam_s):
+    """The trace's ``gamma_c``, ``gamma_s`` (M,) and ``Z = dtau/dP`` (M, M) of the module docstring;
+    returns ``tau = tr(A^-1 Q)``.
+
+    With (elementwise) ``G1 = Ap Bcc + Am Bss``, ``G2 = Ap Bss + Am Bcc``, ``Hm = Ap Bsc^T - Am Bsc``,
+    ``Hp = Ap Bsc - Am Bsc^T``: ``gamma_c,i = sum_j c_j G1 + s_j Hm``, ``gamma_s,i = sum_j s_j G2 + c_j Hp``,
+    ``Z_ij = c_i (c_j G2 - s_j Hp) + s_i (s_j G1 - c_j Hm)`` (symmetric).
+    """
     M = Ap.shape[0]
-    two_gt = 2.0 * g_tau
+    tau = 0.0
     for i in range(M):
         ci = c[i]
         si = s[i]
         gci = 0.0
         gsi = 0.0
-        gdi = 0.0
         for j in range(M):
-            cj = c[j]
-            sj = s[j]
+            ap = Ap[i, j]
+            am = Am[i, j]
             bcc = Bcc[i, j]
             bss = Bss[i, j]
             bsc = Bsc[i, j]
             bcs = BscT[i, j]
-            ap = Ap[i, j]
-            am = Am[i, j]
-            gap = g_Ap[i, j] + g_tau * (ci * cj * bcc + si * sj * bss + 2.0 * si * cj * bsc)
-            gam = g_Am[i, j] + g_tau * (si * sj * bcc + ci * cj * bss - 2.0 * ci * sj * bsc)
-            gci += ap * (cj * bcc + sj * bcs) + am * (cj * bss - sj * bsc)
-            gsi += ap * (sj * bss + cj * bsc) + am * (sj * bcc - cj * bcs)
-            gem = 0.5 * (gap + gam) * (ap + am)
-            gep = 0.5 * (gap - gam) * (ap - am)
-            g_P[i, j] = gem - gep
-            hd = 0.5 * (gem + gep)
-            gdi -= hd
-            g_d[j] -= hd
-        g_c[i] += two_gt * gci
-        g_s[i] += two_gt * gsi
-        g_d[i] += gdi
+            g1 = ap * bcc + am * bss
+            g2 = ap * bss + am * bcc
+            hm = ap * bcs - am * bsc
+            hp = ap * bsc - am * bcs
+            cj = c[j]
+            sj = s[j]
+            gci += cj * g1 + sj * hm
+            gsi += sj * g2 + cj * hp
+            Z[i, j] = ci * (cj * g2 - sj * hp) + si * (sj * g1 - cj * hm)
+        gam_c[i] = gci
+        gam_s[i] = gsi
+        tau += ci * gci + si * gsi
+    return tau
 
 
 @numba.njit(cache=True, fastmath=_FLAGS)
-def _value_and_grad(Ox, Ou, b, Wc, Ws, y_mean, noise_var, Bcc, Bss, Bsc, BscT, delta,
-                    mu0, S0, U_seq, weights, C, A_targets, Ap_, Am_, g_P):
+def _pairs_backward(g_Ap, g_Am, g_tau, Ap, Am, Z, g_d):
+    """Adjoint of the pair pass, in place: ``g_Ap <- g_P = g_Ap * Am + g_Am * Ap + g_tau Z``
+    (``dAp/dP = Am``, ``dAm/dP = Ap``), and ``g_d_i = -sum_j (g_Ap Ap + g_Am Am)_ij`` (``kappa_i kappa_j =
+    exp(-(d_i + d_j)/2)``; g_Ap, g_Am symmetric). The trace's own d-term is added by the caller."""
+    M = Ap.shape[0]
+    for i in range(M):
+        r = 0.0
+        for j in range(M):
+            gap = g_Ap[i, j]
+            gam = g_Am[i, j]
+            ap = Ap[i, j]
+            am = Am[i, j]
+            g_Ap[i, j] = gap * am + gam * ap + g_tau * Z[i, j]
+            r += gap * ap + gam * am
+        g_d[i] = -r
+
+
+@numba.njit(cache=True, fastmath=_FLAGS)
+def _phases(OxT, OuT, b, TT, mx, u, q, d, kap, c, s):
+    """``q = Omega_x mx + Omega_u u - b``, ``d_i = P_ii = (T Omega_x^T)_ii``, ``kappa = exp(-d/2)``,
+    ``c = cos q``, ``s = sin q`` (M,); returns ``(max d, min kappa)``."""
+    D, M = OxT.shape
+    for i in range(M):
+        q[i] = -b[i]
+        d[i] = 0.0
+    for e in range(D):
+        for i in range(M):
+            q[i] += OxT[e, i] * mx[e]
+            d[i] += TT[e, i] * OxT[e, i]
+    for e in range(OuT.shape[0]):
+        for i in range(M):
+            q[i] += OuT[e, i] * u[e]
+    dmax = 0.0
+    kmin = 1.0
+    for i in range(M):
+        kap[i] = math.exp(-0.5 * d[i])
+        c[i] = math.cos(q[i])
+        s[i] = math.sin(q[i])
+        dmax = max(dmax, d[i])
+        kmin = min(kmin, kap[i])
+    return dmax, kmin
+
+
+@numba.njit(cache=True, fastmath=_FLAGS)
+def _rotated_weights(WcT, WsT, kap, c, s, alT, beT, GmT, m0):
+    """``alpha = c*Wc + s*Ws``, ``beta = s*Wc - c*Ws``, ``G = kappa*(c*Ws - s*Wc)`` (stored (D, M)) and
+    ``m0 = Wc^T (kappa c) + Ws^T (kappa s) = alpha^T kappa``."""
+    D, M = WcT.shape
+    for a in range(D):
+        acc = 0.0
+        for i in range(M):
+            wc = WcT[a, i]
+            ws = WsT[a, i]
+            al = c[i] * wc + s[i] * ws
+            alT[a, i] = al
+            beT[a, i] = s[i] * wc - c[i] * ws
+            GmT[a, i] = kap[i] * (c[i] * ws - s[i] * wc)
+            acc += kap[i] * al
+        m0[a] = acc
+
+
+@numba.njit(cache=True, fastmath=_FLAGS)
+def _rotated_weights_backward(WcT, WsT, kap, c, s, g_alT, g_beT, g_m0, g_GmT, delta, g_c, g_s, g_kap):
+    """Adjoint of :func:`_rotated_weights` (and of ``C = T^T G`` when ``delta``): adds into g_c, g_s and
+    writes g_kap. ``g_alT``, ``g_beT`` are half the gradients of alpha, beta; ``g_GmT`` that of G."""
+    D, M = WcT.shape
+    for i in range(M):
+        g_kap[i] = 0.0
+    for a in range(D):
+        gm = g_m0[a]
+        for i in range(M):
+            wc = WcT[a, i]
+            ws = WsT[a, i]
+            ga = g_alT[a, i]
+            gb = g_beT[a, i]
+            g_c[i] += 2.0 * (ga * wc - gb * ws) + kap[i] * wc * gm
+            g_s[i] += 2.0 * (ga * ws + gb * wc) + kap[i] * ws * gm
+            g_kap[i] += (c[i] * wc + s[i] * ws) * gm
+    if delta:
+        for a in range(D):
+            for i in range(M):
+                wc = WcT[a, i]
+                ws = WsT[a, i]
+                gg = g_GmT[a, i]
+                g_kap[i] += gg * (c[i] * ws - s[i] * wc)
+                g_c[i] += kap[i] * gg * ws
+                g_s[i] -= kap[i] * gg * wc
+
+
+SLOT_NAMES = ("Ap_", "Am_", "Z_", "P", "g_Am", "TT_", "alT_", "beT_", "GmT_", "ApalT_", "AmbeT_", "XT", "YT",
+              "g_alT", "g_beT", "g_GmT", "g_TT", "kap_", "c_", "s_", "gc_", "gs_", "q", "d", "g_c", "g_s", "g_kap",
+              "g_d", "g_q")
+"""Names of the views :func:`_slots` returns (a trailing ``_``: one per horizon step, indexed [k])."""
+
+
+@numba.njit(cache=True)
+def _slots(Wmm, Wdm, Wm, H):
+    """Views into the workspace of :func:`_workspace`, in the order of ``SLOT_NAMES``: (M, M) per step
+    Ap, Am, Z, then P (reused as g_P) and g_Am; (D, M) per step T^T, alpha^T, beta^T, G^T, (Ap alpha)^T,
+    (Am beta)^T, then the reverse pass's (D, M) arrays; (M,) per step kappa, c, s, gamma_c, gamma_s,
+    then q, d and the reverse pass's (M,) arrays."""
+    return (Wmm[0:H], Wmm[H:2 * H], Wmm[2 * H:3 * H], Wmm[3 * H], Wmm[3 * H + 1],
+            Wdm[0:H], Wdm[H:2 * H], Wdm[2 * H:3 * H], Wdm[3 * H:4 * H], Wdm[4 * H:5 * H], Wdm[5 * H:6 * H],
+            Wdm[6 * H], Wdm[6 * H + 1], Wdm[6 * H + 2], Wdm[6 * H + 3], Wdm[6 * H + 4], Wdm[6 * H + 5],
+            Wm[0:H], Wm[H:2 * H], Wm[2 * H:3 * H], Wm[3 * H:4 * H], Wm[4 * H:5 * H],
+            Wm[5 * H], Wm[5 * H + 1], Wm[5 * H + 2], Wm[5 * H + 3], Wm[5 * H + 4], Wm[5 * H + 5], Wm[5 * H + 6])
+
+
+@numba.njit(cache=True, fastmath=_FLAGS)
+def _value_and_grad(Ox, OxT, OuT, b, WcT, WsT, y_mean, noise_var, Bcc, Bss, Bsc, BscT, delta,
+                    mu0, S0, U_seq, weights, C, A_targets, Wmm, Wdm, Wm):
     M, D = Ox.shape
     H, U = U_seq.shape
     means = np.empty((H + 1, D))
     covs = np.empty((H + 1, D, D))
     means[0] = mu0
     covs[0] = S0
-    # per-step caches for the reverse pass
-    T_ = np.empty((H, M, D))
-    kap_ = np.empty((H, M))
-    c_ = np.empty((H, M))
-    s_ = np.empty((H, M))
-    al_ = np.empty((H, M, D))
-    be_ = np.empty((H, M, D))
-    Apal_ = np.empty((H, M, D))
-    Ambe_ = np.empty((H, M, D))
+    (Ap_, Am_, Z_, P, g_Am, TT_, alT_, beT_, GmT_, ApalT_, AmbeT_, XT, YT, g_alT, g_beT, g_GmT, g_TT,
+     kap_, c_, s_, gc_, gs_, q, d, g_c, g_s, g_kap, g_d, g_q) = _slots(Wmm, Wdm, Wm, H)
     m0_ = np.empty((H, D))
-    Gm_ = np.empty((H, M, D))
     lg_mu = np.zeros((H, D))
     lg_S = np.zeros((H, D, D))
-    d = np.empty(M)
+    Sf = np.empty((D, D))
+    Sb = np.empty((D, D))
     value = 0.0
     for k in range(H):
         mx = means[k]
         Sx = covs[k]
-        kap = kap_[k]
-        c = c_[k]
-        s = s_[k]
-        Ap = Ap_[k]
-        Am = Am_[k]
-        # q = Ox mx + Ou u - b, T = Ox Sx, d = diag(T Ox^T), kappa = exp(-d/2)
-        q = np.dot(Ox, mx) + np.dot(Ou, U_seq[k]) - b
-        T = np.dot(Ox, Sx)
-        T_[k] = T
-        dmax = 0.0
-        kmin = 1.0
-        for i in range(M):
-            di = 0.0
-            for e in range(D):
-                di += T[i, e] * Ox[i, e]
-            d[i] = di
-            kap[i] = math.exp(-0.5 * di)
-            c[i] = math.cos(q[i])
-            s[i] = math.sin(q[i])
-            dmax = max(dmax, di)
-            kmin = min(kmin, kap[i])
-        P = np.dot(T, Ox.T)
-        if kmin * kmin > _KK_MIN:
-            tau = _pairs_forward(P, kap, dmax, c, s, Bcc, Bss, Bsc, Ap, Am)
-        else:
-            tau = _pairs_forward_safe(P, d, c, s, Bcc, Bss, Bsc, Ap, Am)
-        al = al_[k]
-        be = be_[k]
-        Gm = Gm_[k]
+        kap, c, s = kap_[k], c_[k], s_[k]
+        Ap, Am, Z = Ap_[k], Am_[k], Z_[k]
+        TT, alT, beT, GmT = TT_[k], alT_[k], beT_[k], GmT_[k]
         m0 = m0_[k]
-        for a in range(D):
-            m0[a] = 0.0
-        for i in range(M):
-            kc = kap[i] * c[i]
-            ks = kap[i] * s[i]
-            for a in range(D):
-                al[i, a] = c[i] * Wc[i, a] + s[i] * Ws[i, a]
-                be[i, a] = s[i] * Wc[i, a] - c[i] * Ws[i, a]
-                Gm[i, a] = kap[i] * (c[i] * Ws[i, a] - s[i] * Wc[i, a])
-                m0[a] += Wc[i, a] * kc + Ws[i, a] * ks
-        Apal = np.dot(Ap, al)
-        Ambe = np.dot(Am, be)
-        Apal_[k] = Apal
-        Ambe_[k] = Ambe
-        # S_f = alpha^T Ap alpha + beta^T Am beta - m0 m0^T + diag(noise_var (1 + tau)); C = T^T Gm
-        Sf = np.dot(al.T, Apal) + np.dot(be.T, Ambe)
+        # T = Ox Sx (stored T^T = Sx Ox^T, Sx symmetric); q, d = diag(P), kappa, c, s; P = T Ox^T
+        np.dot(Sx, OxT, TT)
+        dmax, kmin = _phases(OxT, OuT, b, TT, mx, U_seq[k], q, d, kap, c, s)
+        np.dot(TT.T, OxT, P)
+        if kmin * kmin > _KK_MIN:
+            _pairs_forward(P, dmax, kap, Ap, Am)
+        else:
+            _pairs_forward_safe(P, d, Ap, Am)
+        tau = _trace_pass(Ap, Am, c, s, Bcc, Bss, Bsc, BscT, Z, gc_[k], gs_[k])
+        _rotated_weights(WcT, WsT, kap, c, s, alT, beT, GmT, m0)
+        # (Ap alpha)^T = alpha^T Ap (Ap symmetric); S_f = alpha^T Ap alpha + beta^T Am beta
+        np.dot(alT, Ap, ApalT_[k])
+        np.dot(beT, Am, AmbeT_[k])
+        np.dot(ApalT_[k], alT.T, Sf)
+        np.dot(AmbeT_[k], beT.T, Sb)
         mu_n = means[k + 1]
         S_n = covs[k + 1]
         if delta:
-            Cxf = np.dot(T.T, Gm)
+            Cxf = np.dot(TT, GmT.T)                   # C = T^T G
             for a in range(D):
                 mu_n[a] = mx[a] + y_mean[a] + m0[a]
                 for e in range(D):
-                    S_n[a, e] = Sx[a, e] + Sf[a, e] - m0[a] * m0[e] + Cxf[a, e] + Cxf[e, a]
+                    S_n[a, e] = Sx[a, e] + Sf[a, e] + Sb[a, e] - m0[a] * m0[e] + Cxf[a, e] + Cxf[e, a]
         else:
             for a in range(D):
                 mu_n[a] = y_mean[a] + m0[a]
                 for e in range(D):
-                    S_n[a, e] = Sf[a, e] - m0[a] * m0[e]
+                    S_n[a, e] = Sf[a, e] + Sb[a, e] - m0[a] * m0[e]
         for a in range(D):
             S_n[a, a] += noise_var[a] * (1.0 + tau)
             for e in range(a + 1, D):
@@ -313,12 +408,8 @@ def _value_and_grad(Ox, Ou, b, Wc, Ws, y_mean, noise_var, Bcc, Bss, Bsc, BscT, d
     grad = np.zeros((H, U))
     g_mu = np.zeros(D)
     g_S = np.zeros((D, D))
-    g_c = np.empty(M)
-    g_s = np.empty(M)
-    g_kap = np.empty(M)
-    g_d = np.empty(M)
-    g_q = np.empty(M)
     g_m0 = np.empty(D)
+    g_loc = np.empty((D, D))
     for k in range(H - 1, -1, -1):
         for a in range(D):
             g_mu[a] += lg_mu[k, a]
@@ -329,19 +420,19 @@ def _value_and_grad(Ox, Ou, b, Wc, Ws, y_mean, noise_var, Bcc, Bss, Bsc, BscT, d
                 sym = 0.5 * (g_S[a, e] + g_S[e, a])
                 g_S[a, e] = sym
                 g_S[e, a] = sym
-        c = c_[k]
-        s = s_[k]
-        kap = kap_[k]
-        al = al_[k]
-        be = be_[k]
-        Gm = Gm_[k]
+        kap, c, s = kap_[k], c_[k], s_[k]
+        Ap, Am = Ap_[k], Am_[k]
+        alT, beT, TT = alT_[k], beT_[k], TT_[k]
         m0 = m0_[k]
-        T = T_[k]
-        # g_alpha = 2 Ap alpha g_S, g_beta = 2 Am beta g_S, g_Ap = alpha g_S alpha^T, g_Am = beta g_S beta^T
-        g_al = np.dot(Apal_[k], g_S)
-        g_be = np.dot(Ambe_[k], g_S)
-        g_Ap = np.dot(np.dot(al, g_S), al.T)
-        g_Am = np.dot(np.dot(be, g_S), be.T)
+        # g_alpha = 2 Ap alpha g_S, g_beta = 2 Am beta g_S (halves, transposed); g_Ap = alpha g_S alpha^T,
+        # g_Am = beta g_S beta^T (g_Ap is written into P's buffer, which becomes g_P)
+        np.dot(g_S, ApalT_[k], g_alT)
+        np.dot(g_S, AmbeT_[k], g_beT)
+        np.dot(g_S, alT, XT)
+        np.dot(g_S, beT, YT)
+        g_P = P
+        np.dot(XT.T, alT, g_P)
+        np.dot(YT.T, beT, g_Am)
         g_tau = 0.0
         for a in range(D):
             acc = 0.0
@@ -349,56 +440,40 @@ def _value_and_grad(Ox, Ou, b, Wc, Ws, y_mean, noise_var, Bcc, Bss, Bsc, BscT, d
                 acc += g_S[a, e] * m0[e]
             g_m0[a] = g_mu[a] - 2.0 * acc
             g_tau += g_S[a, a] * noise_var[a]
+        _pairs_backward(g_P, g_Am, g_tau, Ap, Am, Z_[k], g_d)
+        gam_c, gam_s = gc_[k], gs_[k]
         for i in range(M):
-            g_c[i] = 0.0
-            g_s[i] = 0.0
-            g_d[i] = 0.0
-        _pairs_backward(g_Ap, g_Am, g_tau, Ap_[k], Am_[k], c, s, Bcc, Bss, Bsc, BscT, g_P, g_c, g_s, g_d)
-        # alpha = c Wc + s Ws, beta = s Wc - c Ws; m0 = Wc^T (kappa c) + Ws^T (kappa s)
-        for i in range(M):
-            gk = 0.0
-            gc = 0.0
-            gs = 0.0
-            for a in range(D):
-                wc = Wc[i, a]
-                ws = Ws[i, a]
-                gc += 2.0 * (g_al[i, a] * wc - g_be[i, a] * ws) + kap[i] * wc * g_m0[a]
-                gs += 2.0 * (g_al[i, a] * ws + g_be[i, a] * wc) + kap[i] * ws * g_m0[a]
-                gk += (c[i] * wc + s[i] * ws) * g_m0[a]
-            g_c[i] += gc
-            g_s[i] += gs
-            g_kap[i] = gk
+            g_c[i] = 2.0 * g_tau * gam_c[i]
+            g_s[i] = 2.0 * g_tau * gam_s[i]
+            g_d[i] -= g_tau * (c[i] * gam_c[i] + s[i] * gam_s[i])
         if delta:
-            # C = T^T Gm enters S' as C + C^T: g_C = 2 g_S; g_T = Gm g_C^T, g_Gm = T g_C
-            g_T = 2.0 * np.dot(Gm, g_S)
-            g_Gm = np.dot(T, g_S)
-            for i in range(M):
-                acc_k = 0.0
-                acc_c = 0.0
-                acc_s = 0.0
-                for a in range(D):
-                    ggm = 2.0 * g_Gm[i, a]
-                    acc_k += ggm * (c[i] * Ws[i, a] - s[i] * Wc[i, a])
-                    acc_c += ggm * Ws[i, a]
-                    acc_s += ggm * Wc[i, a]
-                g_kap[i] += acc_k
-                g_c[i] += kap[i] * acc_c
-                g_s[i] -= kap[i] * acc_s
-        else:
-            g_T = np.zeros((M, D))
+            # C = T^T G enters S' as C + C^T: g_C = 2 g_S; g_T = 2 G g_S, g_G = 2 T g_S
+            np.dot(g_S, TT, g_GmT)
+            for a in range(D):
+                for i in range(M):
+                    g_GmT[a, i] *= 2.0
+        _rotated_weights_backward(WcT, WsT, kap, c, s, g_alT, g_beT, g_m0, g_GmT, delta, g_c, g_s, g_kap)
         # kappa = exp(-d/2), d = diag(P); c = cos q, s = sin q
         for i in range(M):
             g_P[i, i] += g_d[i] - 0.5 * kap[i] * g_kap[i]
             g_q[i] = -s[i] * g_c[i] + c[i] * g_s[i]
-        # q = Ox mx + Ou u - b; P = T Ox^T, T = Ox Sx
-        g_x = np.dot(Ox.T, g_q)
-        g_u = np.dot(Ou.T, g_q)
+        # q = Ox mx + Ou u - b
         for e in range(U):
-            grad[k, e] = g_u[e]
-        g_T += np.dot(g_P, Ox)
-        g_loc = np.dot(Ox.T, g_T)
+            acc = 0.0
+            for i in range(M):
+                acc += OuT[e, i] * g_q[i]
+            grad[k, e] = acc
+        # P = T Ox^T, T = Ox Sx: g_T = g_P Ox (+ 2 G g_S), stored transposed (g_P symmetric); g_Sx = Ox^T g_T
+        np.dot(OxT, g_P, g_TT)
+        if delta:
+            g_TT += 2.0 * np.dot(g_S, GmT_[k])
+        np.dot(g_TT, Ox, g_loc)
         for a in range(D):
-            g_mu[a] = g_x[a] + (g_mu[a] if delta else 0.0)
+            acc = 0.0
+            for i in range(M):
+                acc += OxT[a, i] * g_q[i]
+            g_mu[a] = acc + (g_mu[a] if delta else 0.0)
+        for a in range(D):
             for e in range(a, D):
                 g_Sx_ae = 0.5 * (g_loc[a, e] + g_loc[e, a]) + (g_S[a, e] if delta else 0.0)
                 g_S[a, e] = g_Sx_ae
@@ -406,25 +481,30 @@ def _value_and_grad(Ox, Ou, b, Wc, Ws, y_mean, noise_var, Bcc, Bss, Bsc, BscT, d
     return value, grad, means, covs
 
 
-_WORKSPACE: dict = {}
+_LOCAL = threading.local()
 
 
-def _workspace(M: int, H: int):
-    """The (H, M, M) buffers, allocated once per (M, H) (fresh 0.5 MB allocations per call cost page faults)."""
-    key = (M, H)
-    if key not in _WORKSPACE:
-        _WORKSPACE.clear()
-        _WORKSPACE[key] = (np.empty((H, M, M)), np.empty((H, M, M)), np.empty((M, M)))
-    return _WORKSPACE[key]
+def _workspace(M: int, D: int, H: int):
+    """Buffers ``(M, M)``, ``(D, M)``, ``(M,)`` for the kernel, allocated once per (M, D, H) and thread
+    (fresh 0.5 MB allocations per call cost page faults; a few shapes are kept, so that models of
+    different D used in turn do not reallocate; one set per thread keeps threads apart)."""
+    key = (M, D, H)
+    cache = getattr(_LOCAL, "workspaces", None)
+    if cache is None:
+        cache = _LOCAL.workspaces = {}
+    if key not in cache:
+        if len(cache) >= 4:
+            cache.pop(next(iter(cache)))
+        cache[key] = (np.empty((3 * H + 2, M, M)), np.empty((6 * H + 6, D, M)), np.empty((5 * H + 7, M)))
+    return cache[key]
 
 
 def value_and_grad(p: Packed, delta: bool, mu0, S0, U_seq, loss):
     """``(L, dL/du (H, U), means (H+1, D), covs (H+1, D, D))``: the compiled objective of Eq. (2)."""
     U_seq = np.ascontiguousarray(U_seq, dtype=float)
-    return _value_and_grad(p.Ox, p.Ou, p.b, p.Wc, p.Ws, p.y_mean, p.noise_var, p.Bcc, p.Bss, p.Bsc, p.BscT,
-                           bool(delta), np.ascontiguousarray(mu0, dtype=float),
+    return _value_and_grad(*p, bool(delta), np.ascontiguousarray(mu0, dtype=float),
                            np.ascontiguousarray(S0, dtype=float), U_seq,
-                           loss.weights, loss.C, loss.a, *_workspace(p.Ox.shape[0], U_seq.shape[0]))
+                           loss.weights, loss.C, loss.a, *_workspace(p.Ox.shape[0], p.Ox.shape[1], U_seq.shape[0]))
 
 
 def warm_up() -> None:

@@ -76,3 +76,93 @@ def test_log_ndtr_matches_scipy(fast_kernels):
     ours = np.array([fast_kernels.log_ndtr(v) for v in x])
     ref = scipy_log_ndtr(x)
     assert np.all(np.abs(ours - ref) <= 1e-12 * np.maximum(1.0, np.abs(ref)))
+
+
+# ---------------------------------------------------------------- the regimes of the pair pass
+
+from hypothesis import given, strategies as st  # noqa: E402
+
+from eed.model import moments  # noqa: E402
+
+
+@pytest.mark.parametrize("d_max,expect", [(1e-300, "taylor"), (1e-3, "taylor"), (20.0, "doublings"),
+                                           (5e3, "safe")])
+def test_fast_equals_readable_in_each_pair_regime(fast_kernels, d_max, expect):
+    """Taylor series only, n >= 3 doublings, and the libm branch with terms flushed below 1e-249
+    (``d_max`` = max_i (Omega_x S Omega_x^T)_ii at the first step)."""
+    rng = np.random.default_rng(11)
+    D, U, M, H = 4, 2, 12, 3
+    a = random_arrays(D, U, M, rng)
+    p = fast_kernels.pack(a, D)
+    S = random_spd(D, 1.0, rng)
+    S *= d_max / np.max(np.einsum("ie,ef,if->i", p.Ox, S, p.Ox))
+    P = p.Ox @ S @ p.Ox.T
+    d = np.diag(P)
+    safe = np.exp(-d.max()) <= fast_kernels._KK_MIN
+    n = int(np.ceil(np.log2(d.max() / fast_kernels._R_MAX))) if d.max() > fast_kernels._R_MAX else 0
+    assert {"taylor": n == 0 and not safe, "doublings": n >= 3 and not safe, "safe": safe}[expect]
+    if expect == "safe":   # some exp(P - (d_i + d_j)/2) really are below the flush threshold 1e-249
+        assert np.min(P - 0.5 * (d[:, None] + d[None, :])) < fast_kernels._LOG_FLUSH
+    mu, U_seq = 0.3 * rng.standard_normal(D), rng.standard_normal((H, U))
+    assert_same(fast_kernels, a, True, mu, S, U_seq, random_loss(D, H, rng))
+    assert_same(fast_kernels, a, False, mu, S, U_seq, random_loss(D, H, rng))
+
+
+@given(log_S=st.floats(-12.0, 4.0), log_mu=st.floats(-3.0, 3.0), seed=st.integers(0, 2**16),
+       delta=st.booleans())
+def test_fast_equals_readable_over_input_scales(fast_kernels, log_S, log_mu, seed, delta):
+    """Property: any covariance scale 1e-12..1e4 (every branch of the pair pass) and mean scale 1e-3..1e3
+    (|q| up to ~1e3: cos, sin of large phases) give the readable path's value, gradient and moments."""
+    rng = np.random.default_rng(seed)
+    D, U, M, H = 3, 2, 9, 3
+    a = random_arrays(D, U, M, rng)
+    assert_same(fast_kernels, a, delta, 10.0 ** log_mu * rng.standard_normal(D),
+                10.0 ** log_S * random_spd(D, 1.0, rng), rng.standard_normal((H, U)), random_loss(D, H, rng))
+
+
+def test_trace_pass_identities(fast_kernels):
+    """tau, gamma = (dtau/dc, dtau/ds)/2 and Z = dtau/dP (symmetrised) of ``fast._trace_pass`` against
+    ``moments.uncertainty_trace`` and its central differences."""
+    rng = np.random.default_rng(12)
+    M = 6
+    a = random_arrays(2, 1, M, rng)
+    q = rng.uniform(-3, 3, M)
+    c, s = np.cos(q), np.sin(q)
+    X = rng.standard_normal((M, 2))
+    P = 0.3 * X @ X.T
+    d = np.diag(P)
+
+    def ap_am(P):
+        h = 0.5 * (d[:, None] + d[None, :])        # kappa_i kappa_j held fixed: Z is the P_ij derivative
+        return np.exp(-h) * np.cosh(P), np.exp(-h) * np.sinh(P)
+
+    def tau(c, s, P):
+        return moments.uncertainty_trace(c, s, *ap_am(P), a.Bcc, a.Bss, a.Bsc)
+
+    p = fast_kernels.pack(a, 2)
+    Ap, Am = ap_am(P)
+    Z, gc, gs = np.empty((M, M)), np.empty(M), np.empty(M)
+    t = fast_kernels._trace_pass(Ap, Am, c, s, p.Bcc, p.Bss, p.Bsc, p.BscT, Z, gc, gs)
+    assert abs(t - tau(c, s, P)) <= 1e-13 * abs(t)
+    h = 1e-6
+    for i in range(M):
+        e = np.zeros(M)
+        e[i] = h
+        assert abs(2 * gc[i] - (tau(c + e, s, P) - tau(c - e, s, P)) / (2 * h)) < 1e-7
+        assert abs(2 * gs[i] - (tau(c, s + e, P) - tau(c, s - e, P)) / (2 * h)) < 1e-7
+    assert np.allclose(Z, Z.T, rtol=0, atol=1e-14)
+    for i, j in [(0, 0), (1, 3), (5, 2)]:
+        E = np.zeros((M, M))
+        E[i, j] = E[j, i] = h
+        fd = (tau(c, s, P + E) - tau(c, s, P - E)) / (2 * h)
+        assert abs((Z[i, j] + Z[j, i] if i != j else Z[i, i]) - fd) < 1e-7
+    # dtau/dd_i = -(c_i gamma_c,i + s_i gamma_s,i): the kappa factors, at fixed P_ij off the diagonal
+    for i in range(M):
+        def tau_d(di):
+            dd = d.copy()
+            dd[i] = di
+            h2 = 0.5 * (dd[:, None] + dd[None, :])
+            return moments.uncertainty_trace(c, s, np.exp(-h2) * np.cosh(P), np.exp(-h2) * np.sinh(P),
+                                             a.Bcc, a.Bss, a.Bsc)
+        fd = (tau_d(d[i] + h) - tau_d(d[i] - h)) / (2 * h)
+        assert abs(-(c[i] * gc[i] + s[i] * gs[i]) - fd) < 1e-7
