@@ -168,34 +168,60 @@ def _pairs_forward(P, dmax, kap, Ap, Am):
 
 
 _LOG_FLUSH = -575.0
-"""``exp(x)`` for ``x < _LOG_FLUSH`` (``< 1e-249``) is set to 0 in :func:`_pairs_forward_safe`."""
+"""``exp(x)`` for ``x < _LOG_FLUSH`` (``< 1e-249``) is set to 0 by :func:`_exp_vector`."""
+_LN2_HI = 6.93147180369123816490e-01   # ln 2 = _LN2_HI + _LN2_LO, _LN2_HI with trailing zero bits (fdlibm)
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700e+00
+_EXP_MAX = 700.0
 
 
-@numba.njit(cache=True, fastmath=_FLAGS, inline="always")
-def _exp_flushed(x):
-    """``exp(x)``, or 0 when it is below 1e-249 (and no libm call then)."""
-    return math.exp(x) if x > _LOG_FLUSH else 0.0
+@numba.njit(cache=True, fastmath={"contract"})
+def _exp_vector(x, bits, out):
+    """``out = exp(x)`` elementwise (1-D), in loops that vectorise (libm's exp does not), to ~1 ulp.
+
+    ``exp(x) = 2^k e^r`` with ``k = round(x / ln 2)``, ``r = x - k ln 2`` (two-part ln 2, |r| <= 0.347),
+    ``e^r`` by its Taylor series to degree 14 (truncation < 1e-17), ``2^k`` built from its exponent bits.
+    ``exp(x) < 1e-249`` (``x < _LOG_FLUSH``) is set to 0: otherwise subnormal numbers (< 2.2e-308) appear
+    in Ap, Am and their products, and each operation on one costs ~100 cycles (the 3-step rollouts of a
+    learnt 9-D model spent most of their time there); next to ``Ap_ii >= 1/2`` the change is far below
+    the rounding of every result. NaN stays NaN and ``x > 700`` goes to libm (neither occurs for a
+    positive semi-definite S). No 'reassoc' flag here: it would undo the two-part reduction.
+    """
+    n = x.shape[0]
+    for j in range(n):
+        xc = min(max(x[j], _LOG_FLUSH), _EXP_MAX)
+        k = math.floor(xc * _INV_LN2 + 0.5)
+        r = (xc - k * _LN2_HI) - k * _LN2_LO
+        out[j] = 1.0 + r * (1.0 + r * (1.0 / 2.0 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (
+            1.0 / 720.0 + r * (1.0 / 5040.0 + r * (1.0 / 40320.0 + r * (1.0 / 362880.0 + r * (1.0 / 3628800.0 + r * (
+                1.0 / 39916800.0 + r * (1.0 / 479001600.0 + r * (1.0 / 6227020800.0 + r * (1.0 / 87178291200.0))))))))))))))
+        bits[j] = np.int64(k + 1023.0) << 52
+    scale = bits.view(np.float64)
+    for j in range(n):
+        out[j] = 0.0 if x[j] < _LOG_FLUSH else out[j] * scale[j]
+    for j in range(n):
+        if not x[j] <= _EXP_MAX:          # NaN or huge: rare, left to libm
+            out[j] = math.exp(x[j])
 
 
 @numba.njit(cache=True, fastmath=_FLAGS)
 def _pairs_forward_safe(P, d, Ap, Am):
-    """As :func:`_pairs_forward` with ``Em = exp(P - (d_i + d_j)/2)``, ``Ep = exp(-P - (d_i + d_j)/2)`` by
-    libm, ``Ap = (Em + Ep)/2``, ``Am = (Em - Ep)/2`` (for very uncertain inputs, where kappa_i kappa_j
-    underflows).
-
-    Terms below 1e-249 are set to 0 (``_exp_flushed``): otherwise subnormal numbers (below 2.2e-308)
-    appear in Ap, Am and in their products, and each operation on one costs ~100 cycles (the 3-step
-    rollouts of a learnt 9-D model spent most of their time there). The change, < 1e-249 per entry
-    next to ``Ap_ii >= 1/2``, is far below the rounding of every result.
-    """
+    """As :func:`_pairs_forward` with ``Em = exp(P - (d_i + d_j)/2)``, ``Ep = exp(-P - (d_i + d_j)/2)``
+    (:func:`_exp_vector`, terms below 1e-249 set to 0), ``Ap = (Em + Ep)/2``, ``Am = (Em - Ep)/2``: for
+    very uncertain inputs, where kappa_i kappa_j underflows."""
     M = P.shape[0]
+    xm, xp, em, ep = np.empty(M), np.empty(M), np.empty(M), np.empty(M)
+    bits = np.empty(M, np.int64)
     for i in range(M):
         for j in range(M):
             h = 0.5 * (d[i] + d[j])
-            em = _exp_flushed(P[i, j] - h)
-            ep = _exp_flushed(-P[i, j] - h)
-            Ap[i, j] = 0.5 * (em + ep)
-            Am[i, j] = 0.5 * (em - ep)
+            xm[j] = P[i, j] - h
+            xp[j] = -P[i, j] - h
+        _exp_vector(xm, bits, em)
+        _exp_vector(xp, bits, ep)
+        for j in range(M):
+            Ap[i, j] = 0.5 * (em[j] + ep[j])
+            Am[i, j] = 0.5 * (em[j] - ep[j])
 
 
 @numba.njit(cache=True, fastmath=_FLAGS)

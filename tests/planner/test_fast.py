@@ -166,3 +166,32 @@ def test_trace_pass_identities(fast_kernels):
                                              a.Bcc, a.Bss, a.Bsc)
         fd = (tau_d(d[i] + h) - tau_d(d[i] - h)) / (2 * h)
         assert abs(-(c[i] * gc[i] + s[i] * gs[i]) - fd) < 1e-7
+
+
+def test_vector_exp_is_accurate_flushes_and_keeps_nan(fast_kernels):
+    x = np.concatenate([-np.linspace(0.0, 600.0, 20001), -np.geomspace(1e-300, 1.0, 200),
+                        [0.0, 1e-13, 0.3, 5.0, 699.0, 700.5, 710.0, -574.9, -575.1, -800.0, -np.inf, np.inf, np.nan]])
+    out = np.empty_like(x)
+    fast_kernels._exp_vector(x, np.empty(x.size, np.int64), out)
+    with np.errstate(over="ignore"):
+        ref = np.exp(x)
+    keep = (x >= fast_kernels._LOG_FLUSH) & np.isfinite(ref)
+    assert np.max(np.abs(out[keep] - ref[keep]) / ref[keep]) <= 2.5e-16           # ~1 ulp
+    assert np.all(out[x < fast_kernels._LOG_FLUSH] == 0.0)                          # flushed, no subnormals
+    assert np.all(out[keep] > 1e-250)
+    assert np.isnan(out[-1]) and out[-2] == np.inf and out[x == 710.0][0] == np.inf
+
+
+@pytest.mark.parametrize("d_max", [1e-3, 20.0, 5e3])
+def test_fast_path_keeps_nan_visible(fast_kernels, d_max):
+    """A NaN in the model reaches the value in every branch of the pair pass (never flushed to 0)."""
+    rng = np.random.default_rng(13)
+    D, U, M, H = 3, 1, 8, 2
+    a = random_arrays(D, U, M, rng)
+    p = fast_kernels.pack(a, D)
+    S = random_spd(D, 1.0, rng)
+    S *= d_max / np.max(np.einsum("ie,ef,if->i", p.Ox, S, p.Ox))
+    a.Omega[2, 0] = np.nan
+    v, g, _, _ = fast_kernels.value_and_grad(fast_kernels.pack(a, D), True, np.zeros(D), S,
+                                             np.zeros((H, U)), random_loss(D, H, rng))
+    assert np.isnan(v) and np.any(np.isnan(g))
