@@ -85,6 +85,13 @@ from hypothesis import given, strategies as st  # noqa: E402
 from eed.model import moments  # noqa: E402
 
 
+def spd_with_d_max(fast_kernels, a, D, d_max, rng):
+    """A random covariance S scaled so that max_i (Omega_x S Omega_x^T)_ii = d_max."""
+    p = fast_kernels.pack(a, D)
+    S = random_spd(D, 1.0, rng)
+    return S * (d_max / np.max(np.einsum("ie,ef,if->i", p.Ox, S, p.Ox)))
+
+
 @pytest.mark.parametrize("d_max,expect", [(1e-300, "taylor"), (1e-3, "taylor"), (20.0, "doublings"),
                                            (5e3, "safe")])
 def test_fast_equals_readable_in_each_pair_regime(fast_kernels, d_max, expect):
@@ -93,9 +100,8 @@ def test_fast_equals_readable_in_each_pair_regime(fast_kernels, d_max, expect):
     rng = np.random.default_rng(11)
     D, U, M, H = 4, 2, 12, 3
     a = random_arrays(D, U, M, rng)
+    S = spd_with_d_max(fast_kernels, a, D, d_max, rng)
     p = fast_kernels.pack(a, D)
-    S = random_spd(D, 1.0, rng)
-    S *= d_max / np.max(np.einsum("ie,ef,if->i", p.Ox, S, p.Ox))
     P = p.Ox @ S @ p.Ox.T
     d = np.diag(P)
     safe = np.exp(-d.max()) <= fast_kernels._KK_MIN
@@ -188,9 +194,7 @@ def test_fast_path_keeps_nan_visible(fast_kernels, d_max):
     rng = np.random.default_rng(13)
     D, U, M, H = 3, 1, 8, 2
     a = random_arrays(D, U, M, rng)
-    p = fast_kernels.pack(a, D)
-    S = random_spd(D, 1.0, rng)
-    S *= d_max / np.max(np.einsum("ie,ef,if->i", p.Ox, S, p.Ox))
+    S = spd_with_d_max(fast_kernels, a, D, d_max, rng)
     a.Omega[2, 0] = np.nan
     v, g, _, _ = fast_kernels.value_and_grad(fast_kernels.pack(a, D), True, np.zeros(D), S,
                                              np.zeros((H, U)), random_loss(D, H, rng))
