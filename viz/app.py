@@ -105,8 +105,12 @@ class ViewerApp:
         self.frames_received = 0
         self.scene_updates = 0
         self.last_frame: ViewFrame | None = None
+        self.update_times: deque[float] = deque(maxlen=20_000)
+        """``time.perf_counter()`` of the last scene updates (poses sent)."""
         self.tick_times: deque[float] = deque(maxlen=10_000)
         """Wall time of the viewer's last ticks, s."""
+        self.tick_log: deque[tuple[float, float, float]] = deque(maxlen=10_000)
+        """``(perf_counter at start, wall s, thread CPU s)`` of the viewer's last ticks."""
         self.cpu_s = 0.0
         """CPU time the viewer thread spent in its ticks (poll, scene, plots), s."""
         self.server = None
@@ -185,6 +189,13 @@ class ViewerApp:
             self._thread.join(timeout=2.0)
         if self.server is not None:
             self.server.stop()
+
+    def stats(self) -> dict:
+        """Counters and time stamps (``time.perf_counter``, comparable across processes on Linux)
+        for benchmarks: scene updates, ticks ``(start, wall, cpu)``, errors."""
+        return {"scene_updates": self.scene_updates, "frames_received": self.frames_received,
+                "update_times": list(self.update_times), "tick_log": list(self.tick_log),
+                "errors": list(self.errors), "clients": len(self.server.get_clients()) if self.server else 0}
 
     # -- errors --------------------------------------------------------------------------------
     def _record_error(self, where: str) -> None:
@@ -328,8 +339,10 @@ class ViewerApp:
                 self._record_error("viewer loop")
                 if len(self.errors) > 20:
                     break
-            self.tick_times.append(time.perf_counter() - t0)
-            self.cpu_s += time.thread_time() - c0
+            wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
+            self.tick_times.append(wall)
+            self.tick_log.append((t0, wall, cpu))
+            self.cpu_s += cpu
             next_t += period
             delay = next_t - time.monotonic()
             if delay < 0:
@@ -375,6 +388,7 @@ class ViewerApp:
         else:
             return
         self.scene_updates += 1
+        self.update_times.append(time.perf_counter())
         if self.follow:
             self._follow(com)
 

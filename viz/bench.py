@@ -9,10 +9,24 @@ replica standing) are simple stand-ins, each step = physics + building a
 :class:`viz.sources.ViewFrame` + ``QueueSource.push``. Variants, in this order:
 
 * ``none``    -- nobody pulls (the queue just drops its oldest frames);
-* ``viewer``  -- a :class:`viz.app.ViewerApp` pulls, no browser connected;
-* ``browser`` -- the same with headless chromium connected and rendering (``--browser``; on this
+* ``viewer``  -- the live view ``eed learn --view`` starts (``--walker learn``: in its own process,
+  :mod:`viz.process`; the stand-ins: a :class:`viz.app.ViewerApp` in-process), no browser connected;
+* ``viewer_thread`` -- (``--walker learn``) the same viewer as threads of the learner's process
+  (:class:`viz.live.LiveView`), to compare;
+* ``browser`` -- ``viewer`` with headless chromium connected and rendering (``--browser``; on this
   2-core machine the browser's software WebGL competes for the CPU, as a real viewer on the same
-  machine would).
+  machine would);
+* ``browser_nice`` -- the same with every chromium thread at nice 19 (``--browser``): the browser only
+  gets the CPU the control loop leaves, as a viewer on a separate machine (or a niced one) would;
+* ``browser_thread`` -- (``--walker learn --browser``) ``viewer_thread`` with the browser.
+
+With a browser, the *client side* is measured in the page (:func:`viz.headless.client_meter`):
+pose-update batches the page received per second, WebGL frames it rendered per second and *distinct*
+frames (renders showing a pose that arrived since the previous render) per second -- over the whole
+run (``client_all``) and over the spans where the walker moved (``client_moving``: steps less than
+0.1 s apart; between trials the learner fits its model and nothing moves). ``viewer_tick`` gives
+the viewer thread's wall and CPU time per tick: wall well above CPU means it waited (for the GIL or
+for a core).
 
 For the stand-ins each variant runs paced at 40 Hz (``paced``: compute time per step, and steps
 that missed their 25 ms slot) and then as fast as it can (``max``: steps per second). Printed as
@@ -67,17 +81,23 @@ def time_producer(walker, sink, seconds: float, rate: float) -> dict:
 
 
 @contextlib.contextmanager
-def browser_on(app, enabled: bool):
-    """Headless chromium connected to ``app`` while the block runs (if ``enabled``); yields
-    whether a client connected (None if not enabled)."""
+def browser_on(url: str, clients, enabled: bool, niceness: int = 0):
+    """Headless chromium on ``url`` while the block runs (if ``enabled``), with the client meter
+    installed; ``clients()`` counts the viewer's connected clients. Yields
+    ``(connected, browser, page)`` (``(None, None, None)`` if not enabled)."""
     if not enabled:
-        yield None
+        yield None, None, None
         return
-    from viz.headless import HeadlessBrowser, wait_for
+    from viz.headless import HeadlessBrowser, install_client_meter, wait_for
 
     with HeadlessBrowser() as browser:
-        browser.open(app.url)
-        yield bool(wait_for(lambda: app.server.get_clients(), timeout=40))
+        install_client_meter(browser.context)
+        page = browser.open(url)
+        connected = bool(wait_for(lambda: clients() > 0, timeout=40))
+        if niceness:
+            browser.renice(niceness)
+        time.sleep(1.0)  # the first frames (scene build, shader compile) are not the steady state
+        yield connected, browser, page
 
 
 def ms_stats(seconds: list[float]) -> dict:
@@ -87,58 +107,97 @@ def ms_stats(seconds: list[float]) -> dict:
             "ms_max": round(float(ms.max()), 3)}
 
 
+LEARN_VARIANTS = {
+    # variant: (viewer, in its own process, browser, browser niceness)
+    "none": (False, False, False, 0),
+    "viewer": (True, True, False, 0),
+    "viewer_thread": (True, False, False, 0),
+    "browser": (True, True, True, 0),
+    "browser_thread": (True, False, True, 0),
+    "browser_nice": (True, True, True, 19),
+}
+
+
+def viewer_numbers(stats: dict, t_start: float, wall: float, moving) -> dict:
+    """Scene-update rates and viewer-tick costs from :meth:`viz.app.ViewerApp.stats` time stamps."""
+    ups = np.array([u for u in stats["update_times"] if u >= t_start])
+    ticks = np.array([row for row in stats["tick_log"] if row[0] >= t_start]).reshape(-1, 3)
+    span = sum(b - a for a, b in moving)
+    n_moving = sum(int(np.count_nonzero((ups >= a) & (ups < b))) for a, b in moving)
+    return {"scene_updates_per_s": round(len(ups) / wall, 1),
+            "scene_updates_per_s_moving": round(n_moving / span, 1) if span > 0 else None,
+            "viewer_tick": {"ticks_per_s": round(len(ticks) / wall, 1),
+                            "wall_ms_mean": round(1e3 * float(ticks[:, 1].mean()), 3) if len(ticks) else None,
+                            "cpu_ms_mean": round(1e3 * float(ticks[:, 2].mean()), 3) if len(ticks) else None},
+            "viewer_errors": len(stats["errors"])}
+
+
 def time_learner(variant: str, samples_s: float, run_dir) -> dict:
     """Learn for ``samples_s`` seconds of samples with or without the live view; step intervals."""
-    import time as _time
-
     from eed.learning.config import LearnConfig
     from eed.learning.mbrl import Learner
     from eed.learning.rundir import RunDir
-    from viz.live import LiveView
+    from viz.headless import client_meter, flow_windows, page_clock
+    from viz.live import start_live_view
 
+    with_view, own_process, with_browser, niceness = LEARN_VARIANTS[variant]
     config = LearnConfig(samples_s=samples_s)
     stamps: list[tuple[float, int]] = []
     push_s: list[float] = []
-    view = LiveView(None, port=0, verbose=False) if variant != "none" else None
-    out: dict = {}
+    view = (start_live_view(port=0, verbose=False, process=own_process) if with_view else None)
+    out: dict = {"viewer_process": own_process if with_view else None}
     with contextlib.ExitStack() as stack:
+        page = browser = None
         if view is not None:
             stack.callback(view.stop)
-            connected = stack.enter_context(browser_on(view.app, variant == "browser"))
+            connected, browser, page = stack.enter_context(browser_on(
+                view.url, view.client_count, with_browser, niceness))
             if connected is not None:
                 out["client_connected"] = connected
+        if page is not None:
+            page_t0, perf_t0, cpu_b0 = page_clock(page), time.perf_counter(), browser.cpu_seconds()
 
         def on_step(record: dict) -> None:
-            stamps.append((_time.perf_counter(), int(record["trial"])))
+            stamps.append((time.perf_counter(), int(record["trial"])))
             if view is not None:
-                t0 = _time.perf_counter()
+                t0 = time.perf_counter()
                 view.push(record)
-                push_s.append(_time.perf_counter() - t0)
+                push_s.append(time.perf_counter() - t0)
 
         learner = Learner(config, RunDir(run_dir), env=view.env if view else None, progress=False,
                           on_step=on_step)
-        updates0 = view.app.scene_updates if view else 0
-        cpu0 = view.app.cpu_s if view else 0.0
-        t_start = _time.perf_counter()
+        t_start = time.perf_counter()
         while learner.samples_s < config.samples_s:
             learner.run_one()
-        wall = _time.perf_counter() - t_start
+        wall = time.perf_counter() - t_start
         t = np.array([s for s, _ in stamps])
         trial = np.array([k for _, k in stamps])
         same = trial[1:] == trial[:-1]
+        moving = flow_windows(t)
         out.update(steps=len(stamps), trials=len(learner.trials), wall_s=round(wall, 2),
+                   moving_s=round(sum(b - a for a, b in moving), 2),
                    step_interval=ms_stats(np.diff(t)[same]))
-        if view is not None:
-            out.update(push=ms_stats(push_s), dropped=view.source.dropped,
-                       bad_records=view.bad_records, viewer_errors=len(view.app.errors),
-                       scene_updates_per_s=round((view.app.scene_updates - updates0) / wall, 1),
-                       viewer_cpu_fraction=round((view.app.cpu_s - cpu0) / wall, 3))
+        if page is not None:
+            def on_page(a: float) -> float:
+                return page_t0 + (a - perf_t0) * 1e3
+            out["client_all"] = client_meter(page, page_t0)
+            out["client_moving"] = client_meter(page, page_t0,
+                                                [(on_page(a), on_page(b)) for a, b in moving])
+            out["browser_cpu_fraction"] = round((browser.cpu_seconds() - cpu_b0) / wall, 3)
+    if view is not None:  # stopped by now: a viewer process has sent its final counters
+        stats = view.stats()
+        if stats is not None:
+            out.update(viewer_numbers(stats, t_start, wall, moving))
+        out.update(push=ms_stats(push_s), dropped=view.dropped if own_process else view.source.dropped,
+                   bad_records=view.bad_records)
     return out
 
 
 def run_learn(args: argparse.Namespace, variants: list[str]) -> dict:
+    import os
     import tempfile
 
+    load_before = os.getloadavg()
     runs: dict[str, list[dict]] = {v: [] for v in variants}
     with tempfile.TemporaryDirectory(prefix="eed-bench-view-") as tmp:
         for r in range(args.repeats):  # interleaved: none, viewer, ..., none, viewer, ...
@@ -153,8 +212,22 @@ def run_learn(args: argparse.Namespace, variants: list[str]) -> dict:
         ratios[v] = {"step_ms_mean_per_repeat": [round(x, 3) for x in mean],
                      "step_ms_p99_per_repeat": [round(x, 3) for x in p99],
                      "step_ms_mean_median": round(float(np.median(mean)), 3)}
+    summary = {}
+    for v in variants[1:]:
+        summary[v] = {"step_ms_mean": [r["step_interval"]["ms_mean"] for r in runs[v]],
+                      "step_ms_p99": [r["step_interval"]["ms_p99"] for r in runs[v]],
+                      "server_scene_updates_per_s_moving": [r.get("scene_updates_per_s_moving")
+                                                             for r in runs[v]]}
+        if v.startswith("browser"):
+            summary[v]["client_distinct_frames_per_s_moving"] = [
+                r["client_moving"]["distinct_frames_per_s"] for r in runs[v]]
+            summary[v]["client_renders_per_s_moving"] = [
+                r["client_moving"]["renders_per_s"] for r in runs[v]]
+    summary["none"] = {"step_ms_mean": [r["step_interval"]["ms_mean"] for r in runs["none"]],
+                       "step_ms_p99": [r["step_interval"]["ms_p99"] for r in runs["none"]]}
     return {"benchmark": "view", "walker": "learn", "samples_s_per_variant": args.samples,
-            "repeats": args.repeats, "results": runs, "ratio_vs_none": ratios}
+            "repeats": args.repeats, "load_before": load_before, "load_after": os.getloadavg(),
+            "summary": summary, "results": runs, "ratio_vs_none": ratios}
 
 
 def run_variant(name: str, walker, seconds: float) -> dict:
@@ -167,7 +240,9 @@ def run_variant(name: str, walker, seconds: float) -> dict:
     with contextlib.ExitStack() as stack:
         if app is not None:
             stack.callback(app.stop)
-            connected = stack.enter_context(browser_on(app, name == "browser"))
+            connected, _, _ = stack.enter_context(browser_on(
+                app.url, lambda: len(app.server.get_clients()), name.startswith("browser"),
+                19 if name == "browser_nice" else 0))
             if connected is not None:
                 out["client_connected"] = connected
         for mode, rate in (("paced", 1.0), ("max", 0.0)):
@@ -181,13 +256,13 @@ def run_variant(name: str, walker, seconds: float) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    variants = ["none", "viewer"]
+    variants = ["none", "viewer"] + (["viewer_thread"] if args.walker == "learn" else [])
     if args.browser:
         from viz.headless import chromium_available
         if not chromium_available():
             print("eed bench view: --browser needs /usr/bin/chromium (scripts/install-browser.sh)")
             return 2
-        variants.append("browser")
+        variants += ["browser", "browser_nice"] + (["browser_thread"] if args.walker == "learn" else [])
     if args.walker == "learn":
         print(json.dumps(run_learn(args, variants), indent=None if args.json else 1))
         return 0

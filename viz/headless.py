@@ -57,6 +57,56 @@ class HeadlessBrowser:
         self.context.on("request", lambda req: self.requests.append(req.url))
         return self
 
+    def processes(self) -> list[int]:
+        """Pids of the chromium processes this browser started (descendants of this process)."""
+        parents: dict[int, int] = {}
+        names: dict[int, bytes] = {}
+        for entry in os.listdir("/proc"):
+            if not entry.isdigit():
+                continue
+            try:
+                stat = open(f"/proc/{entry}/stat").read()
+                names[int(entry)] = open(f"/proc/{entry}/cmdline", "rb").read().split(b"\0")[0]
+            except OSError:
+                continue
+            parents[int(entry)] = int(stat.rsplit(")", 1)[1].split()[1])
+        me, out = os.getpid(), []
+        for pid, exe in names.items():
+            p, seen = pid, 0
+            while p in parents and p != me and seen < 64:
+                p, seen = parents[p], seen + 1
+            if p == me and b"chrom" in exe:
+                out.append(pid)
+        return out
+
+    def renice(self, niceness: int) -> int:
+        """Lower the priority of every thread of the browser's processes (e.g. 19: the browser only
+        gets the CPU the control loop leaves). Returns how many threads were changed."""
+        n = 0
+        for pid in self.processes():
+            try:
+                tids = os.listdir(f"/proc/{pid}/task")
+            except OSError:
+                continue
+            for tid in tids:
+                try:
+                    os.setpriority(os.PRIO_PROCESS, int(tid), niceness)
+                    n += 1
+                except OSError:
+                    pass
+        return n
+
+    def cpu_seconds(self) -> float:
+        """User + system CPU time of the browser's processes so far, s."""
+        total = 0.0
+        for pid in self.processes():
+            try:
+                fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        return total
+
     def open(self, url: str, timeout_s: float = 30.0):
         page = self.context.pages[0] if self.context.pages else self.context.new_page()
         page.on("console", lambda msg: self.console.append(f"{msg.type}: {msg.text}"))

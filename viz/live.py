@@ -113,6 +113,13 @@ class LiveView:
             if len(self.errors) < 5:
                 self.errors.append(traceback.format_exc())
 
+    def client_count(self) -> int:
+        return len(self.app.server.get_clients())
+
+    def stats(self) -> dict:
+        """The viewer's counters (:meth:`viz.app.ViewerApp.stats`)."""
+        return {**self.app.stats(), "pushed": self.pushed, "bad_records": self.bad_records}
+
     def hold(self) -> bool:
         """Called by the control loop once per step: while a simulation e-stop is engaged, block
         (until Re-arm, or until ``--max-seconds`` runs out); a robot's e-stop is the safety layer's
@@ -132,6 +139,11 @@ class LiveView:
 
 
 def start_live_view(host: str = "127.0.0.1", port: int = 8080, max_seconds: float | None = None,
-                    env=None, **kwargs) -> LiveView:
-    """Start the live view (the entry point ``eed learn --view`` uses)."""
+                    env=None, process: bool = True, **kwargs):
+    """Start the live view (the entry point ``eed learn --view`` uses): by default in its own
+    process (:class:`viz.process.ProcessLiveView`, so the viewer never holds the control loop's
+    GIL); ``process=False`` runs it as threads of this process (:class:`LiveView`)."""
+    if process:
+        from viz.process import ProcessLiveView
+        return ProcessLiveView(env, host=host, port=port, max_seconds=max_seconds, **kwargs)
     return LiveView(env, host=host, port=port, max_seconds=max_seconds, **kwargs)

@@ -12,7 +12,11 @@ are sent together inside ``server.atomic()``, under ``self.lock``.
 Cost per frame (measured with ``eed bench view --browser``, viz/README.md): one position and one
 orientation message per *drawn* body that moved (bodies without a drawn geom get no frame), the
 contact points when they change, and the CoM trail at most every ``trail_period`` seconds (the
-trail is a few hundred line segments the browser rebuilds on every update).
+trail is a few hundred line segments the browser rebuilds on every update). A ground plane is drawn
+as a band at most ``2 * plane_half_width`` wide across the walking direction (MuJoCo's floor of the
+replica is 2 m wide; the planar walker's feet are 6 cm off its centre line): in software WebGL every
+floor pixel costs, and the narrow band cut the browser's CPU per rendered frame by ~20 %
+(viz/README.md).
 """
 
 from __future__ import annotations
@@ -101,7 +105,8 @@ class MujocoScene:
 
     def __init__(self, server, model: mujoco.MjModel, *, root: str = "/mj", trail_len: int = 400,
                  footprints: int = 64, visible_groups: tuple[int, ...] = (0, 1, 2),
-                 trail_period: float = 0.2, clock=time.monotonic) -> None:
+                 trail_period: float = 0.2, plane_half_width: float = 0.3,
+                 clock=time.monotonic) -> None:
         self.server = server
         self.model = model
         self.data = mujoco.MjData(model)
@@ -115,6 +120,7 @@ class MujocoScene:
         self.footprints = RingBuffer(footprints, 3)
         self._in_contact: set[int] = set()
         self.trail_period = float(trail_period)
+        self.plane_half_width = float(plane_half_width)
         self._clock = clock
         self._trail_sent = -float("inf")   # clock time of the last trail update sent
         self._trail_dirty = False
@@ -138,7 +144,7 @@ class MujocoScene:
         if gtype == G.mjGEOM_PLANE:
             size = m.geom_size[g]
             w = 2 * size[0] if size[0] > 0 else 20.0
-            h = 2 * size[1] if size[1] > 0 else 20.0
+            h = 2 * min(size[1] if size[1] > 0 else 10.0, self.plane_half_width)
             self.geom_handles[g] = self.server.scene.add_grid(
                 name, width=w, height=h, plane="xy", cell_size=0.1, section_size=0.5,
                 plane_color=GROUND_COLOR, plane_opacity=0.85, position=pos, wxyz=quat)

@@ -151,6 +151,36 @@ def test_estop_button_halts_the_producer_and_rearm_resumes(viewer):
     assert app.errors == []
 
 
+def test_estop_in_the_viewer_process_reaches_the_learning_side(viewer):
+    """``eed learn --view``'s viewer runs in its own process: a click on its page engages the
+    e-stop of the control loop's process, which halts there (``hold``) until Re-arm."""
+    import threading
+    from types import SimpleNamespace
+
+    from viz.process import ProcessLiveView
+    from viz.toy import toy_model
+
+    view = ProcessLiveView(SimpleNamespace(model=toy_model()), port=0, verbose=False)
+    try:
+        page = viewer["browser"].context.new_page()
+        page.goto(view.url, timeout=30_000)
+        assert wait_for(lambda: view.client_count() == 1, timeout=40)
+        page.get_by_role("button", name="E-STOP", exact=True).click()
+        assert wait_for(lambda: view.estop.engaged, timeout=5), "the click did not reach the loop"
+        page.get_by_text("E-STOP ENGAGED").wait_for(timeout=5000)
+        held = threading.Event()
+        loop = threading.Thread(target=lambda: view.hold() and held.set())  # the control loop
+        loop.start()
+        time.sleep(0.3)
+        assert loop.is_alive(), "the loop was not halted"
+        page.get_by_role("button", name="Re-arm", exact=True).click()
+        loop.join(5)
+        assert held.is_set() and not view.estop.engaged
+        page.close()
+    finally:
+        view.stop()
+
+
 def test_replica_model_renders(viewer):
     """The MuJoCo replica (tendons, terrain tiles on mocap bodies) in a second page."""
     from viz.replica import ReplicaWalker
