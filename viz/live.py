@@ -55,6 +55,35 @@ def frame_from_record(record: Mapping, *, samples_s: float = 0.0) -> ViewFrame:
     )
 
 
+def view_setup(env, estop=None):
+    """``(env, estop, model)`` for a live view: a default replica :class:`eed.sim.WalkerEnv` if
+    ``env`` is None, the e-stop :func:`viz.estop.estop_for` gives it, and the model to draw (the
+    replica's for a robot without a MuJoCo model)."""
+    from viz.estop import estop_for
+
+    if env is None:
+        from eed.sim import WalkerEnv
+        env = WalkerEnv()
+    model = getattr(env, "model", None)
+    if model is None:  # a robot without a MuJoCo model (hardware): draw the replica's
+        from eed.sim import WalkerEnv
+        model = WalkerEnv().model
+    return env, (estop if estop is not None else estop_for(env)), model
+
+
+def hold_if_estopped(estop, expired: Callable[[], bool], verbose: bool) -> bool:
+    """The control loop's per-step e-stop check: while a *simulation* e-stop is engaged, block
+    until Re-arm or ``expired()``; a robot's e-stop is the safety layer's and never blocks here.
+    True if it held."""
+    if not (estop.halts_loop and estop.engaged):
+        return False
+    if verbose:
+        print(f"eed viewer: e-stop engaged ({estop.reason}): the run is halted, its samples are "
+              "kept; Re-arm on the page continues, Ctrl-C ends it (then eed learn --resume DIR)",
+              file=sys.stderr, flush=True)
+    return estop.hold(give_up=expired)
+
+
 class LiveView:
     """A :class:`viz.app.ViewerApp` fed from the control loop. ``env`` is the robot the loop steps
     (its ``model`` is drawn); without one, a default replica :class:`eed.sim.WalkerEnv` is created
@@ -65,18 +94,9 @@ class LiveView:
                  on_gait_speed: Callable[[float], None] | None = None, dt: float = 0.025,
                  maxlen: int = 256, verbose: bool = True, estop=None) -> None:
         from viz.app import ViewerApp
-        from viz.estop import estop_for
 
-        if env is None:
-            from eed.sim import WalkerEnv
-            env = WalkerEnv()
-        self.env = env
+        self.env, self.estop, model = view_setup(env, estop)
         self.verbose = verbose
-        self.estop = estop if estop is not None else estop_for(env)
-        model = getattr(env, "model", None)
-        if model is None:  # a robot without a MuJoCo model (hardware): draw the replica's
-            from eed.sim import WalkerEnv
-            model = WalkerEnv().model
         self.dt = dt
         self.source = QueueSource("live learning", maxlen=maxlen)
         self.app = ViewerApp(model, self.source, host=host, port=port, on_gait_speed=on_gait_speed,
@@ -124,13 +144,7 @@ class LiveView:
         """Called by the control loop once per step: while a simulation e-stop is engaged, block
         (until Re-arm, or until ``--max-seconds`` runs out); a robot's e-stop is the safety layer's
         business and never blocks here. True if it held."""
-        if not (self.estop.halts_loop and self.estop.engaged):
-            return False
-        if self.verbose:
-            print(f"eed viewer: e-stop engaged ({self.estop.reason}): the run is halted, its samples are "
-                  "kept; Re-arm on the page continues, Ctrl-C ends it (then eed learn --resume DIR)",
-                  file=sys.stderr, flush=True)
-        return self.estop.hold(give_up=lambda: self.expired)
+        return hold_if_estopped(self.estop, lambda: self.expired, self.verbose)
 
     def stop(self) -> None:
         if self._timer is not None:

@@ -30,7 +30,6 @@ from __future__ import annotations
 import multiprocessing as mp
 import pickle
 import queue
-import sys
 import threading
 import time
 import traceback
@@ -120,18 +119,10 @@ class ProcessLiveView:
                  max_seconds: float | None = None, dt: float = 0.025, maxlen: int = 64,
                  batch_period: float = 1.0 / 60.0, verbose: bool = True, estop=None,
                  start_timeout: float = 60.0) -> None:
-        from viz.estop import estop_for
+        from viz.live import view_setup
 
-        if env is None:
-            from eed.sim import WalkerEnv
-            env = WalkerEnv()
-        self.env = env
+        self.env, self.estop, model = view_setup(env, estop)
         self.verbose = verbose
-        self.estop = estop if estop is not None else estop_for(env)
-        model = getattr(env, "model", None)
-        if model is None:  # a robot without a MuJoCo model (hardware): draw the replica's
-            from eed.sim import WalkerEnv
-            model = WalkerEnv().model
         ctx = mp.get_context("spawn")  # the control loop's process has threads: never fork it
         self._frames = ctx.Queue(maxsize=maxlen)
         self._frames.cancel_join_thread()  # exiting never waits for a viewer that stopped reading
@@ -254,13 +245,9 @@ class ProcessLiveView:
     def hold(self) -> bool:
         """As :meth:`viz.live.LiveView.hold`: a simulation e-stop halts the caller (the control
         loop) here until Re-arm or ``--max-seconds``; a robot's never blocks here."""
-        if not (self.estop.halts_loop and self.estop.engaged):
-            return False
-        if self.verbose:
-            print(f"eed viewer: e-stop engaged ({self.estop.reason}): the run is halted, its samples are "
-                  "kept; Re-arm on the page continues, Ctrl-C ends it (then eed learn --resume DIR)",
-                  file=sys.stderr, flush=True)
-        return self.estop.hold(give_up=lambda: self.expired)
+        from viz.live import hold_if_estopped
+
+        return hold_if_estopped(self.estop, lambda: self.expired, self.verbose)
 
     def stats(self) -> dict | None:
         """The viewer's counters (:meth:`viz.app.ViewerApp.stats`), available after :meth:`stop`."""
