@@ -39,7 +39,9 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from eed import energy
+from eed import energy, states
+from eed.learning import sensitivity
+from eed.learning.cli_evaluate import load_models
 from eed.learning.config import LearnConfig
 from eed.learning.mbrl import START_SPEED_SPREAD, Learner, nominal_entry_speed
 from eed.learning.rundir import RunDir
@@ -195,6 +197,47 @@ ax_p.set_title("planning time", fontsize=10)
 ax_p.legend(fontsize=7)
 fig.tight_layout()
 save(fig, "tutorial_08_learning")
+
+# %% [markdown]
+# ## 4b. Does the model know what the controls do?
+#
+# The planner chooses $u$ by following the model's *response to the control*, $\partial x_{t+1}/\partial u_t$ at a fixed
+# state. A model can predict the next state well on the data and still get this wrong: in closed-loop
+# data $u$ is almost a function of $x$ ($u = u^*(x)$ plus a small planned or exploratory part), so a
+# flexible model may explain a change by either. `eed.learning.sensitivity` measures the derivative
+# against the truth: it copies the MuJoCo state, steps it once with $u \pm \varepsilon$, and compares the central
+# difference with the model's, along a trial driven by $u^*$ (`eed diagnose DIR --sensitivity` does the
+# same for any saved run). What we saw on the 120 s runs (`papers/kuo2023_eed/model_quality.md`,
+# section 7): with the paper's 9-D energy state, the sign of $\partial\phi_\mathrm{swg}/\partial\dot\phi_\mathrm{swg}$
+# is right in only 50-84 % of the states, and the DS model's response of the energy sum to the kick has
+# the wrong sign in most states, while a state with the swing leg's rates (TDE2) gets the swing
+# response right in 99-100 %. Here, on this run's models:
+
+# %%
+models = load_models(out)
+probe_options = sensitivity.SensitivityOptions(steps=200 if FAST else 1200)
+pairs = sensitivity.probe(config, models, probe_options)
+names = states.STATE_FORMULATIONS[config.state].names()
+fig, axes = plt.subplots(1, len(pairs), figsize=(5 * len(pairs), 3.6), squeeze=False)
+for ax, (phase, (J_true, J_model)) in zip(axes[0], pairs.items()):
+    d = names.index("phi_swg" if phase == "SS" else "E_R")
+    ax.plot(J_true[:, d, 0], J_model[:, d, 0], "o", ms=3)
+    lim = np.max(np.abs(np.r_[J_true[:, d, 0], J_model[:, d, 0]])) * 1.1
+    ax.plot([-lim, lim], [-lim, lim], "k--", lw=0.8, label="model = truth")
+    ax.axhline(0, color="0.7", lw=0.5), ax.axvline(0, color="0.7", lw=0.5)
+    ax.set_xlabel(f"replica: d {names[d]}' / d {sensitivity.CONTROL_NAMES[phase][0]}")
+    ax.set_ylabel("model")
+    ax.set_title(f"{phase}: {len(J_true)} states", fontsize=10)
+    ax.legend(fontsize=7)
+    for row in sensitivity.summarise(J_true, J_model, names, sensitivity.CONTROL_NAMES[phase])[:4]:
+        print(f"{phase} {row['dim']:8s}/{row['control']:12s} truth {row['true_median']:+.4f}  "
+              f"model {row['model_median']:+.4f}  sign agrees {row['sign_agreement']:.0%}")
+fig.tight_layout()
+save(fig, "tutorial_08_sensitivity")
+# the replica's swing leg follows its own command within one step, by less than u * dt (servo lag)
+if "SS" in pairs:
+    J_ss = pairs["SS"][0][:, names.index("phi_swg"), 0]
+    assert 0.0 < np.median(J_ss) < 0.025
 
 # %% [markdown]
 # ## 5. Watching it live
