@@ -29,12 +29,12 @@ def _repeat(R, f, *args):
         f(*args)
 
 
-@numba.njit
+@numba.njit(cache=True)
 def _dot(a, b, out):
     np.dot(a, b, out)
 
 
-@numba.njit
+@numba.njit(cache=True)
 def _dot_alloc(a, b):
     np.dot(a, b)
 

@@ -27,3 +27,22 @@ def test_bench_pmpc_prints_the_documented_json(fast_kernels, capsys):
     assert set(doc["samples"]) == {"200", "400"}
     assert doc["refit_s"]["N"] == 400 and doc["refit_s"]["cold"] > 0
     assert [r["M"] for r in doc["M_sweep"]] == [4, 8]
+
+
+@pytest.mark.slow   # ~15 s: numba compiles the timing loop once per stage function (not cacheable)
+@pytest.mark.smoke
+def test_bench_pmpc_profile_prints_the_stage_split(fast_kernels, capsys):
+    parser = argparse.ArgumentParser()
+    bench.add_arguments(parser)
+    args = parser.parse_args(["--json", "--no-reexec", "--profile", "--quick", "--M=8", "--N=300"])
+    assert bench.run(args) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [r["D"] for r in doc["profile"]] == [9, 13, 16]
+    for row in doc["profile"]:
+        stages = row["stages_per_step_us"]
+        assert len(stages) == 15 and all(v > 0 for v in stages.values())
+        assert set(row["groups_per_evaluation_us"]) == {"M^2 D", "M^2", "M D", "M D^2", "D^2 M", "D^2"}
+        total = sum(row["groups_per_evaluation_us"].values())
+        assert abs(total + row["remainder_us"] - row["kernel_us"]) < 1e-6 * row["kernel_us"]
+        assert row["kernel_us"] > 0 and row["python_call_us"] > 0
+    assert set(doc["layouts_us"]) == {str(D) for D in range(8, 18)}
