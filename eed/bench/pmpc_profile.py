@@ -139,11 +139,13 @@ def profile(cases, H: int, rounds: int = 15, R: int = 200, layout_Ds=tuple(range
     times = [{name: [] for name in ("python call", "kernel", *st)} for *_, st, _ in setups]
     for _ in range(rounds):
         for (model, loss, pk, (mu0, S0, u), stages, kargs), tm in zip(setups, times):
-            t = time.perf_counter()
-            for _ in range(R // 4):
-                fast.value_and_grad(pk, model.delta, mu0, S0, u, loss)
-            tm["python call"].append((time.perf_counter() - t) / (R // 4))
-            tm["kernel"].append(_time(fast._value_and_grad, kargs, R // 4))
+            fast.value_and_grad(pk, model.delta, mu0, S0, u, loss)      # caches warm for both
+            for _ in range(4):     # short bursts (10 calls): fewer of them are hit by preemption
+                t = time.perf_counter()
+                for _ in range(10):
+                    fast.value_and_grad(pk, model.delta, mu0, S0, u, loss)
+                tm["python call"].append((time.perf_counter() - t) / 10)
+                tm["kernel"].append(_time(fast._value_and_grad, kargs, 10))
             for name, (_, n, f, args) in stages.items():
                 tm[name].append(n * _time(f, args, R))
     out = []
