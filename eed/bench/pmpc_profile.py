@@ -62,8 +62,9 @@ def _stages(fast, pk, delta, mx, Sx, u, loss, sl, k):
         "q, d, kappa, cos q, sin q [M]": ("M D", 1, fast._phases,
                                          (pk.OxT, pk.OuT, pk.b, TT, mx, u, q, d, kap.copy(), c.copy(), s.copy())),
         "P = T Omega_x^T [M,D x D,M]": ("M^2 D", 1, _dot, (TT.T, pk.OxT, P)),
-        "kappa cosh P, kappa sinh P (Taylor, doublings) [M^2]": ("M^2", 1, fast._pairs_forward,
-                                                                 (P, dmax, kap, Ap.copy(), Am.copy())),
+        "kappa cosh P, kappa sinh P (Taylor, doublings or exp) [M^2]":
+            (("M^2", 1, fast._pairs_forward, (P, dmax, kap, Ap.copy(), Am.copy())) if kap.min() ** 2 > fast._KK_MIN
+             else ("M^2", 1, fast._pairs_forward_safe, (P, d, Ap.copy(), Am.copy()))),
         "trace tau, gamma, Z [M^2]": ("M^2", 1, fast._trace_pass,
                                       (Ap, Am, c, s, pk.Bcc, pk.Bss, pk.Bsc, pk.BscT, Z.copy(), gc.copy(), gs.copy())),
         "alpha, beta, G, m0 [M D]": ("M D", 1, fast._rotated_weights,
@@ -117,17 +118,19 @@ def _layouts(Ds, M: int, rounds: int, R: int) -> dict:
     return {str(D): {n: 1e6 * float(np.min(v)) for n, v in tm.items()} for D, tm in times.items()}
 
 
-def profile(cases, H: int, rounds: int = 15, R: int = 200, layout_Ds=tuple(range(8, 18))) -> dict:
-    """The stage split of :func:`eed.planner.fast.value_and_grad` for each ``(model, loss)`` in ``cases``."""
+def profile(cases, H: int, rounds: int = 15, R: int = 200, layout_Ds=tuple(range(8, 18)), starts=None) -> dict:
+    """The stage split of :func:`eed.planner.fast.value_and_grad` for each ``(model, loss)`` in ``cases``,
+    from ``starts[i] = (mu0, S0, U_seq)`` (default: a random mean, ``S0 = 1e-4 I``, random controls)."""
     from eed.planner import fast
 
     fast.warm_up()
     rng = np.random.default_rng(3)
     setups = []
-    for model, loss in cases:
+    for n, (model, loss) in enumerate(cases):
         D, U = model.D, model.U
         pk = fast.pack(model.arrays, D)
-        mu0, S0, u = 0.3 * rng.standard_normal(D), 1e-4 * np.eye(D), rng.uniform(-1.0, 1.0, (H, U))
+        mu0, S0, u = ((0.3 * rng.standard_normal(D), 1e-4 * np.eye(D), rng.uniform(-1.0, 1.0, (H, U)))
+                      if starts is None else starts[n])
         _, _, means, covs = fast.value_and_grad(pk, model.delta, mu0, S0, u, loss)
         M = pk.Ox.shape[0]
         ws = fast._workspace(M, D, H)

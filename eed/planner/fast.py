@@ -139,8 +139,8 @@ def _pairs_forward(P, dmax, kap, Ap, Am):
     (the loops vectorise). Needs ``kappa_i kappa_j > _KK_MIN``.
 
     ``|P_ij| <= (d_i + d_j)/2 <= dmax``: Taylor series at ``P / 2^n`` (``dmax / 2^n <= 0.27``), then n
-    doublings ``cosh 2y = cosh^2 y + sinh^2 y``, ``sinh 2y = 2 sinh y cosh y`` (relative error ~ 2^n eps);
-    the factor ``kappa_i kappa_j`` goes into the last of these passes.
+    doublings ``cosh 2y = cosh^2 y + sinh^2 y``, ``sinh 2y = 2 sinh y cosh y`` (relative error ~ 2^n eps),
+    then the factor ``kappa_i kappa_j``.
     """
     M = P.shape[0]
     n = 0
@@ -148,23 +148,20 @@ def _pairs_forward(P, dmax, kap, Ap, Am):
     while dmax * scale > _R_MAX:
         n += 1
         scale *= 0.5
-    for i in range(M):
-        ki = kap[i] if n == 0 else 1.0
+    for i in range(M):                 # row by row, so that the doublings run on a row in L1 cache
         for j in range(M):
-            kk = ki * kap[j] if n == 0 else 1.0
-            ch, sh = _cosh_sinh_taylor(P[i, j] * scale)
-            Ap[i, j] = kk * ch
-            Am[i, j] = kk * sh
-    for m in range(n):
-        last = m == n - 1
-        for i in range(M):
-            ki = kap[i] if last else 1.0
+            Ap[i, j], Am[i, j] = _cosh_sinh_taylor(P[i, j] * scale)
+        for _ in range(n):
             for j in range(M):
-                kk = ki * kap[j] if last else 1.0
                 ch = Ap[i, j]
                 sh = Am[i, j]
-                Ap[i, j] = kk * (ch * ch + sh * sh)
-                Am[i, j] = kk * (2.0 * sh * ch)
+                Ap[i, j] = ch * ch + sh * sh
+                Am[i, j] = 2.0 * sh * ch
+        ki = kap[i]
+        for j in range(M):
+            kk = ki * kap[j]
+            Ap[i, j] *= kk
+            Am[i, j] *= kk
 
 
 _LOG_FLUSH = -575.0
