@@ -12,12 +12,24 @@ emulated robot (:class:`hardware.local.InProcessRobot`: the MuJoCo replica behin
 with sensor noise and 14-bit encoders), with models fitted on an exploration warm-up so that the
 pMPC really plans. Time spent on the robot's side (replica step, sensor model, frame encoding) is
 measured and left out; steps are run back to back, not at wall-clock 40 Hz. A step longer than
-1/f = 25 ms (wall clock) is a deadline miss; ``cpu_ms`` gives the same steps in CPU time of the
-controller's thread, which a machine shared with other work does not inflate. Output (JSON)::
+1/f = 25 ms (wall clock) is a deadline miss (the in-process form of the definition in
+:mod:`hardware.safety`: there is no link, so a frame "arrives" when it is read); ``cpu_ms`` gives
+the same steps in CPU time of the controller's thread, which other processes do not inflate (the
+hypervisor's steal still does, see :class:`hardware.realtime.StealClock`).
+
+``--realtime`` runs the timed loop as ``eed learn --robot`` does (SCHED_FIFO 20 on CPU 0, falling
+back to nice -10); trials run without automatic garbage collection (:class:`hardware.realtime.TrialGC`).
+``--send-before-plan`` sends each command through ``HardwareEnv.send_now`` before the ahead plan
+is computed (the order of Sec. III-D: the control of period t is known before the plan for t + 1
+starts), by wrapping two methods of the agent instance; the agent's code is unchanged. It is a
+measurement of a change asked of ``eed.learning`` (``WalkingAgent.act`` plans before it returns).
+Then ``median_ms``/``p99_ms`` are frame read -> command sent, and a miss is a command later than
+1/f or a whole cycle longer than 1/f (the next frame would wait for it). Output (JSON)::
 
     {"median_ms", "p99_ms", "max_ms", "deadline_misses", "steps", "stages": [...],
-     "stage_ms": {"act": (energy state + ahead pMPC + controller), "hardware_io": (safety, wire
-     encode/decode, log), "observe": (transition record)}, "planned_steps", "plan_ms_median", ...}
+     "stage_ms": {"act": (energy state + ahead pMPC + controller), "plan": (the ahead pMPC inside act),
+     "hardware_io": (safety, wire encode/decode, log), "observe": (transition record), "cycle": (all
+     of it)}, "order", "realtime", "planned_steps", "plan_ms_median", ...}
 
 BLAS is pinned to one thread (the process re-executes itself if needed): small matrices.
 """

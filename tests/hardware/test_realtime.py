@@ -239,14 +239,15 @@ def test_a_frame_queued_in_the_socket_is_timed_from_its_arrival_over_udp():
         t_read = time.monotonic()
         safe.read()
         safe.send(np.zeros(4))
-        if link.kernel_stamps:
-            assert t_read - link.last_arrival >= 0.050
-            assert safe.last_latency >= 0.050 and safe.deadline_misses == 1
+        if link.kernel_stamps:  # stamped when the kernel took the datagram in: ~60 ms before the read
+            # (>= 30 ms: a loaded kernel may defer loopback receive processing by some ms)
+            assert t_read - link.last_arrival >= 0.030
+            assert safe.last_latency >= 0.030 and safe.deadline_misses == 1
         else:  # no kernel stamps: timed from the read
             assert safe.last_latency < 0.025
         for seq in (2, 3, 4):                                        # three frames, one read
             robot_sock.sendto(P.encode_sensor_frame(make_frame(seq=seq), session=77), addr)
-        time.sleep(0.02)
+        time.sleep(0.05)
         assert safe.read().seq == 4 and safe.frames_skipped == 2
         assert link.report()["kernel_arrival_stamps"] == link.kernel_stamps
     finally:
