@@ -11,7 +11,8 @@ times are both reported, because a shared machine's load inflates wall-clock med
 cold-started plan with the tolerances at 0, so that L-BFGS-B runs to 20 evaluations (the target
 "a whole 9-D plan with >= 20 evaluations"); ``plan_ms`` is a warm-started plan with the default
 options along a synthetic trajectory (as in the 40 Hz loop). ``--profile`` prints instead the time
-split of one fast-path evaluation by stage (``eed.bench.pmpc_profile``).
+split of one fast-path evaluation by stage (``eed.bench.pmpc_profile``), for the synthetic models or,
+with ``--model-files``, for saved learnt models.
 BLAS is pinned to one thread (the process re-executes itself with OPENBLAS_NUM_THREADS=1 if needed):
 threaded BLAS slows these small matrices down.
 """
@@ -42,6 +43,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--sample-sizes", default="1000,20000", help="N of the planning-cost-vs-N comparison")
     parser.add_argument("--profile", action="store_true",
                         help="only the time split of one fast-path evaluation by stage (eed.bench.pmpc_profile)")
+    parser.add_argument("--model-files", default="",
+                        help="with --profile: comma-separated saved TransitionModel .npz files (e.g. a learning "
+                             "run's models/ds.npz) profiled from states like the 40 Hz loop's, instead of the "
+                             "synthetic models")
     parser.add_argument("--no-reexec", action="store_true", help=argparse.SUPPRESS)
 
 
@@ -69,6 +74,24 @@ def _loss(D: int, H: int, target: float):
     C = np.zeros((1, D))
     C[0, -4:] = 1.0                           # Eq. (21): ones on the (synthetic) energy entries
     return SaturatingLoss(np.ones(1), C, np.full((H, 1), target))
+
+
+def _saved_model_cases(paths, H: int, rng):
+    """``(model, loss)`` cases and start states for saved models: ``x ~ N(z_mean, diag z_std^2)`` of the
+    model's own training inputs, then ``p(x_1) = f_M(N(x, 0), u)`` as in the ahead scheme (Sec. III-D);
+    the loss is one Eq. (21)-like term on the sum of the state (only its own stage depends on it)."""
+    import numpy as np
+    from eed.model.transition import TransitionModel
+    from eed.planner.losses import SaturatingLoss
+    cases, starts = [], []
+    for path in paths:
+        model = TransitionModel.from_dict(dict(np.load(path, allow_pickle=True)))
+        D, U = model.D, model.U
+        z = model.lgmff.z_mean + model.lgmff.z_std * rng.standard_normal(D + U)
+        mu1, S1 = model.step(z[:D], np.zeros((D, D)), z[D:])
+        cases.append((model, SaturatingLoss(np.ones(1), np.ones((1, D)), np.zeros((H, 1)))))
+        starts.append((mu1, S1, np.tile(z[D:], (H, 1))))
+    return cases, starts
 
 
 def _median(v) -> float:
@@ -148,7 +171,8 @@ def run(args) -> int:
         env = dict(os.environ, **{v: "1" for v in _THREAD_VARS})
         argv = [f"--M={args.M}", f"--H={args.H}", f"--N={args.N}", f"--repeats={args.repeats}",
                 f"--plans={args.plans}", f"--sweep-M={args.sweep_M}", f"--refit-N={args.refit_N}",
-                f"--sample-sizes={args.sample_sizes}", "--no-reexec"] + ["--json"] * args.json + ["--quick"] * args.quick + ["--profile"] * args.profile
+                f"--sample-sizes={args.sample_sizes}", "--no-reexec", f"--model-files={args.model_files}"] + ["--json"] * args.json + ["--quick"] * args.quick \
+            + ["--profile"] * args.profile
         sys.stdout.flush()
         os.execve(sys.executable, [sys.executable, "-m", "eed.bench.pmpc", *argv], env)
     import numpy as np
@@ -170,7 +194,10 @@ def run(args) -> int:
                       _loss(D, H, target=float(np.mean(Xn[:, -4:].sum(1))) + 0.2)))
     if args.profile:
         from eed.bench import pmpc_profile
-        doc = pmpc_profile.profile(cases, H, rounds=3 if args.quick else 15)
+        starts = None
+        if args.model_files:
+            cases, starts = _saved_model_cases(args.model_files.split(","), H, rng)
+        doc = pmpc_profile.profile(cases, H, rounds=3 if args.quick else 15, starts=starts)
         doc.update(load_average=os.getloadavg()[0], settings={"N": args.N, "M": args.M, "H": H})
         print(json.dumps(doc) if args.json else pmpc_profile.format_profile(doc) + f"\nload average {doc['load_average']:.2f}")
         return 0

@@ -46,3 +46,19 @@ def test_bench_pmpc_profile_prints_the_stage_split(fast_kernels, capsys):
         assert abs(total + row["remainder_us"] - row["kernel_us"]) < 1e-6 * row["kernel_us"]
         assert row["kernel_us"] > 0 and row["python_call_us"] > 0
     assert set(doc["layouts_us"]) == {str(D) for D in range(8, 18)}
+
+
+def test_saved_model_cases_start_like_the_ahead_scheme(tmp_path):
+    """``--model-files``: a saved TransitionModel is loaded and started from p(x_1) = f_M(N(x, 0), u)."""
+    import numpy as np
+    from tests.model.helpers import fitted_transition
+    model = fitted_transition(D=3, U=2, M=6, seed=3)
+    path = tmp_path / "m.npz"
+    np.savez(path, **model.to_dict())
+    cases, starts = bench._saved_model_cases([str(path)], 3, np.random.default_rng(0))
+    (loaded, loss), (mu1, S1, U_seq) = cases[0], starts[0]
+    assert (loaded.D, loaded.U, loss.D, loss.H) == (3, 2, 3, 3) and U_seq.shape == (3, 2)
+    z = np.concatenate([mu1, U_seq[0]])
+    assert np.all(np.isfinite(z)) and np.all(U_seq == U_seq[0])
+    assert np.min(np.linalg.eigvalsh(S1)) > 0                   # the one-step prediction's covariance
+    assert np.allclose(loaded.arrays.Omega, model.arrays.Omega)
