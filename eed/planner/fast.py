@@ -148,6 +148,15 @@ def _pairs_forward(P, dmax, kap, Ap, Am):
     while dmax * scale > _R_MAX:
         n += 1
         scale *= 0.5
+    if n == 0:
+        for i in range(M):
+            ki = kap[i]
+            for j in range(M):
+                kk = ki * kap[j]
+                ch, sh = _cosh_sinh_taylor(P[i, j])
+                Ap[i, j] = kk * ch
+                Am[i, j] = kk * sh
+        return
     for i in range(M):                 # row by row, so that the doublings run on a row in L1 cache
         for j in range(M):
             Ap[i, j], Am[i, j] = _cosh_sinh_taylor(P[i, j] * scale)
