@@ -38,6 +38,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import threading
 import time
 
 import numpy as np
@@ -94,10 +95,20 @@ def browser_on(url: str, clients, enabled: bool, niceness: int = 0):
         install_client_meter(browser.context)
         page = browser.open(url)
         connected = bool(wait_for(lambda: clients() > 0, timeout=40))
+        stop = threading.Event()
         if niceness:
+            # chromium (as root) gives threads it starts later their own priorities (seen: -8, 0, 5):
+            # keep lowering them while the block runs
+            def keep_niced() -> None:
+                while not stop.wait(0.5):
+                    browser.renice(niceness)
             browser.renice(niceness)
+            threading.Thread(target=keep_niced, name="renice-browser", daemon=True).start()
         time.sleep(1.0)  # the first frames (scene build, shader compile) are not the steady state
-        yield connected, browser, page
+        try:
+            yield connected, browser, page
+        finally:
+            stop.set()
 
 
 def ms_stats(seconds: list[float]) -> dict:

@@ -7,16 +7,18 @@ energy-state of Eq. (18) against E* of Eq. (19) and the model's prediction (Fig.
 Why a process: measured with ``eed bench view`` (viz/README.md), the in-process viewer thread's
 ticks took ~1.3 ms of CPU but ~8 ms of wall time on the loaded 2-core machine (waiting for the GIL or
 a core), and the learning loop's mean step time rose with it; in a separate process the loop only
-pays for handing a small record to a queue.
+pays for pickling a small batch of records into a socket.
 
 Parent (the control loop's process)                     Child (``_viewer_main``)
 ----------------------------------------------------    ----------------------------------------
 ``push(record)``: the record's viewer keys into a       the main thread turns records into
 batch; every ``batch_period`` s (or when the listener   :class:`viz.sources.ViewFrame` s for a
-finds it stale) the batch goes to a bounded             :class:`viz.app.ViewerApp` (its own thread
-``multiprocessing.Queue`` with ``put_nowait`` (never    poses the scene ~30/s, plots ~10/s)
-blocks: when full, the batch is dropped and its
-records counted in ``dropped``)
+finds it stale) the batch is pickled and sent as one    :class:`viz.app.ViewerApp` (its own thread
+datagram on a non-blocking Unix socket pair (a full     poses the scene ~30/s, plots ~10/s)
+socket drops the batch, counted in ``dropped``; no
+feeder thread: a ``multiprocessing.Queue``'s feeder
+thread needed this process's GIL at every hand-over
+and made ``push`` cost ~1 ms under load)
 a listener thread applies the page's E-STOP / Re-arm    the page's buttons send ``("estop", why)``
 to the real e-stop (:mod:`viz.estop`: the robot's       / ``("rearm",)``; the shown state is the
 safety-layer switch, or the simulation's halt) and      parent's, mirrored in a shared flag
@@ -30,6 +32,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import pickle
 import queue
+import socket
 import threading
 import time
 import traceback
@@ -67,9 +70,13 @@ class _SharedEStopView:
         return value or None
 
 
+MAX_DATAGRAM = 1 << 20
+
+
 def _viewer_main(model_bytes, host, port, verbose, dt, frames, events, engaged, reason,
                  halts_loop) -> None:
-    """The viewer process: serve the page until a ``None`` arrives on ``frames``."""
+    """The viewer process: serve the page until a ``None`` batch (or EOF) arrives on the ``frames``
+    socket."""
     try:
         from viz.app import ViewerApp
         from viz.live import frame_from_record
@@ -89,7 +96,8 @@ def _viewer_main(model_bytes, host, port, verbose, dt, frames, events, engaged, 
     pushed = bad = 0
     try:
         while True:
-            batch = frames.get()
+            data = frames.recv(MAX_DATAGRAM)
+            batch = pickle.loads(data) if data else None
             if batch is None:
                 break
             for record in batch:
@@ -111,12 +119,11 @@ class ProcessLiveView:
     """:class:`viz.live.LiveView`'s interface with the viewer in a child process (see module doc).
 
     ``env`` is drawn (its ``model`` is pickled to the child; a robot without one gets the replica's)
-    and gives the e-stop (:func:`viz.estop.estop_for`). ``maxlen`` bounds the batches waiting for the
-    child; records are sent in batches every ``batch_period`` s (each hand-over wakes the queue's
-    feeder thread, which needs this process's GIL)."""
+    and gives the e-stop (:func:`viz.estop.estop_for`). Records are sent in batches every
+    ``batch_period`` s; at most ~1 MB of them wait for the child (the socket's buffer)."""
 
     def __init__(self, env=None, *, host: str = "127.0.0.1", port: int = 8080,
-                 max_seconds: float | None = None, dt: float = 0.025, maxlen: int = 64,
+                 max_seconds: float | None = None, dt: float = 0.025,
                  batch_period: float = 1.0 / 60.0, verbose: bool = True, estop=None,
                  start_timeout: float = 60.0) -> None:
         from viz.live import view_setup
@@ -124,8 +131,9 @@ class ProcessLiveView:
         self.env, self.estop, model = view_setup(env, estop)
         self.verbose = verbose
         ctx = mp.get_context("spawn")  # the control loop's process has threads: never fork it
-        self._frames = ctx.Queue(maxsize=maxlen)
-        self._frames.cancel_join_thread()  # exiting never waits for a viewer that stopped reading
+        self._frames, child_end = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self._frames.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
+        self._frames.setblocking(False)  # a full socket drops the batch, never waits
         self._events = ctx.Queue()
         self._engaged = ctx.Event()
         self._reason = ctx.Array("c", 96)
@@ -144,9 +152,10 @@ class ProcessLiveView:
         self._stop_lock = threading.Lock()
         self._proc = ctx.Process(
             target=_viewer_main, name="eed-viewer",
-            args=(pickle.dumps(model), host, port, verbose, dt, self._frames, self._events,
+            args=(pickle.dumps(model), host, port, verbose, dt, child_end, self._events,
                   self._engaged, self._reason, bool(self.estop.halts_loop)), daemon=True)
         self._proc.start()
+        child_end.close()
         kind, *rest = self._next_event(start_timeout)
         if kind != "ready":
             self._proc.kill()
@@ -237,9 +246,9 @@ class ProcessLiveView:
         if not batch:
             return
         try:
-            self._frames.put_nowait(batch)
+            self._frames.send(pickle.dumps(batch, protocol=pickle.HIGHEST_PROTOCOL))
             self.pushed += len(batch)
-        except queue.Full:
+        except OSError:  # full (BlockingIOError), too big, or the viewer is gone
             self.dropped += len(batch)
 
     def hold(self) -> bool:
@@ -266,13 +275,16 @@ class ProcessLiveView:
         end = time.monotonic() + timeout
         while self._proc.is_alive() and time.monotonic() < end:
             try:
-                self._frames.put(None, timeout=0.2)
+                self._frames.send(pickle.dumps(None))
                 break
-            except queue.Full:
-                continue
+            except BlockingIOError:
+                time.sleep(0.05)
+            except OSError:
+                break
         self._proc.join(max(end - time.monotonic(), 0.1))
         if self._proc.is_alive():
             self._proc.kill()
             self._proc.join(1.0)
         if threading.current_thread() is not self._listener:
             self._listener.join(2.0)
+        self._frames.close()

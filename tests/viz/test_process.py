@@ -68,7 +68,7 @@ def test_page_estop_reaches_the_parent_and_its_state_comes_back(proc_view):
 
 def test_push_never_blocks_when_the_viewer_is_gone():
     model = toy_model()
-    view = ProcessLiveView(SimpleNamespace(model=model), port=0, verbose=False, maxlen=8,
+    view = ProcessLiveView(SimpleNamespace(model=model), port=0, verbose=False,
                            batch_period=0.0)          # every record is its own batch
     view._proc.kill()                              # the viewer died: nobody drains the queue
     view._proc.join(5)
