@@ -82,7 +82,10 @@ class WalkingAgent:
         self.explore = explore
         self.options = pmpc_options or PMPCOptions(H=planner.H)
         self.models: dict[str, TransitionModel] = dict(models or {})
-        self.planners = {ph: PMPC(mdl, self.options) for ph, mdl in self.models.items()}
+        self.planners = {ph: PMPC(mdl, self.options).prepare() for ph, mdl in self.models.items()}
+        self.on_command = None
+        """Called with this step's command as soon as it is known, before the ahead plan: a robot
+        sends it then (``HardwareEnv.send_now``), so the plan's time is not in the command's latency."""
         self.dataset = Dataset(self.layout.dim())
         self.tracker: PhaseTracker | None = None
         self._rng = np.random.default_rng(config.seed)
@@ -94,7 +97,7 @@ class WalkingAgent:
 
     def set_models(self, models: dict[str, TransitionModel]) -> None:
         self.models = dict(models)
-        self.planners = {ph: PMPC(mdl, self.options) for ph, mdl in self.models.items()}
+        self.planners = {ph: PMPC(mdl, self.options).prepare() for ph, mdl in self.models.items()}
 
     @property
     def gait(self) -> GaitParams:
@@ -161,6 +164,10 @@ class WalkingAgent:
         else:
             u, source = u_star, "u*"
         command = controller.control(frame, gp, u, robot=self.robot, gait=self.gait)
+        if self.on_command is not None:
+            # Sec. III-D's ahead scheme: this step's control was planned one step ago, so it can go
+            # out before the next plan is computed
+            self.on_command(command)
         # the control actually commanded, after the clamp, in task space (what the model learns from)
         u_real = self._realised(command, gp)
         plans_here = self.config.plan_phases == "both" or gp.phase == SS  # Deviation: L8 (option)

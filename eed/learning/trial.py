@@ -88,6 +88,9 @@ def run_trial(robot: Robot, agent: Agent, *, trial: int, seed: int, target_dista
     t0 = time.perf_counter()
     frame = robot.reset(seed=seed, **(reset_kwargs or {}))
     agent.begin_trial(frame, trial)
+    if hasattr(agent, "on_command"):
+        # a robot with a real-time link takes the command before the agent plans the next step
+        agent.on_command = getattr(robot, "send_now", None)
     log: dict[str, list] = {}
     steps = 0
     try:

@@ -140,13 +140,21 @@ class PMPC:
         """Forget the warm start (e.g. at a phase switch or a new trial)."""
         self.previous = None
 
+    def prepare(self) -> "PMPC":
+        """Build the fast path's packed model now (after a refit, between trials) rather than in the
+        first plan of the next trial: on hardware that first plan has a 25 ms period (30-136 ms measured)."""
+        a = self.model.arrays
+        if self.options.fast and (self._fast_cache is None or self._fast_cache[0] is not a):
+            from eed.planner import fast
+            self._fast_cache = (a, fast.pack(a, self.model.D))
+        return self
+
     def objective(self, mu, S, U_seq, loss):
         """``(value, grad (H, U), means, covs)`` of L(u), by the fast or the readable path."""
         a = self.model.arrays
         if self.options.fast:
             from eed.planner import fast
-            if self._fast_cache is None or self._fast_cache[0] is not a:
-                self._fast_cache = (a, fast.pack(a, self.model.D))
+            self.prepare()
             return fast.value_and_grad(self._fast_cache[1], self.model.delta, mu, S, U_seq, loss)
         return objective_numpy(a, self.model.delta, mu, S, U_seq, loss)
 

@@ -150,3 +150,51 @@ def test_trial_starts_in_single_support_when_the_rear_foot_is_unloaded():
     assert agent.tracker.phase == "DS" and agent.tracker.support == 0  # the rear leg supports in DS
     command = agent.act(frame2)
     assert command.shape == (4,) and np.all(np.abs(command) <= 6.0)
+
+
+class _SendsEarly:
+    """A replica with a real-time link's ``send_now``: records the order of sends, plans and steps."""
+
+    def __init__(self, env, events):
+        self.env, self.events, self._sent = env, events, None
+
+    def reset(self, **kw):
+        return self.env.reset(**kw)
+
+    def send_now(self, u):
+        self.events.append("send")
+        self._sent = np.array(u, dtype=float)
+        return self._sent
+
+    def step(self, u):
+        np.testing.assert_array_equal(u, self._sent)  # the step applies what was sent
+        self.events.append("step")
+        return self.env.step(u)
+
+    @property
+    def distance(self):
+        return self.env.distance
+
+
+def test_a_robot_with_send_now_gets_the_command_before_the_ahead_plan():
+    from eed.learning.agent import WalkingAgent
+    from eed.learning.mbrl import fit_models, make_env, reset_kwargs, trial_seed
+    from eed.learning.trial import run_trial
+
+    cfg = LearnConfig(samples_s=3.0, seed=1, max_trial_s=3.0)
+    env = make_env(cfg)
+    explorer = WalkingAgent(cfg)
+    run_trial(env, explorer, trial=0, seed=trial_seed(cfg, 0), target_distance=20.0, max_steps=120,
+              reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 0)))
+    agent = WalkingAgent(cfg, fit_models(explorer.dataset, cfg), explore=False)
+    events = []
+    plan = agent._plan_ahead
+    agent._plan_ahead = lambda *a, **k: (events.append("plan"), plan(*a, **k))[1]
+    run_trial(_SendsEarly(env, events), agent, trial=1, seed=trial_seed(cfg, 1), target_distance=20.0,
+              max_steps=40, reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 1)))
+    assert events.count("plan") > 10
+    # every step: send, then (if this phase plans) the ahead plan, then the step
+    for i, e in enumerate(events):
+        if e == "plan":
+            assert events[i - 1] == "send" and events[i + 1] == "step"
+    assert events.count("send") == events.count("step")
