@@ -533,10 +533,15 @@ def _workspace(M: int, D: int, H: int):
 
 def value_and_grad(p: Packed, delta: bool, mu0, S0, U_seq, loss):
     """``(L, dL/du (H, U), means (H+1, D), covs (H+1, D, D))``: the compiled objective of Eq. (2)."""
-    U_seq = np.ascontiguousarray(U_seq, dtype=float)
-    return _value_and_grad(*p, bool(delta), np.ascontiguousarray(mu0, dtype=float),
-                           np.ascontiguousarray(S0, dtype=float), U_seq,
-                           loss.weights, loss.C, loss.a, *_workspace(p.Ox.shape[0], p.Ox.shape[1], U_seq.shape[0]))
+    # One array type for every argument (C-contiguous, writeable float64): numba compiles one
+    # specialisation per type, and a read-only loss matrix once compiled a second one inside the 40 Hz
+    # loop (a 4-5 s stall on the first plan, measured on the emulator).
+    def arr(x):
+        return np.require(x, dtype=float, requirements=("C", "W"))
+
+    U_seq = arr(U_seq)
+    return _value_and_grad(*p, bool(delta), arr(mu0), arr(S0), U_seq, arr(loss.weights), arr(loss.C),
+                           arr(loss.a), *_workspace(p.Ox.shape[0], p.Ox.shape[1], U_seq.shape[0]))
 
 
 def warm_up() -> None:

@@ -199,3 +199,27 @@ def test_fast_path_keeps_nan_visible(fast_kernels, d_max):
     v, g, _, _ = fast_kernels.value_and_grad(fast_kernels.pack(a, D), True, np.zeros(D), S,
                                              np.zeros((H, U)), random_loss(D, H, rng))
     assert np.isnan(v) and np.any(np.isnan(g))
+
+
+def test_warm_up_covers_the_loops_array_types_no_compile_inside_the_loop():
+    """A read-only or non-contiguous argument must not make numba compile a second specialisation
+    inside the 40 Hz loop (it once stalled the first plan for 4-5 s on the emulator)."""
+    import numba
+
+    from eed.planner import fast
+
+    fast.warm_up()
+    before = {k: len(v.signatures) for k, v in vars(fast).items() if isinstance(v, numba.core.registry.CPUDispatcher)}
+    rng = np.random.default_rng(3)
+    M, D, U, H = 7, 3, 2, 3
+    a = LGMFFArrays(Omega=rng.standard_normal((M, D + U)), b=rng.standard_normal(M),
+                    Wc=rng.standard_normal((M, D)), Ws=rng.standard_normal((M, D)), y_mean=np.zeros(D),
+                    noise_var=np.ones(D), Bcc=np.eye(M), Bss=np.eye(M), Bsc=np.zeros((M, M)))
+    C = np.ones((1, D))
+    C.flags.writeable = False
+    weights, targets = np.ones(1), np.zeros((H + 2, 1))[1:-1]   # a view
+    weights.flags.writeable = False
+    S = np.asfortranarray(0.1 * np.eye(D))
+    fast.value_and_grad(fast.pack(a, D), True, np.zeros(D), S, np.zeros((H, U))[:, ::1], SaturatingLoss(weights, C, targets))
+    after = {k: len(v.signatures) for k, v in vars(fast).items() if isinstance(v, numba.core.registry.CPUDispatcher)}
+    assert after == before
