@@ -13,6 +13,7 @@ resampled together). The issue's target: at least +30 percentage points in at le
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -143,20 +144,24 @@ def value_figure(args, exp, atts, done, checkpoints, evals, out: Path, command: 
 def _plot(path: Path, summary: dict, title: str) -> None:
     """Per condition, every seed's success rate of each method (dots) and their mean (bars)."""
     plt = figures._plt()
-    fig, ax = plt.subplots(figsize=(9, 4))
+    fig, ax = plt.subplots(figsize=(12, 4.4))
     methods = ex.VALUE_METHODS
     width = 0.8 / len(methods)
+    labelled = set()
     for c, (cond, clabel, _) in enumerate(ex.VALUE_CONDITIONS):
         for i, (m, mlabel, _) in enumerate(methods):
             rs = summary[cond]["rates"][m]
             x = c + (i - (len(methods) - 1) / 2) * width
             if rs:
                 v = 100 * np.array(list(rs.values()))
-                ax.bar(x, v.mean(), width, color=f"C{i}", alpha=0.5, label=mlabel if c == 0 else None)
+                ax.bar(x, v.mean(), width, color=f"C{i}", alpha=0.5, label=None if m in labelled else mlabel)
+                labelled.add(m)
                 jitter = np.linspace(-0.25, 0.25, len(v)) * width
                 ax.plot(x + jitter, v, "o", ms=3, color=f"C{i}")
-    ax.set_xticks(range(len(ex.VALUE_CONDITIONS)), [cl for _, cl, _ in ex.VALUE_CONDITIONS], fontsize=8)
+                ax.text(x, -4, f"n={len(v)}", ha="center", va="top", fontsize=6)
+    ax.set_xticks(range(len(ex.VALUE_CONDITIONS)),
+                  [textwrap.fill(cl, 22) for _, cl, _ in ex.VALUE_CONDITIONS], fontsize=8)
     ax.set_ylabel("success rate of the evaluation walks (%)")
-    ax.set_ylim(-5, 110)
-    ax.legend(fontsize=7)
+    ax.set_ylim(-10, 110)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
     figures._save(fig, path, title)
