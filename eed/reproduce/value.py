@@ -45,13 +45,13 @@ def paired_difference(a: dict[int, float], b: dict[int, float], seed: int = 0) -
 def objective_stats(run_dirs: list[str]) -> dict:
     """How well the steps achieved what the losses ask (Eq. 21 in DS, Eq. 23 in SS), over every
     learning trial's steps that were planned or applied u* (not the first trial's exploration):
-    RMS of phi_swg - phi* and psi^w_swg - S_psi (deg) in SS, and mean |E_sum - E*| (J) in DS.
-    If the planner tracks no better than u*, its model is not helping it reach its own objective."""
-    from eed.gait.reference import swing_reference
+    RMS of phi_swg - phi* and psi^w_swg - S_psi (deg) in SS (as Fig. 8's tracking errors), and mean
+    |E_sum - E*| (J) in DS. If a planner tracks no better than u*, its model does not help it reach
+    its own objective."""
     from eed.learning.rundir import RunDir
     from eed.states import STATE_FORMULATIONS
 
-    e_phi, e_psi, e_E = [], [], []
+    swing, e_E = [[], [], []], []
     for rd in run_dirs:
         layout = STATE_FORMULATIONS[RunDir(rd).config().state]
         idx = [layout.index(n) for n in ("psi_sup", "theta_T", "phi_swg", "psi_swg")]
@@ -62,14 +62,15 @@ def objective_stats(run_dirs: list[str]) -> dict:
             keep = source != 2  # 0 plan, 1 u*, 2 explore
             ss, ds = keep & (phase == 1), keep & (phase == 0)
             psi_sup, theta_T, phi_swg, psi_swg = (x[ss, i] for i in idx)
-            ref = swing_reference(psi_sup + theta_T)
-            e_phi.append(np.degrees(phi_swg - ref.phi))
-            e_psi.append(np.degrees(psi_swg + theta_T - ref.psi_w))
+            for acc, v in zip(swing, (psi_sup + theta_T, phi_swg, psi_swg + theta_T)):
+                acc.append(v)
             e_E.append(np.abs(E[ds].sum(axis=1) - E_star[ds]))
-    cat = [np.concatenate(a) if a else np.zeros(0) for a in (e_phi, e_psi, e_E)]
-    rms = [float(np.sqrt(np.mean(c ** 2))) if c.size else float("nan") for c in cat[:2]]
-    return {"ss_steps": int(cat[0].size), "rms_phi_deg": rms[0], "rms_psi_deg": rms[1],
-            "ds_steps": int(cat[2].size), "mean_abs_dE_J": float(cat[2].mean()) if cat[2].size else float("nan")}
+    cat = tuple(np.concatenate(a) if a else np.zeros(0) for a in swing)
+    track = figures.tracking_errors({"all": cat})["all"]
+    dE = np.concatenate(e_E) if e_E else np.zeros(0)
+    return {"ss_steps": track["steps"], "rms_phi_deg": track.get("rms_phi_deg", float("nan")),
+            "rms_psi_deg": track.get("rms_psi_deg", float("nan")), "ds_steps": int(dE.size),
+            "mean_abs_dE_J": float(dE.mean()) if dE.size else float("nan")}
 
 
 def _successes(result: dict) -> list[bool]:

@@ -327,3 +327,31 @@ def test_variants_option_runs_only_the_chosen_and_rejects_unknown(tmp_path):
     bad = parse("value", "--out", str(tmp_path), "--variants", "ours-moon")
     with pytest.raises(ValueError, match="ours-moon"):
         pipeline.run_target(bad, "test", learn_fn=fake_learn, evaluate_fn=fake_value_evaluate)
+
+
+def test_objective_stats_scores_planned_and_u_star_steps_not_exploration(tmp_path):
+    from eed.gait.reference import swing_reference
+    from eed.learning.rundir import RunDir
+    from eed.reproduce.value import objective_stats
+    from eed.states import STATE_FORMULATIONS
+
+    RunDir(tmp_path / "r").create(LearnConfig())
+    names = STATE_FORMULATIONS["eed"].names()
+    n = 6
+    x = np.zeros((n, len(names)))
+    x[:, names.index("psi_sup")] = np.linspace(0.2, -0.2, n)
+    ref = swing_reference(x[:, names.index("psi_sup")])
+    x[:, names.index("phi_swg")] = ref.phi + np.radians(2.0)       # 2 deg off phi*
+    x[:, names.index("psi_swg")] = ref.psi_w - np.radians(1.0)     # 1 deg off S_psi (theta_T = 0)
+    phase = np.array([1, 1, 1, 1, 0, 0])
+    source = np.array([0, 1, 2, 0, 1, 2])                           # exploration steps are left out
+    E = np.zeros((n, 4))
+    E[:, 0] = [0, 0, 0, 0, 50.0, 10.0]
+    E_star = np.full(n, 54.0)
+    (tmp_path / "r" / "trials").mkdir(exist_ok=True)
+    np.savez(tmp_path / "r" / "trials" / "trial_0000.npz", log_x=x, log_phase=phase, log_source=source,
+             log_E=E, log_E_star=E_star)
+    o = objective_stats([str(tmp_path / "r")])
+    assert o["ss_steps"] == 3 and o["ds_steps"] == 1
+    assert o["rms_phi_deg"] == pytest.approx(2.0) and o["rms_psi_deg"] == pytest.approx(1.0)
+    assert o["mean_abs_dE_J"] == pytest.approx(4.0)
