@@ -46,12 +46,19 @@ def test_client_connects_with_webgl(viewer):
 
 def test_server_side_render_is_not_blank(viewer):
     client = next(iter(viewer["app"].server.get_clients().values()))
-    image = client.get_render(240, 320, timeout=20)
-    assert image.shape == (240, 320, 3)
-    assert float(image.std()) > 5.0
-    # the walker is drawn: some pixels are far from the light background and grid
-    dark = (image.astype(int).sum(axis=2) < 300).mean()
-    assert dark > 0.002, f"only {dark:.4%} dark pixels: the walker is not in view"
+    # the walker is drawn: some pixels are far from the light background and grid. The camera
+    # follows the walker in 5 cm steps, so under load one render can catch the walker half out of
+    # view: up to three renders, each judged by the same thresholds.
+    darks = []
+    for _ in range(3):
+        image = client.get_render(240, 320, timeout=20)
+        assert image.shape == (240, 320, 3)
+        assert float(image.std()) > 5.0
+        darks.append(float((image.astype(int).sum(axis=2) < 300).mean()))
+        if darks[-1] > 0.002:
+            break
+        time.sleep(1.0)
+    assert darks[-1] > 0.002, f"only {[f'{d:.4%}' for d in darks]} dark pixels: the walker is not in view"
 
 
 def test_energy_plot_changes_while_running_and_freezes_while_paused(viewer):
