@@ -8,7 +8,15 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+# One BLAS thread unless the user set one: the model's matrices (M = 100) gain nothing from threads,
+# and a seed's run is only reproducible for a fixed thread count (floating-point summation order; a
+# 480 s run with 2 threads diverged from the 1-thread run of the same seed in its second trial).
+# Set before numpy is first imported (the sub-commands import it lazily).
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "learn": ("eed.learning.cli_learn", "learn to walk from scratch (MBRL loop, Fig. 4)"),
