@@ -239,10 +239,16 @@ def test_a_frame_queued_in_the_socket_is_timed_from_its_arrival_over_udp():
         t_read = time.monotonic()
         safe.read()
         safe.send(np.zeros(4))
+        deferred = False
         if link.kernel_stamps:  # stamped when the kernel took the datagram in: ~60 ms before the read
-            # (>= 30 ms: a loaded kernel may defer loopback receive processing by some ms)
-            assert t_read - link.last_arrival >= 0.030
-            assert safe.last_latency >= 0.030 and safe.deadline_misses == 1
+            waited = t_read - link.last_arrival
+            if waited >= 0.030:
+                assert safe.last_latency >= 0.030 and safe.deadline_misses == 1
+            else:
+                # the kernel processed the loopback datagram only at the read (seen once on this VM,
+                # stamp 0.2 ms after t_read): its arrival is then the read, and the latency is small
+                deferred = True
+                assert safe.last_latency < 0.025 and safe.deadline_misses == 0
         else:  # no kernel stamps: timed from the read
             assert safe.last_latency < 0.025
         for seq in (2, 3, 4):                                        # three frames, one read
@@ -253,6 +259,9 @@ def test_a_frame_queued_in_the_socket_is_timed_from_its_arrival_over_udp():
     finally:
         link.close()
         robot_sock.close()
+    if deferred:
+        pytest.skip("the kernel deferred the loopback receive to the read: the queued frame's "
+                    "arrival-based timing was not exercised in this run")
 
 
 # --- the command sent before the plan (HardwareEnv.send_now) ----------------------------------------
