@@ -58,15 +58,19 @@ def test_commands_estop_and_socket_fuzz_through_a_real_emulator(emulator, tmp_pa
     udp = robot.robot
     first = robot.start_trial(seed=2)
     assert first.trial == 1 and first.has(STATUS_STAND_IN)
-    applied = []
+    applied, fast_sent = [], 0
     for k in range(40):  # one second at 40 Hz
         frame = robot.read()
         applied.append(frame.u_applied.tolist())
-        # 9 rad/s is clamped to 6 by the layer (once only: theta2 R would reach its limit in 0.2 s)
-        robot.send(np.array([0.5, 0.0, 0.0, 9.0 if k == 0 else 0.0]))
+        # 9 rad/s is clamped to 6 by the layer. Sent until the emulator shows it applied (a command
+        # that misses its period is superseded by the next one on a loaded VM), at most 3 periods:
+        # theta2 R would reach its limit in 0.2 s
+        fast = [0.5, 0.0, 0.0, 6.0] not in applied and fast_sent < 3
+        fast_sent += fast
+        robot.send(np.array([0.5, 0.0, 0.0, 9.0 if fast else 0.0]))
     assert [0.5, 0.0, 0.0, 6.0] in applied
     assert applied.count([0.5, 0.0, 0.0, 0.0]) >= 30          # commands reach the actuators
-    assert robot.counts["clamped"] == 1 and robot.trial_end is None
+    assert robot.counts["clamped"] == fast_sent and robot.trial_end is None
 
     # fuzz the emulator's socket: random bytes, bit flips and replays of commands already accepted
     rng = random.Random(7)
