@@ -150,7 +150,8 @@ def actuator_inner_angles(frame: SensorFrame, robot: RobotParams = _R) -> np.nda
 def task_command(gait_phase: GaitPhase, m: Measurements, u, gains: HoldGains = HoldGains(),
                  robot: RobotParams = _R, gait: GaitParams = _G, phi_act=None) -> TaskCommand:
     """Combine the planner control ``u`` (Eq. 20 in DS: ``[phi_sup_dot]``; Eq. 22 in SS:
-    ``[phi_swg_dot, psi_swg_dot]``) with the holds of the current phase.
+    ``[phi_swg_dot, psi_swg_dot]``, or ``[phi_swg_dot, psi_swg_dot, psi_sup_dot]`` with option L13,
+    whose third entry replaces the torso hold) with the holds of the current phase.
 
     ``phi_act`` (2,): actuator-side inner angles per leg (LEFT, RIGHT), :func:`actuator_inner_angles`;
     required when ``gains.length_hold == "actuator"`` (the default), where the leg-length holds use
@@ -174,10 +175,14 @@ def task_command(gait_phase: GaitPhase, m: Measurements, u, gains: HoldGains = H
                                                          gains, robot, gait)
         return TaskCommand(float(phi_swg_dot), float(psi_swg_dot), float(u[0]), float(psi_sup_dot))
     if gait_phase.phase == SS:
-        if u.shape != (2,):
-            raise ValueError(f"SS control is [phi_swg_dot, psi_swg_dot] (Eq. 22), got shape {u.shape}")
+        if u.shape not in ((2,), (3,)):
+            raise ValueError(f"SS control is [phi_swg_dot, psi_swg_dot] (Eq. 22), or with the support "
+                             f"hip rate psi_sup_dot appended (option L13), got shape {u.shape}")
         phi_sup_dot, psi_sup_dot = ss_holds(phi_sup, m.theta_T, gains, gait,
                                             psi_sup_w_dot=m.P_T_dot / m.sup.L)
+        if u.shape == (3,):
+            # Deviation: L13 (option) -- the planner sets the support hip instead of the torso hold.
+            psi_sup_dot = u[2]
         return TaskCommand(float(u[0]), float(u[1]), float(phi_sup_dot), float(psi_sup_dot))
     raise ValueError(f"unknown phase {gait_phase.phase!r}")  # pragma: no cover - GaitPhase validates
 

@@ -86,7 +86,7 @@ class WalkingAgent:
         self.on_command = None
         """Called with this step's command as soon as it is known, before the ahead plan: a robot
         sends it then (``HardwareEnv.send_now``), so the plan's time is not in the command's latency."""
-        self.dataset = Dataset(self.layout.dim())
+        self.dataset = Dataset(self.layout.dim(), 3 if config.ss_torso_control else 2)
         self.tracker: PhaseTracker | None = None
         self._rng = np.random.default_rng(config.seed)
         self._last: dict | None = None
@@ -135,7 +135,8 @@ class WalkingAgent:
         """Loss (Eq. 21 / 23) and control space (Eq. 24-30) of a plan starting from state x."""
         return step_problem(phase, x, self.layout, rate, H=H, mode=mode, delta=self.delta,
                             robot=self.robot, gait=self.gait, planner=self.planner_params,
-                            phi_sup_act=phi_sup_act)
+                            phi_sup_act=phi_sup_act, torso_weight=self.config.ss_torso_weight,
+                            torso_control=self.config.ss_torso_control)
 
     def act(self, frame: SensorFrame) -> np.ndarray:
         assert self.tracker is not None, "begin_trial() first"
@@ -163,6 +164,13 @@ class WalkingAgent:
             u, source = self._rng.uniform(lo, hi), "explore"
         else:
             u, source = u_star, "u*"
+        plans_here = self.config.plan_phases == "both" or gp.phase == SS  # Deviation: L8 (option)
+        if (self.explore and self.config.explore_noise > 0.0 and mode != "none" and plans_here
+                and source != "explore"):
+            # Deviation: L11 (option): dither the learning trials' controls so that u is not a function
+            # of x in the data (the model can then tell the control's effect from the state's)
+            half = self.config.explore_noise * self.delta
+            u = np.clip(u + self._rng.uniform(-half, half, size=u.shape), lo, hi)
         command = controller.control(frame, gp, u, robot=self.robot, gait=self.gait)
         if self.on_command is not None:
             # Sec. III-D's ahead scheme: this step's control was planned one step ago, so it can go
@@ -170,7 +178,6 @@ class WalkingAgent:
             self.on_command(command)
         # the control actually commanded, after the clamp, in task space (what the model learns from)
         u_real = self._realised(command, gp)
-        plans_here = self.config.plan_phases == "both" or gp.phase == SS  # Deviation: L8 (option)
         self._pending = (self._plan_ahead(gp, x, u_real, mode, rate)
                          if model is not None and mode != "none" and plans_here else None)
         self._last = {"x": x, "u": u_real, "phase": gp.phase, "support": gp.support, "E": m.E.copy(),
@@ -184,6 +191,8 @@ class WalkingAgent:
         phi_swg_dot, psi_swg_dot = kinematics.task_rates_from_local(*command[sl_swg])
         if gp.phase == DS:
             return np.array([phi_sup_dot])
+        if self.config.ss_torso_control:  # Deviation: L13 (option): the support hip is a control too
+            return np.array([phi_swg_dot, psi_swg_dot, kinematics.task_rates_from_local(*command[sl_sup])[1]])
         return np.array([phi_swg_dot, psi_swg_dot])
 
     def _plan_ahead(self, gp: GaitPhase, x, u, mode: str, rate: float) -> _Pending | None:
@@ -212,7 +221,7 @@ class WalkingAgent:
             GaitPhase(last["phase"], last["support"]) != self._peek_phase(next_frame))
         self.dataset.buffer(last["phase"]).add(last["x"], last["u"], x_next, crossed, self._trial)
         rec = {"phase": 0 if last["phase"] == DS else 1, "support": last["support"], "x": last["x"],
-               "u": np.pad(last["u"], (0, 2 - last["u"].size)), "E": last["E"],
+               "u": np.pad(last["u"][:2], (0, 2 - last["u"][:2].size)), "E": last["E"],
                "E_star": energy.target_energy(self.robot, self.gait),
                "source": {"plan": 0, "u*": 1, "explore": 2}[last["source"]]}
         nan4, nanD = np.full(4, np.nan), np.full(self.layout.dim(), np.nan)

@@ -40,6 +40,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--sensitivity", action="store_true",
                         help="instead: the final models' control sensitivity d x_{t+1}/d u against the "
                              "simulator's (central differences of the replica along a u*-driven trial)")
+    parser.add_argument("--falls", action="store_true",
+                        help="instead: how the run's failed trials fail (torso pitch-over vs hip drop)")
 
 
 def run(args) -> int:
@@ -47,6 +49,8 @@ def run(args) -> int:
 
     if args.sensitivity:
         return _sensitivity(args)
+    if args.falls:
+        return _falls(args)
     try:
         options = dg.DiagnoseOptions(fractions=_fractions(args.fractions), test_fraction=args.test_fraction,
                                      horizon=args.horizon, n_frequencies=args.frequencies,
@@ -65,15 +69,28 @@ def run(args) -> int:
     return 0
 
 
-def _sensitivity(args) -> int:
+def _report(args, compute, to_json, to_text) -> int:
+    """Run one of the alternative reports on ``args.dir`` and print it (``--json`` or text)."""
     import json
 
-    from eed.learning import sensitivity as sn
-
     try:
-        report = sn.control_sensitivity(args.dir)
+        report = compute(args.dir)
     except (ValueError, FileNotFoundError, KeyError) as exc:
         print(f"eed diagnose: {exc}", file=sys.stderr)
         return 2
-    print(json.dumps(report) if args.json else sn.format_sensitivity(report))
+    print(json.dumps(to_json(report)) if args.json else to_text(report))
     return 0
+
+
+def _sensitivity(args) -> int:
+    from eed.learning import sensitivity as sn
+
+    return _report(args, sn.control_sensitivity, lambda r: r, sn.format_sensitivity)
+
+
+def _falls(args) -> int:
+    from eed.learning import falls
+
+    return _report(args, falls.run_failures,
+                   lambda f: {"failures": falls.to_dicts(f), "summary": falls.summary(f)},
+                   falls.format_failures)

@@ -28,6 +28,15 @@ def add_arguments(parser) -> None:
                         help="model hyperparameters: nlml (paper) or fixed-lengthscales (option L7)")
     parser.add_argument("--plan-phases", choices=PLAN_PHASES, default="both",
                         help="plan in both phases (paper) or only in SS with u* in DS (option L8)")
+    parser.add_argument("--explore-noise", type=float, default=0.0, metavar="SIGMA",
+                        help="option L11: add U(-SIGMA*delta, SIGMA*delta) to every learning trial's "
+                             "controls (default 0: the paper)")
+    parser.add_argument("--ss-torso-weight", type=float, default=0.0, metavar="W",
+                        help="option L12: add -W exp(-|theta_T* - theta_T|) to the SS loss Eq. (23) "
+                             "(default 0: the paper)")
+    parser.add_argument("--ss-torso-control", action="store_true",
+                        help="option L13: the support hip rate is a third SS control (planned in a box "
+                             "around the torso hold)")
     parser.add_argument("--spring-damping", type=float, default=None,
                         help="override the replica's spring damping, N m s/rad (harder conditions)")
     parser.add_argument("--initial-speed", type=float, default=None,
@@ -52,7 +61,9 @@ def config_from_args(args) -> LearnConfig:
                        speed=args.speed, seed=args.seed, samples_s=args.samples,
                        n_frequencies=args.frequencies, target_distance=args.target_distance,
                        spring_damping=args.spring_damping, initial_speed=args.initial_speed,
-                       fit=args.fit, plan_phases=args.plan_phases)
+                       fit=args.fit, plan_phases=args.plan_phases,
+                       explore_noise=args.explore_noise, ss_torso_weight=args.ss_torso_weight,
+                       ss_torso_control=args.ss_torso_control)
 
 
 def run(args) -> int:

@@ -51,6 +51,24 @@ class LearnConfig:
         "both", "-", "-",
         "Sec. III-D plans in both phases ('both'); 'ss' (option, deviation L8) applies u* in DS and plans "
         "only in SS (walking-notes: DS lasts 1-3 steps and no model predicted the DS energy sum)")
+    explore_noise: float = param(
+        0.0, "sigma", "delta",
+        "0 = the paper (controls are the plan or u*); > 0 (option, deviation L11): in every learning "
+        "trial the applied control is the plan or u* plus U(-sigma delta, +sigma delta) per control "
+        "dimension, clipped into the box, so that the control is not a function of the state in the "
+        "data (model_quality.md section 7: the learned response to the controls had the wrong sign); "
+        "evaluation trials never add noise")
+    ss_torso_weight: float = param(
+        0.0, "w_T", "-",
+        "0 = Eq. (23) as printed; > 0 (option, deviation L12): the SS loss gains a term "
+        "-w_T exp(-|theta_T* - theta_T|), theta_T* = -5 deg (Sec. IV-C3), beside the two 0.5-weighted "
+        "swing terms (falls on rough ground end with the torso pitched over, model_quality.md section 8)")
+    ss_torso_control: bool = param(
+        False, "-", "-",
+        "False = Eq. (22): the SS controls are the swing leg's; True (option, deviation L13): the support "
+        "hip rate psi_sup_dot is a third SS control, in a box of +-delta around the torso hold "
+        "K_T (theta_T - theta_T*), learned and planned like the others (falls on rough ground end with "
+        "the torso pitched over, which the swing controls barely move: model_quality.md section 8)")
     spring_damping: float | None = param(
         None, "c", "N m s/rad", "replica default when None (eed.sim.robot.ReplicaParams); set for the harder condition")
 
@@ -68,6 +86,10 @@ class LearnConfig:
                 raise ValueError(f"speed must lie in (0, 2) m/s, got {v}")
         if not self.samples_s > 0:
             raise ValueError(f"samples_s must be positive, got {self.samples_s}")
+        if not 0.0 <= self.explore_noise <= 1.0:
+            raise ValueError(f"explore_noise must lie in [0, 1] (a fraction of delta), got {self.explore_noise}")
+        if not (0.0 <= self.ss_torso_weight < float("inf")):
+            raise ValueError(f"ss_torso_weight must be finite and >= 0, got {self.ss_torso_weight}")
         if self.n_frequencies < 1:
             raise ValueError(f"n_frequencies must be >= 1, got {self.n_frequencies}")
 

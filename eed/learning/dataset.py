@@ -64,15 +64,17 @@ class PhaseBuffer:
 
 @dataclass
 class Dataset:
-    """All samples so far: a DS buffer (U = 1, Eq. 20) and an SS buffer (U = 2, Eq. 22)."""
+    """All samples so far: a DS buffer (U = 1, Eq. 20) and an SS buffer (U = 2, Eq. 22; 3 with the
+    torso control of deviation L13)."""
 
     D: int
+    U_ss: int = 2
     ds: PhaseBuffer = None  # type: ignore[assignment]
     ss: PhaseBuffer = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         self.ds = self.ds or PhaseBuffer(self.D, 1)
-        self.ss = self.ss or PhaseBuffer(self.D, 2)
+        self.ss = self.ss or PhaseBuffer(self.D, self.U_ss)
 
     def buffer(self, phase: str) -> PhaseBuffer:
         if phase == "DS":

@@ -415,7 +415,7 @@ def load_run(path) -> RunData:
                             else np.full(n, -1))
                 parts[ph].append(cols)
             logs.append({k: z[k] for k in ("log_phase", "log_source", "log_plan_hit_bound") if k in z.files})
-    D, U = layout.dim(), {"DS": 1, "SS": 2}
+    D, U = layout.dim(), {"DS": 1, "SS": 3 if config.ss_torso_control else 2}
     phases = {}
     for ph in PHASES:
         cols = list(zip(*parts[ph]))

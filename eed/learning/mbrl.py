@@ -148,7 +148,7 @@ class Learner:
         hw = bool(getattr(self.env, "is_hardware", False))
         self.agent = WalkingAgent(config, delta=PlannerParams().delta_hw if hw else None,
                                   pmpc_options=planner_options(hw))
-        self.agent.dataset = out.load_dataset(self.agent.layout.dim())
+        self.agent.dataset = out.load_dataset(self.agent.layout.dim(), self.agent.dataset.U_ss)
         self.trials = out.metrics()
         self.progress = Progress(config.samples_s, progress)
         self._on_step = on_step
@@ -173,7 +173,7 @@ class Learner:
 
         def arrays(log) -> dict:
             d = self.agent.dataset
-            part = Dataset(d.D)
+            part = Dataset(d.D, d.U_ss)
             for buf, src, n0 in ((part.ds, d.ds, start_ds), (part.ss, d.ss, start_ss)):
                 for i in range(n0, len(src)):
                     buf.add(src.X[i], src.Uc[i], src.X_next[i], src.crossed[i], src.trial[i])

@@ -84,9 +84,9 @@ class RunDir:
                              "success": False, "reason": "interrupted"})
         return True
 
-    def load_dataset(self, D: int) -> Dataset:
-        """All samples of the finished trials, in order."""
-        ds = Dataset(D)
+    def load_dataset(self, D: int, U_ss: int = 2) -> Dataset:
+        """All samples of the finished trials, in order (``U_ss``: SS controls, 3 with option L13)."""
+        ds = Dataset(D, U_ss)
         for f in self.trial_files():
             with np.load(f) as data:
                 ds.ds.extend_from(data, "ds")

@@ -160,7 +160,8 @@ def control_sensitivity(run_dir, options: SensitivityOptions = SensitivityOption
         raise FileNotFoundError(f"{run_dir}: no saved models (a 'No pMPC' run learns none)")
     names = STATE_FORMULATIONS[config.state].names()
     pairs = probe(config, models, options)
-    return {ph: summarise(Jt, Jm, names, CONTROL_NAMES[ph]) for ph, (Jt, Jm) in pairs.items()}
+    controls = {**CONTROL_NAMES, SS: CONTROL_NAMES[SS] + (["psi_sup_dot"] if config.ss_torso_control else [])}
+    return {ph: summarise(Jt, Jm, names, controls[ph]) for ph, (Jt, Jm) in pairs.items()}
 
 
 def format_sensitivity(report: dict) -> str:

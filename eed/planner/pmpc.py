@@ -44,7 +44,7 @@ _BAD_VALUE = 1e30
 
 @dataclass(frozen=True)
 class PMPCOptions:
-    """Optimiser settings of the pMPC (Eq. 2). Interpretation (deviations.md P1): the paper does not
+    """Optimiser settings of the pMPC (Eq. 2). Interpretation (deviations.md O1): the paper does not
     name its optimiser; these are L-BFGS-B settings chosen here."""
 
     H: int = param(PlannerParams.H, "H", "steps", "Sec. III-D: horizon H = 3")

@@ -104,6 +104,14 @@ VALUE_METHODS = (
     # added at 12:10 UTC before any of its outcomes, after `eed diagnose --sensitivity` showed the 9-D
     # model's response to the swing controls has a coin-flip sign while TDE2's (with rates) is right
     ("tde2ss", "TDE2 state, planning in SS only (L8)", {"state": "tde2", "plan_phases": "ss"}),
+    # added at 14:16 UTC (session 3) before any of their sweep outcomes, after the falls of No pMPC on
+    # 0-15 mm ground and with damping / 3 were found to end with the torso pitched over (1.5-2.2 rad)
+    # while the swing controls barely move the torso (model_quality.md section 8): the support hip
+    # becomes a planned SS control and the SS loss gains a torso term (weight 1 = the two swing terms')
+    ("torso", "Ours + support-hip control and torso term (L12, L13)",
+     {"ss_torso_control": True, "ss_torso_weight": 1.0}),
+    ("tde2sstorso", "TDE2, SS only, + support-hip control and torso term (L8, L12, L13)",
+     {"state": "tde2", "plan_phases": "ss", "ss_torso_control": True, "ss_torso_weight": 1.0}),
 )
 VALUE = Experiment("value", "Learning adds value? Ours vs No pMPC on the same seeds", tuple(
     Variant(f"{m}-{c}", f"{mlabel}; {clabel}", {**mo, **co})

@@ -117,6 +117,12 @@ def test_task_command_uses_u_for_the_controlled_joint_and_holds_the_rest():
     assert act.psi_sup_dot == ss.psi_sup_dot
     act = ctl.task_command(GaitPhase("DS", LEFT), m, [-3.0], phi_act=[15 * DEG, 17 * DEG])
     assert act.phi_swg_dot == pytest.approx(10.0 * (14 - 17) * DEG)
+    # option L13: a third SS control replaces the torso hold on the support hip, nothing else
+    three = ctl.task_command(GaitPhase("SS", LEFT), m, [2.0, -1.0, 0.7], phi_act=[15 * DEG, 17 * DEG])
+    assert (three.phi_swg_dot, three.psi_swg_dot, three.psi_sup_dot) == (2.0, -1.0, 0.7)
+    assert three.phi_sup_dot == pytest.approx(10.0 * (14 - 15) * DEG)
+    with pytest.raises(ValueError):
+        ctl.task_command(GaitPhase("DS", LEFT), m, [-3.0, 0.0, 0.0], joint)
     with pytest.raises(ValueError, match="phi_act"):
         ctl.task_command(GaitPhase("SS", LEFT), m, [2.0, -1.0])
     with pytest.raises(ValueError):
@@ -186,9 +192,9 @@ frames = st.builds(
 
 
 @given(frames, st.sampled_from(["DS", "SS"]), st.sampled_from([LEFT, RIGHT]),
-       st.lists(st.floats(-50, 50), min_size=2, max_size=2))
-def test_commands_always_within_limits_and_joint_safe(frame, phase, support, u):
-    u = u[:1] if phase == "DS" else u
+       st.lists(st.floats(-50, 50), min_size=3, max_size=3), st.booleans())
+def test_commands_always_within_limits_and_joint_safe(frame, phase, support, u, torso_control):
+    u = u[:1] if phase == "DS" else (u if torso_control else u[:2])
     out = ctl.control(frame, GaitPhase(phase, support), u)
     assert out.shape == (4,) and np.all(np.abs(out) <= R.u_max)
     lo, hi = joint_limits(R)

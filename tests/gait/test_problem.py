@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from eed.gait import control_space as cs
 from eed.gait import losses as gl
@@ -73,6 +75,35 @@ def test_ss_problem_forecasts_the_support_leg_one_step_per_horizon_step():
     np.testing.assert_allclose(u, np.clip(box.u_star[0], box.lo[0], box.hi[0]))
     with pytest.raises(ValueError):
         pb.step_problem("flight", x, EnergyState, 0.0)
+
+
+@given(st.floats(5 * DEG, 40 * DEG), st.floats(-0.5, 0.5), st.floats(-1.0, 1.0), st.floats(-2.0, 2.0),
+       st.sampled_from(["state-aware", "full", "none"]), st.floats(0.0, 3.0))
+def test_torso_control_box_appends_a_feasible_support_hip_control(phi_sup, psi_sup, theta_T, rate, mode,
+                                                                  delta):
+    # deviation L13: the SS box gains a third column around the torso hold, inside the support
+    # leg's actuator budget left by its length hold; the swing columns are untouched
+    from eed.gait.controller import ss_holds
+
+    x = vec(EnergyState, phi_swg=16 * DEG, psi_swg=0.1, phi_sup=phi_sup, psi_sup=psi_sup,
+            theta_T=theta_T, E_g=52.0)
+    plain = pb.step_problem("SS", x, EnergyState, rate, H=3, mode=mode, delta=delta)
+    prob = pb.step_problem("SS", x, EnergyState, rate, H=3, mode=mode, delta=delta, torso_control=True)
+    np.testing.assert_array_equal(prob.box.lo[:, :2], plain.box.lo)
+    np.testing.assert_array_equal(prob.box.hi[:, :2], plain.box.hi)
+    phi_hold, hold = ss_holds(phi_sup, theta_T)
+    A = R.u_max - abs(phi_hold)
+    lo, hi = prob.box.lo[:, 2], prob.box.hi[:, 2]
+    assert np.all(lo <= hi) and np.all(np.abs(lo) <= A + 1e-12) and np.all(np.abs(hi) <= A + 1e-12)
+    np.testing.assert_allclose(prob.box.u_star[:, 2], hold)
+    if mode == "state-aware":
+        np.testing.assert_allclose(lo, np.clip(hold - delta, -A, A))
+        np.testing.assert_allclose(hi, np.clip(hold + delta, -A, A))
+    elif mode == "none":
+        np.testing.assert_allclose(lo, np.clip(hold, -A, A))
+        np.testing.assert_array_equal(lo, hi)
+    u = pb.theoretical_control("SS", x, EnergyState, rate, torso_control=True)
+    assert u.shape == (3,)
 
 
 @pytest.mark.smoke

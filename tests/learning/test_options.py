@@ -1,0 +1,120 @@
+"""Options of the learning loop beyond the paper (deviations L11-L13): control dither in learning
+trials, the SS torso term and the support hip as a third SS control. Each is off by default; these
+tests check what each does when on, and that it stays out of what it must not touch (evaluation
+trials, "No pMPC", the paper's default)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from eed.learning.config import LearnConfig
+from eed.learning.rundir import RunDir
+
+
+def test_option_fields_are_validated_and_default_to_the_paper():
+    c = LearnConfig()
+    assert (c.explore_noise, c.ss_torso_weight, c.ss_torso_control) == (0.0, 0.0, False)
+    for bad in (dict(explore_noise=-0.1), dict(explore_noise=1.5), dict(ss_torso_weight=-1.0),
+                dict(ss_torso_weight=float("inf"))):
+        with pytest.raises(ValueError):
+            LearnConfig(**bad)
+    on = LearnConfig(explore_noise=0.5, ss_torso_weight=1.0, ss_torso_control=True)
+    assert LearnConfig.from_json(on.to_json()) == on
+
+
+@pytest.fixture(scope="module")
+def explored():
+    """A short exploration trial on the replica, models fitted to it (torso control on and off)."""
+    from eed.learning.agent import WalkingAgent
+    from eed.learning.mbrl import fit_models, make_env, reset_kwargs, trial_seed
+    from eed.learning.trial import run_trial
+
+    out = {}
+    for torso in (False, True):
+        cfg = LearnConfig(samples_s=3.0, seed=2, max_trial_s=3.0, ss_torso_control=torso)
+        env = make_env(cfg)
+        agent = WalkingAgent(cfg)
+        run_trial(env, agent, trial=0, seed=trial_seed(cfg, 0), target_distance=20.0, max_steps=120,
+                  reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 0)))
+        out[torso] = (cfg, env, agent.dataset, fit_models(agent.dataset, cfg))
+    return out
+
+
+def _first_command(cfg, env, models, explore, trial=1):
+    from eed.learning.agent import WalkingAgent
+    from eed.learning.mbrl import reset_kwargs, trial_seed
+
+    seed = trial_seed(cfg, trial)
+    frame = env.reset(seed=seed, **reset_kwargs(cfg, seed))
+    agent = WalkingAgent(cfg, models, explore=explore)
+    agent.begin_trial(frame, trial)
+    command = agent.act(frame)
+    return agent, frame, command
+
+
+def test_dither_acts_only_in_learning_trials_of_learning_methods(explored):
+    cfg, env, _, models = explored[False]
+    noisy = dataclasses.replace(cfg, explore_noise=0.5)
+    # evaluation trials (explore=False) are untouched by the option
+    _, _, plain = _first_command(cfg, env, models, explore=False)
+    _, _, evaluated = _first_command(noisy, env, models, explore=False)
+    np.testing.assert_array_equal(plain, evaluated)
+    # "No pMPC" learns nothing and is never dithered
+    none0 = dataclasses.replace(cfg, control_space="none")
+    _, _, a = _first_command(none0, env, {}, explore=True)
+    _, _, b = _first_command(dataclasses.replace(none0, explore_noise=0.5), env, {}, explore=True)
+    np.testing.assert_array_equal(a, b)
+    # a learning trial's first step (u* of the new trial) is dithered, inside this step's box
+    agent0, _, c0 = _first_command(cfg, env, models, explore=True)
+    agent1, frame, c1 = _first_command(noisy, env, models, explore=True)
+    assert agent0._last["source"] == agent1._last["source"] == "u*"
+    assert not np.allclose(c0, c1)
+    gp = agent1.tracker.state
+    x = agent1._last["x"]
+    box = agent1._problem(gp.phase, x, 0.0, "state-aware", 1).box
+    u = agent1._last["u"]
+    half = 0.5 * agent1.delta
+    assert np.all(np.abs(u - agent0._last["u"]) <= half + 1e-9)
+    assert np.all(u >= box.lo[0] - 1e-9) and np.all(u <= box.hi[0] + 1e-9)
+
+
+def test_torso_control_is_a_third_ss_control_that_the_data_and_run_dir_keep(explored, tmp_path):
+    cfg, env, dataset, models = explored[True]
+    assert dataset.ss.U == 3 and dataset.ds.U == 1 and len(dataset.ss) > 0
+    # the third recorded control is the support hip rate the command carried
+    from eed import kinematics
+    from eed.gait.phases import SS
+    from eed.learning.agent import WalkingAgent
+    from eed.learning.mbrl import reset_kwargs, trial_seed
+    from eed.observation import leg_slice
+
+    agent = WalkingAgent(cfg, models, explore=False)
+    seed = trial_seed(cfg, 5)
+    frame = env.reset(seed=seed, **reset_kwargs(cfg, seed))
+    agent.begin_trial(frame, 5)
+    seen = 0
+    for _ in range(60):
+        command = agent.act(frame)
+        assert np.all(np.abs(command) <= 6.0 + 1e-12)
+        last = agent._last
+        if last["phase"] == SS:
+            assert last["u"].shape == (3,)
+            psi_sup_dot = kinematics.task_rates_from_local(*command[leg_slice(last["support"])])[1]
+            assert last["u"][2] == pytest.approx(psi_sup_dot)
+            seen += 1
+        frame = env.step(command)
+        rec = agent.observe(frame)
+        assert rec["u"].shape == (2,)  # the step log keeps the swing controls (its documented layout)
+        if env.termination(frame) is not None:
+            break
+    assert seen > 0
+    # a run directory stores and reloads 3-control SS samples
+    rd = RunDir(tmp_path / "run")
+    rd.create(cfg)
+    rd.save_trial(0, {**dataset.ds.to_arrays("ds"), **dataset.ss.to_arrays("ss")},
+                  {"trial": 0, "samples_s": 0.0, "distance_m": 0.0, "success": False, "reason": "test"})
+    back = rd.load_dataset(dataset.D, U_ss=3)
+    np.testing.assert_array_equal(back.ss.arrays()[1], dataset.ss.arrays()[1])
+    with pytest.raises(ValueError):
+        rd.load_dataset(dataset.D)  # 2-control buffers refuse 3-control samples
