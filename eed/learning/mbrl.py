@@ -171,11 +171,12 @@ class Learner:
         index = len(self.out.trial_files())
         start_ds, start_ss = len(self.agent.dataset.ds), len(self.agent.dataset.ss)
 
-        def arrays(log) -> dict:
+        def arrays(log, ends=None) -> dict:
             d = self.agent.dataset
             part = Dataset(d.D, d.U_ss)
-            for buf, src, n0 in ((part.ds, d.ds, start_ds), (part.ss, d.ss, start_ss)):
-                for i in range(n0, len(src)):
+            ends = ends or (len(d.ds), len(d.ss))
+            for buf, src, n0, n1 in ((part.ds, d.ds, start_ds, ends[0]), (part.ss, d.ss, start_ss, ends[1])):
+                for i in range(n0, n1):
                     buf.add(src.X[i], src.Uc[i], src.X_next[i], src.crossed[i], src.trial[i])
             return {**part.ds.to_arrays("ds"), **part.ss.to_arrays("ss"), **log_arrays(log)}
 
@@ -185,7 +186,7 @@ class Learner:
                            max_steps=max(1, min(self._max_steps(), remaining)),
                            on_step=self.on_step,
                            reset_kwargs=reset_kwargs(self.config, trial_seed(self.config, index)),
-                           on_flush=lambda log: self.out.save_partial(arrays(log)))
+                           on_flush=lambda log, final: self._flush(arrays, log, final))
         if result.reason == "timeout" and result.steps == remaining:
             result.reason = "budget"  # the sample budget ended the trial
         self.out.save_trial(index, arrays(result.log), result.metrics())
@@ -196,6 +197,22 @@ class Learner:
         self.out.save_models({ph.lower(): m.to_dict() for ph, m in models.items()}, trial=index)
         self.trials[-1]["fit_s"] = round(time.perf_counter() - t0, 3)
         return result
+
+    def _flush(self, arrays, log: dict, final: bool) -> None:
+        """Crash safety during a trial: note the log's and the buffers' lengths now (cheap: the
+        lists only grow), build and write partial.npz in the run directory's background writer.
+        ``final`` (Ctrl-C or a crash): write it now, after any background write."""
+        lengths = {k: len(v) for k, v in log.items()}
+        ends = (len(self.agent.dataset.ds), len(self.agent.dataset.ss))
+
+        def build() -> dict:
+            return arrays({k: log[k][:n] for k, n in lengths.items()}, ends)
+
+        if final:
+            self.out.wait_writes()
+            self.out.save_partial(build())
+        else:
+            self.out.save_partial_async(build)
 
     def write_summary(self, summary: dict) -> None:
         """``DIR/summary.json``: the run's final summary (its presence marks a finished run)."""

@@ -11,7 +11,9 @@ Layout of ``--out DIR``::
                                 made at t-1, NaN where no plan was used)
     DIR/trials/partial.npz      the trial in progress, rewritten every few seconds of samples, so
                                 a crash (even kill -9) loses at most that much; on resume it is
-                                taken in as an interrupted trial
+                                taken in as an interrupted trial. It is written by a background
+                                thread (:meth:`RunDir.save_partial_async`), so its build, write and
+                                fsync stay out of the 40 Hz control step
     DIR/models/ds.npz, ss.npz   the latest models (after every trial)
     DIR/models/trial_0000_ds.npz ... the models fitted after each trial (for success-vs-samples curves)
     DIR/metrics.jsonl           one JSON line per finished trial (samples_s, distance_m, success,
@@ -25,6 +27,9 @@ from __future__ import annotations
 
 import json
 import os
+import sys
+import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +54,7 @@ class RunDir:
         self.path = Path(path)
         self.trials = self.path / "trials"
         self.models = self.path / "models"
+        self._writer: threading.Thread | None = None
 
     # --- creation and resume ---------------------------------------------------------------------
 
@@ -110,7 +116,34 @@ class RunDir:
     def save_partial(self, arrays: dict[str, np.ndarray]) -> None:
         _atomic_savez(self.trials / "partial.npz", arrays)
 
+    def save_partial_async(self, build: Callable[[], dict[str, np.ndarray]]) -> bool:
+        """Build and write ``partial.npz`` in a background thread, so that neither the arrays' build
+        nor the write and fsync (up to ~100 ms on a shared VM, deviation H6) delays the caller's
+        control step. If the previous partial write is still running, this one is skipped (returns
+        False): the next flush writes a newer partial anyway. :meth:`save_trial` waits for it."""
+        if self._writer is not None and self._writer.is_alive():
+            return False
+
+        def write() -> None:
+            try:
+                self.save_partial(build())
+            except Exception as exc:  # noqa: BLE001 - crash safety must never crash the run
+                print(f"eed: could not write {self.trials / 'partial.npz'}: {exc}", file=sys.stderr)
+
+        self._writer = threading.Thread(target=write, name="eed-partial-writer", daemon=True)
+        self._writer.start()
+        return True
+
+    def wait_writes(self) -> None:
+        """Block until the background partial write (if any) has finished."""
+        if self._writer is not None:
+            self._writer.join()
+            self._writer = None
+
     def save_trial(self, index: int, arrays: dict[str, np.ndarray], metrics: dict) -> Path:
+        # a partial write still running would recreate partial.npz after the trial is saved (and a
+        # resume would then take the finished trial in twice)
+        self.wait_writes()
         path = self.trials / f"trial_{index:04d}.npz"
         _atomic_savez(path, arrays)
         partial = self.trials / "partial.npz"

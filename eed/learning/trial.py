@@ -81,10 +81,12 @@ def termination(distance: float, P_z: float, P_x_dot: float, target: float,
 
 def run_trial(robot: Robot, agent: Agent, *, trial: int, seed: int, target_distance: float,
               max_steps: int, on_step: Callable[[dict], None] | None = None,
-              on_flush: Callable[[dict], None] | None = None, flush_every: int = 200,
+              on_flush: Callable[[dict, bool], None] | None = None, flush_every: int = 200,
               reset_kwargs: dict | None = None) -> TrialResult:
     """Run one trial; ``on_step(record)`` sees every step's log record (the live viewer),
-    ``on_flush(log)`` receives the log so far every ``flush_every`` steps (crash safety)."""
+    ``on_flush(log, final)`` receives the log so far every ``flush_every`` steps (crash safety;
+    ``final`` False: the caller may write it in the background) and once more with ``final`` True when
+    a Ctrl-C or a crash ends the trial (write it before returning: the process is about to end)."""
     t0 = time.perf_counter()
     frame = robot.reset(seed=seed, **(reset_kwargs or {}))
     agent.begin_trial(frame, trial)
@@ -99,7 +101,7 @@ def run_trial(robot: Robot, agent: Agent, *, trial: int, seed: int, target_dista
     except BaseException:
         # Ctrl-C or a crash: hand the samples so far to the caller (partial.npz) before giving up
         if on_flush is not None and log:
-            on_flush(log)
+            on_flush(log, True)
         raise
     end = getattr(robot, "end_trial", None)
     if callable(end):
@@ -127,7 +129,7 @@ def _steps(robot, agent, frame, trial, target_distance, max_steps, on_step, on_f
         if on_step is not None:
             on_step({**record, "trial": trial})
         if on_flush is not None and steps % flush_every == 0:
-            on_flush(log)
+            on_flush(log, False)
         frame = next_frame
         # Interpretation L2: a simulator judges falling from the true hip state (the experimenter's
         # view); a robot without one uses the CoM from the support leg (Table I).

@@ -198,3 +198,30 @@ def test_a_robot_with_send_now_gets_the_command_before_the_ahead_plan():
         if e == "plan":
             assert events[i - 1] == "send" and events[i + 1] == "step"
     assert events.count("send") == events.count("step")
+
+
+def test_background_partial_write_skips_while_busy_and_never_outlives_the_trial(tmp_path):
+    import threading
+
+    rd = RunDir(tmp_path / "run")
+    rd.create(LearnConfig(samples_s=5.0))
+    gate, calls = threading.Event(), []
+
+    def slow_build():
+        calls.append("build")
+        gate.wait(5.0)
+        return {"log_t": np.arange(3.0)}
+
+    assert rd.save_partial_async(slow_build) is True
+    assert rd.save_partial_async(lambda: {"log_t": np.arange(9.0)}) is False  # busy: skipped
+    assert not (rd.trials / "partial.npz").exists()
+    gate.set()
+    # save_trial waits for the running write, then removes partial.npz: no stale partial remains
+    rd.save_trial(0, {"log_t": np.arange(4.0)}, {"samples_s": 0.1, "distance_m": 0.0,
+                                                 "success": False, "reason": "fall"})
+    assert calls == ["build"] and not (rd.trials / "partial.npz").exists()
+    assert rd.adopt_partial() is False
+    # a failing build is reported, not raised into the run
+    assert rd.save_partial_async(lambda: 1 / 0) is True
+    rd.wait_writes()
+    assert not (rd.trials / "partial.npz").exists()
