@@ -14,7 +14,10 @@ and, for every failed trial, finds
   long before the end, after how many SS steps, and where the swing foot was, ``psi^w_swg = psi_swg +
   theta_T`` (> 0: *behind* the hip, convention C1). A landing puts the foot in front (-0.5
   theta_stride = -14 deg); a "touchdown" with the foot behind the hip a few steps after lift-off is the
-  swing foot scuffing the ground, which the force rule reads as a landing.
+  swing foot scuffing the ground, which the force rule reads as a landing;
+* whether the support foot, too, left the ground (< 1 N, ``log_frame``'s foot forces) in the SS phase
+  before that touchdown: a **flight**, the body thrown up by the kick, after which the trailing foot
+  lands first.
 
 ``eed diagnose DIR --falls`` prints the table and a summary. Pure functions over the logged arrays.
 """
@@ -30,6 +33,8 @@ DT = 1.0 / 40.0
 BAND = 0.6
 """rad: an excursion of theta_T this far from the trial's median pitch counts as the torso leaving
 its walking range (walking pitch varies by about +-0.2 rad, model_quality.md section 8)."""
+FLIGHT_N = 1.0
+"""N: a support foot force below this is no contact (the touchdown rule itself uses 20 N)."""
 HIP_BAND = 0.02
 """m: the hip this far below its median walking height starts its final drop."""
 OVER = 1.0
@@ -51,6 +56,8 @@ class Failure:
     touchdown_psi_w_swg_deg: float | None = None
     """World orientation of the swing leg at the step before the last touchdown (> 0: foot behind)."""
     touchdown_after_ss_steps: int | None = None
+    flight_before_touchdown: bool | None = None
+    """The support foot carried < FLIGHT_N in some step of the SS phase that ended in that touchdown."""
 
 
 def final_excursion(signal: np.ndarray, band: float, side: int = 0) -> int | None:
@@ -85,8 +92,17 @@ def last_touchdown(phase, psi_w_swg) -> tuple[int, float, int | None] | None:
     return k, float(np.degrees(psi_w_swg[k - 1])), int(k - lift[-1]) if lift.size else None
 
 
+def flight_before(phase, F_support, touchdown: int) -> bool:
+    """Did the support foot force drop below FLIGHT_N in the SS phase that ended at ``touchdown``?"""
+    phase = np.asarray(phase)
+    lift = np.flatnonzero((phase[1:] == 1) & (phase[:-1] == 0)) + 1
+    lift = lift[lift < touchdown]
+    start = int(lift[-1]) if lift.size else 0
+    return bool(np.any(np.asarray(F_support)[start:touchdown] < FLIGHT_N))
+
+
 def classify(theta_T, hip_z=None, reason: str = "fall", trial: int = 0, band: float = BAND,
-             phase=None, psi_w_swg=None) -> Failure:
+             phase=None, psi_w_swg=None, F_support=None) -> Failure:
     """One failed trial from its per-step torso pitch (and hip height, m, when simulated; phase log
     and swing-leg world orientation for the last touchdown)."""
     theta_T = np.asarray(theta_T, dtype=float)
@@ -104,7 +120,9 @@ def classify(theta_T, hip_z=None, reason: str = "fall", trial: int = 0, band: fl
                    hip_drop_at_onset_mm=drop, hip_onset_before_end_s=before(hip_k),
                    touchdown_before_end_s=None if td is None else before(td[0]),
                    touchdown_psi_w_swg_deg=None if td is None else td[1],
-                   touchdown_after_ss_steps=None if td is None else td[2])
+                   touchdown_after_ss_steps=None if td is None else td[2],
+                   flight_before_touchdown=(None if td is None or F_support is None
+                                            else flight_before(phase, F_support, td[0])))
 
 
 def run_failures(run_dir, band: float = BAND) -> list[Failure]:
@@ -127,8 +145,12 @@ def run_failures(run_dir, band: float = BAND) -> list[Failure]:
             theta_T = x[:, layout.index("theta_T")]
             hip = z["log_qpos"][:, 1] if "log_qpos" in z.files and z["log_qpos"].ndim == 2 else None
             phase = z["log_phase"] if "log_phase" in z.files else None
+            F_sup = None
+            if "log_frame" in z.files and "log_support" in z.files:
+                # log_frame ends with the two foot forces (eed.learning.agent.FRAME_FIELDS)
+                F_sup = np.abs(z["log_frame"][np.arange(x.shape[0]), 18 + z["log_support"].astype(int)])
         out.append(classify(theta_T, hip, reasons[trial], trial, band, phase,
-                            x[:, layout.index("psi_swg")] + theta_T))
+                            x[:, layout.index("psi_swg")] + theta_T, F_sup))
     return out
 
 
@@ -151,6 +173,7 @@ def summary(failures: list[Failure]) -> dict:
             "touchdown_foot_behind": sum(1 for f in failures if f.touchdown_psi_w_swg_deg is not None
                                          and f.touchdown_psi_w_swg_deg > 0.0),
             "touchdown_after_ss_steps_median": _median([f.touchdown_after_ss_steps for f in failures]),
+            "flight_before_touchdown": sum(1 for f in failures if f.flight_before_touchdown),
             "touchdown_before_end_s_median": _median([f.touchdown_before_end_s for f in failures])}
 
 
@@ -180,7 +203,8 @@ def format_failures(failures: list[Failure]) -> str:
                  f"({HIP_BAND * 1e3:.0f} mm below its median) first in {s['hip_first']}; the last "
                  f"touchdown before the end had the swing foot behind the hip (a scuff, not a landing) "
                  f"in {s['touchdown_foot_behind']}, median {s['touchdown_after_ss_steps_median']} SS steps "
-                 f"after lift-off and {s['touchdown_before_end_s_median']} s before the end")
+                 f"after lift-off and {s['touchdown_before_end_s_median']} s before the end; the support foot "
+                 f"had left the ground too (a flight) in the SS before it in {s['flight_before_touchdown']}")
     return "\n".join(lines)
 
 

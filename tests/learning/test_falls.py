@@ -52,3 +52,14 @@ def test_last_touchdown_reads_a_scuff_behind_the_hip():
     f = falls.classify(np.zeros(phase.size), None, "fall", phase=phase, psi_w_swg=psi_w)
     assert f.touchdown_before_end_s == pytest.approx(5 / 40) and f.touchdown_after_ss_steps == 4
     assert falls.summary([f])["touchdown_foot_behind"] == 1
+
+
+def test_flight_is_an_unloaded_support_foot_in_the_last_ss():
+    phase = np.r_[np.zeros(3), np.ones(6), np.zeros(3)].astype(int)   # lift-off at 3, touchdown at 9
+    F = np.full(phase.size, 80.0)
+    assert falls.flight_before(phase, F, 9) is False
+    F[6] = 0.3                                                        # airborne at step 6
+    assert falls.flight_before(phase, F, 9) is True
+    F2 = np.full(phase.size, 80.0)
+    F2[1] = 0.0                                                       # before the lift-off: not this SS
+    assert falls.flight_before(phase, F2, 9) is False
