@@ -47,19 +47,21 @@ class SensitivityOptions:
     """control perturbation of the model's central difference, rad/s"""
 
 
-def _snapshot(env):
+def snapshot_state(env):
     m, d = env.model, env.data
     spec = mujoco.mjtState.mjSTATE_INTEGRATION
     state = np.zeros(mujoco.mj_stateSize(m, spec))
     mujoco.mj_getState(m, d, state, spec)
-    return state, copy.deepcopy(env.frame), env._theta.copy()
+    # the terrain window's first tile lives in Python: a probe that moves the window must not leave
+    # it pointing at tiles the restored mocap bodies no longer show
+    return state, copy.deepcopy(env.frame), env._theta.copy(), env.window.k0
 
 
-def _restore(env, snap) -> None:
-    state, frame, theta = snap
+def restore_state(env, snap) -> None:
+    state, frame, theta, k0 = snap
     mujoco.mj_setState(env.model, env.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
     mujoco.mj_forward(env.model, env.data)
-    env.frame, env._theta = copy.deepcopy(frame), theta.copy()
+    env.frame, env._theta, env.window.k0 = copy.deepcopy(frame), theta.copy(), k0
 
 
 def simulator_jacobian(env, agent, frame, u, eps: float) -> np.ndarray:
@@ -67,7 +69,7 @@ def simulator_jacobian(env, agent, frame, u, eps: float) -> np.ndarray:
     perturbed step starts from the same copy of the MuJoCo state, which is restored afterwards."""
     last = agent._last
     gp = agent.tracker.state
-    snap = _snapshot(env)
+    snap = snapshot_state(env)
     J = np.zeros((last["x"].size, u.size))
     try:
         for j in range(u.size):
@@ -78,10 +80,10 @@ def simulator_jacobian(env, agent, frame, u, eps: float) -> np.ndarray:
                 command = controller.control(frame, gp, up, robot=agent.robot, gait=agent.gait)
                 nxt = env.step(command)
                 out.append(agent.state_vector(measure(nxt, last["support"], agent.robot)))
-                _restore(env, snap)
+                restore_state(env, snap)
             J[:, j] = (out[0] - out[1]) / (2.0 * eps)
     finally:
-        _restore(env, snap)
+        restore_state(env, snap)
     return J
 
 

@@ -1,0 +1,188 @@
+"""How much could a perfect model help? A planner that uses the replica itself as its model.
+
+Learning adds value only if planning *with a good model* beats the theoretical controls u*. Before
+blaming the learned models (model_quality.md section 7) or the planner, this measures that:
+an **oracle** that, at every DS step of a u*-driven ("No pMPC") trial, tries ``K`` kicks spread over
+the state-aware box of Eq. (29) (``[u* - delta, u* + delta]``, the box the learned planner searches)
+and applies the one whose *simulated* outcome minimises the Eq. (21) loss summed over the next H
+steps, ``sum_k -exp(-|E* - 1^T E_k|)``. Each candidate is simulated on a copy of the MuJoCo state
+(``mj_getState`` / ``mj_setState``, as :mod:`eed.learning.sensitivity`), with u* in the steps after
+the first and the energies measured with the start's support leg, as the learned DS model predicts
+them. With ``--phases ss`` or ``both`` the swing controls are chosen the same way from a K x K grid
+over the box of Eq. (30), by the Eq. (23) loss with this step's references (deviation G5). It has no
+model error, no ahead delay and no noise: an estimate of what planning with Eq. (21) / (23) inside
+the state-aware boxes can do here with a perfect model (only the applied first control is searched,
+on a grid; the later steps follow u*), not a method.
+
+``python -m eed.learning.oracle --terrain rough15 --seeds 10`` walks the evaluation starts of
+``eed reproduce value`` (trials 10 000-10 002 of seeds 0..N-1) twice, with u* and with the oracle, and
+prints the paired success counts (JSON with ``--json``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import dataclasses
+import json
+import sys
+
+import numpy as np
+
+from eed import kinematics
+from eed.gait import controller
+from eed.gait.losses import evaluate
+from eed.gait.phases import DS, SS
+from eed.gait.reference import ds_reference
+from eed.learning.agent import WalkingAgent
+from eed.learning.config import TERRAINS, LearnConfig
+from eed.learning.sensitivity import restore_state, snapshot_state
+from eed.observation import leg_slice
+from eed.params import PlannerParams
+from eed.states import measure
+
+
+def rollout_loss(env, agent: WalkingAgent, frame, u, H: int, step_loss) -> float:
+    """``sum_k step_loss(k, x_k)`` over H simulated steps after applying control ``u`` now (the
+    theoretical controls afterwards, from a copy of the agent), with the states ``x_k`` measured with
+    the start's support leg (as the learned model predicts them); the replica is restored."""
+    gp = agent.tracker.state
+    snap = snapshot_state(env)
+    ghost = copy.deepcopy(agent)
+    ghost.on_command = None
+    total = 0.0
+    try:
+        command = controller.control(frame, gp, np.atleast_1d(u), robot=agent.robot, gait=agent.gait)
+        for k in range(H):
+            nxt = env.step(command)
+            total += float(step_loss(k, agent.state_vector(measure(nxt, gp.support, agent.robot))))
+            if k + 1 < H:
+                ghost.observe(nxt)
+                command = ghost.act(nxt)
+    finally:
+        restore_state(env, snap)
+    return total
+
+
+def ds_rollout_loss(env, agent: WalkingAgent, frame, u: float, H: int, E_star: float) -> float:
+    """Eq. (21) summed over H simulated steps after applying kick ``u`` now (u* afterwards)."""
+    idx = [agent.layout.index(n) for n in ("E_g", "E_R", "E_T", "E_S")]
+    return rollout_loss(env, agent, frame, [u], H,
+                        lambda k, x: -np.exp(-abs(E_star - float(np.sum(x[idx])))))
+
+
+class OracleAgent:
+    """A "No pMPC" agent whose DS kicks (and, with ``phases`` holding SS, swing controls) are chosen
+    by simulating candidates on the replica (see the module docstring)."""
+
+    def __init__(self, config: LearnConfig, env, candidates: int = 7, H: int = 3,
+                 phases: tuple[str, ...] = (DS,)):
+        self.inner = WalkingAgent(dataclasses.replace(config, control_space="none"), {}, explore=False)
+        self.env, self.candidates, self.H, self.phases = env, candidates, H, tuple(phases)
+        self.chosen_offsets: list[float] = []
+
+    _OWN = ("inner", "env", "candidates", "H", "phases", "chosen_offsets")
+
+    def __getattr__(self, name):  # begin_trial, observe, com_from_support, distance ...
+        return getattr(self.inner, name)
+
+    def __setattr__(self, name, value):
+        if name in self._OWN:
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self.inner, name, value)
+
+    def act(self, frame) -> np.ndarray:
+        ag = self.inner
+        command = ag.act(frame)
+        gp = ag.tracker.state
+        if gp.phase not in self.phases:
+            return command
+        m = measure(frame, gp.support, ag.robot)
+        x = ag.state_vector(m)
+        rate = m.sup.psi_dot + frame.theta_T_dot
+        phi_act = float(kinematics.task_from_local(*frame.theta_act[leg_slice(gp.support)],
+                                                   ag.robot.theta_knee)[0])
+        problem = ag._problem(gp.phase, x, rate, "state-aware", self.H, phi_act)
+        lo, hi = problem.box.lo[0], problem.box.hi[0]
+        u_star = np.asarray(ag._last["u"], dtype=float)
+        axes = [np.unique(np.r_[np.linspace(lo[i], hi[i], self.candidates), np.clip(u_star[i], lo[i], hi[i])])
+                for i in range(lo.size)]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, lo.size)
+        if gp.phase == DS:
+            E_star = ds_reference(ag.robot, ag.gait).E_star
+            losses = [ds_rollout_loss(self.env, ag, frame, float(u[0]), self.H, E_star) for u in grid]
+        else:  # Eq. (23) with the references of this step's problem (deviation G5)
+            loss = problem.loss
+            losses = [rollout_loss(self.env, ag, frame, u, self.H,
+                                   lambda k, xk: float(evaluate(loss, xk)[k])) for u in grid]
+        best = grid[int(np.argmin(losses))]
+        self.chosen_offsets.append(float(np.max(np.abs(best - u_star))))
+        ag._last["u"] = best.copy()
+        return controller.control(frame, gp, best, robot=ag.robot, gait=ag.gait)
+
+
+OracleDSAgent = OracleAgent
+"""The DS-only oracle (``phases=("DS",)``, the default)."""
+
+
+def walk(config: LearnConfig, env, trial: int, oracle: bool, candidates: int = 7,
+         phases: tuple[str, ...] = (DS,)) -> dict:
+    """One evaluation walk from the start of ``trial`` with u* or with the oracle."""
+    from eed.learning.mbrl import reset_kwargs, trial_seed
+    from eed.learning.trial import run_trial
+
+    agent = (OracleAgent(config, env, candidates, phases=phases) if oracle else
+             WalkingAgent(dataclasses.replace(config, control_space="none"), {}, explore=False))
+    seed = trial_seed(config, trial)
+    r = run_trial(env, agent, trial=trial, seed=seed, target_distance=config.target_distance,
+                  max_steps=int(config.max_trial_s * 40), reset_kwargs=reset_kwargs(config, seed))
+    out = {"success": r.success, "distance_m": round(r.distance_m, 3), "reason": r.reason}
+    if oracle and agent.chosen_offsets:
+        off = np.asarray(agent.chosen_offsets)
+        out["offset_median"] = round(float(np.median(off)), 3)
+        out["offset_at_bound"] = round(float(np.mean(off > 0.99 * PlannerParams().delta_sim)), 3)
+    return out
+
+
+def main(argv=None) -> int:
+    from eed.learning.mbrl import make_env
+
+    p = argparse.ArgumentParser(prog="python -m eed.learning.oracle", description=__doc__.split("\n")[0])
+    p.add_argument("--terrain", choices=TERRAINS, default="rough15")
+    p.add_argument("--spring-damping", type=float, default=None)
+    p.add_argument("--speed", default="0.4")
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--starts", type=int, default=3, help="evaluation starts per seed (trials 10000...)")
+    p.add_argument("--candidates", type=int, default=7,
+                   help="values tried per control dimension (DS: K kicks; SS: a K x K grid)")
+    p.add_argument("--phases", choices=("ds", "ss", "both"), default="ds",
+                   help="where the oracle plans (default ds; u* elsewhere)")
+    p.add_argument("--target-distance", type=float, default=None,
+                   help="m (default: 10 on rough terrain, 20 on flat, as eed reproduce value)")
+    p.add_argument("--json", action="store_true")
+    args = p.parse_args(argv)
+    target = args.target_distance or (20.0 if args.terrain == "flat" else 10.0)
+    phases = {"ds": (DS,), "ss": (SS,), "both": (DS, SS)}[args.phases]
+    rows = []
+    for seed in range(args.seeds):
+        cfg = LearnConfig(terrain=args.terrain, spring_damping=args.spring_damping, speed=args.speed,
+                          seed=seed, target_distance=target)
+        env = make_env(cfg)
+        for i in range(args.starts):
+            trial = 10_000 + i
+            row = {"seed": seed, "trial": trial, "u_star": walk(cfg, env, trial, False),
+                   "oracle": walk(cfg, env, trial, True, args.candidates, phases)}
+            rows.append(row)
+            if not args.json:
+                print(json.dumps(row), file=sys.stderr, flush=True)
+    summary = {"walks": len(rows), "u_star_success": sum(r["u_star"]["success"] for r in rows),
+               "oracle_success": sum(r["oracle"]["success"] for r in rows),
+               "terrain": args.terrain, "spring_damping": args.spring_damping, "speed": args.speed,
+               "candidates": args.candidates, "phases": args.phases, "target_distance_m": target}
+    print(json.dumps({"summary": summary, "walks": rows} if args.json else summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
