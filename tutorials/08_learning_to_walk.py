@@ -40,7 +40,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from eed import energy, states
-from eed.learning import sensitivity
+from eed.learning import falls, sensitivity
 from eed.learning.cli_evaluate import load_models
 from eed.learning.config import LearnConfig
 from eed.learning.mbrl import START_SPEED_SPREAD, Learner, nominal_entry_speed
@@ -238,6 +238,31 @@ save(fig, "tutorial_08_sensitivity")
 if "SS" in pairs:
     J_ss = pairs["SS"][0][:, names.index("phi_swg"), 0]
     assert 0.0 < np.median(J_ss) < 0.025
+
+# %% [markdown]
+# ## 4c. How do the trials fail, and would a perfect model help?
+#
+# The termination rules say *that* a trial failed, not how. `eed.learning.falls` (`eed diagnose DIR
+# --falls`) reads the step logs of every failed trial: when the torso pitch and the hip height left their
+# walking ranges, where the swing foot was at the last touchdown, and whether the robot was airborne
+# (the support foot unloaded too) in the SS phase before it. Over the 880 failed learning trials of the
+# value sweep (`papers/kuo2023_eed/results.md`, "Session 3"), 93 % start the same way: the kick throws
+# the body into a short flight, the trailing foot -- just lifted, still behind the hip -- touches the
+# ground first about 4 steps after lift-off, the force rule of Sec. IV-C1 reads that as a landing, and
+# the robot collapses within a few tenths of a second.
+#
+# Is that something a better model could fix? `python -m eed.learning.oracle` plans with *the replica
+# itself* as the model: at every DS step it simulates each candidate kick on a copy of the MuJoCo state
+# and applies the one with the smallest Eq. (21) loss over H = 3 steps. On the same 30 starts of 0-15 mm
+# ground it walked 6/30 where u* alone walked 11/30: minimising the DS energy loss perfectly does not
+# keep the robot on the ground, so no learned DS model can add value through that loss there. (It takes
+# a few minutes, so it is not run here.) The failures of this run, if it has any:
+
+# %%
+failures = falls.run_failures(out.path)
+print(falls.format_failures(failures) if failures else "this run had no failed trial (fall or back)")
+summary_f = falls.summary(failures)
+assert summary_f["failures"] == len(failures) and summary_f["torso_over"] <= len(failures)
 
 # %% [markdown]
 # ## 5. Watching it live
