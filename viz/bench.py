@@ -54,6 +54,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also measure with headless chromium connected (needs /usr/bin/chromium)")
     parser.add_argument("--repeats", type=int, default=3,
                         help="--walker learn: interleaved repetitions of the variants")
+    parser.add_argument("--variants", default=None,
+                        help="comma-separated subset of the variants to run, in the order given "
+                             "(e.g. none,browser; ratios need none); default: all that apply")
+    parser.add_argument("--viewport", default="1280x720",
+                        help="--browser: the headless page's size WIDTHxHEIGHT in CSS pixels "
+                             "(the 3D canvas is what the docked panels leave of it)")
+    parser.add_argument("--pixel-ratio", type=float, default=None,
+                        help="--browser: draw the 3D canvas at this many device pixels per CSS "
+                             "pixel (viser's fixedDpr); default: viser's adaptive ratio")
     parser.add_argument("--json", action="store_true", help="print only the JSON")
 
 
@@ -81,19 +90,26 @@ def time_producer(walker, sink, seconds: float, rate: float) -> dict:
             "late_steps": int(producer.late) if rate > 0 else None}
 
 
+BROWSER = {"viewport": "1280x720", "pixel_ratio": None}
+"""The headless page's size and 3D pixel ratio for the browser variants (``--viewport``,
+``--pixel-ratio``)."""
+
+
 @contextlib.contextmanager
 def browser_on(url: str, clients, enabled: bool, niceness: int = 0):
     """Headless chromium on ``url`` while the block runs (if ``enabled``), with the client meter
-    installed; ``clients()`` counts the viewer's connected clients. Yields
-    ``(connected, browser, page)`` (``(None, None, None)`` if not enabled)."""
+    installed, at :data:`BROWSER`'s viewport and pixel ratio; ``clients()`` counts the viewer's
+    connected clients. Yields ``(connected, browser, page)`` (``(None, None, None)`` if not
+    enabled)."""
     if not enabled:
         yield None, None, None
         return
-    from viz.headless import HeadlessBrowser, install_client_meter, wait_for
+    from viz.headless import (HeadlessBrowser, install_client_meter, parse_viewport, wait_for,
+                              with_pixel_ratio)
 
-    with HeadlessBrowser() as browser:
+    with HeadlessBrowser(viewport=parse_viewport(BROWSER["viewport"])) as browser:
         install_client_meter(browser.context)
-        page = browser.open(url)
+        page = browser.open(with_pixel_ratio(url, BROWSER["pixel_ratio"]))
         connected = bool(wait_for(lambda: clients() > 0, timeout=40))
         stop = threading.Event()
         if niceness:
@@ -148,7 +164,7 @@ def time_learner(variant: str, samples_s: float, run_dir) -> dict:
     from eed.learning.config import LearnConfig
     from eed.learning.mbrl import Learner
     from eed.learning.rundir import RunDir
-    from viz.headless import client_meter, flow_windows, page_clock
+    from viz.headless import canvas_size, client_meter, flow_windows, page_clock
     from viz.live import start_live_view
 
     with_view, own_process, with_browser, niceness = LEARN_VARIANTS[variant]
@@ -195,6 +211,7 @@ def time_learner(variant: str, samples_s: float, run_dir) -> dict:
             out["client_moving"] = client_meter(page, page_t0,
                                                 [(on_page(a), on_page(b)) for a, b in moving])
             out["browser_cpu_fraction"] = round((browser.cpu_seconds() - cpu_b0) / wall, 3)
+            out["canvas"] = canvas_size(page)
     if view is not None:  # stopped by now: a viewer process has sent its final counters
         stats = view.stats()
         if stats is not None:
@@ -215,7 +232,8 @@ def run_learn(args: argparse.Namespace, variants: list[str]) -> dict:
             for v in variants:
                 runs[v].append(time_learner(v, args.samples, f"{tmp}/{v}-{r}"))
     ratios = {}
-    for v in variants[1:]:
+    others = [v for v in variants if v != "none"]
+    for v in (others if "none" in variants else []):
         mean = [a["step_interval"]["ms_mean"] / b["step_interval"]["ms_mean"]
                 for a, b in zip(runs[v], runs["none"])]
         p99 = [a["step_interval"]["ms_p99"] / b["step_interval"]["ms_p99"]
@@ -224,7 +242,7 @@ def run_learn(args: argparse.Namespace, variants: list[str]) -> dict:
                      "step_ms_p99_per_repeat": [round(x, 3) for x in p99],
                      "step_ms_mean_median": round(float(np.median(mean)), 3)}
     summary = {}
-    for v in variants[1:]:
+    for v in others:
         summary[v] = {"step_ms_mean": [r["step_interval"]["ms_mean"] for r in runs[v]],
                       "step_ms_p99": [r["step_interval"]["ms_p99"] for r in runs[v]],
                       "server_scene_updates_per_s_moving": [r.get("scene_updates_per_s_moving")
@@ -234,11 +252,14 @@ def run_learn(args: argparse.Namespace, variants: list[str]) -> dict:
                 r["client_moving"]["distinct_frames_per_s"] for r in runs[v]]
             summary[v]["client_renders_per_s_moving"] = [
                 r["client_moving"]["renders_per_s"] for r in runs[v]]
-    summary["none"] = {"step_ms_mean": [r["step_interval"]["ms_mean"] for r in runs["none"]],
-                       "step_ms_p99": [r["step_interval"]["ms_p99"] for r in runs["none"]]}
+            summary[v]["canvas"] = [r.get("canvas") for r in runs[v]]
+    if "none" in variants:
+        summary["none"] = {"step_ms_mean": [r["step_interval"]["ms_mean"] for r in runs["none"]],
+                           "step_ms_p99": [r["step_interval"]["ms_p99"] for r in runs["none"]]}
     return {"benchmark": "view", "walker": "learn", "samples_s_per_variant": args.samples,
-            "repeats": args.repeats, "load_before": load_before, "load_after": os.getloadavg(),
-            "summary": summary, "results": runs, "ratio_vs_none": ratios}
+            "repeats": args.repeats, "browser": dict(BROWSER), "load_before": load_before,
+            "load_after": os.getloadavg(), "summary": summary, "results": runs,
+            "ratio_vs_none": ratios}
 
 
 def run_variant(name: str, walker, seconds: float) -> dict:
@@ -274,14 +295,30 @@ def run(args: argparse.Namespace) -> int:
             print("eed bench view: --browser needs /usr/bin/chromium (scripts/install-browser.sh)")
             return 2
         variants += ["browser", "browser_nice"] + (["browser_thread"] if args.walker == "learn" else [])
+    if args.variants is not None:
+        chosen = [v.strip() for v in args.variants.split(",") if v.strip()]
+        unknown = [v for v in chosen if v not in variants]
+        if unknown or not chosen:
+            print(f"eed bench view: --variants {args.variants!r}: choose from {','.join(variants)}"
+                  + ("" if args.browser else " (the browser variants need --browser)"))
+            return 2
+        variants = chosen
+    from viz.headless import parse_viewport, with_pixel_ratio
+    try:
+        parse_viewport(args.viewport)
+        with_pixel_ratio("http://127.0.0.1", args.pixel_ratio)
+    except ValueError as err:
+        print(f"eed bench view: {err}")
+        return 2
+    BROWSER.update(viewport=args.viewport, pixel_ratio=args.pixel_ratio)
     if args.walker == "learn":
         print(json.dumps(run_learn(args, variants), indent=None if args.json else 1))
         return 0
     walker = make_walker(args.walker)
     results = {v: run_variant(v, walker, args.seconds) for v in variants}
-    base = results["none"]
+    base = results.get("none")
     ratios = {}
-    for v in variants[1:]:
+    for v in ([v for v in variants if v != "none"] if base is not None else []):
         ratios[v] = {
             "paced_step_ms_mean": round(results[v]["paced"]["step_ms_mean"] / base["paced"]["step_ms_mean"], 3),
             "paced_step_ms_p99": round(results[v]["paced"]["step_ms_p99"] / base["paced"]["step_ms_p99"], 3),

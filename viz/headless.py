@@ -37,12 +37,16 @@ def chromium_available() -> bool:
 
 
 class HeadlessBrowser:
-    """``with HeadlessBrowser() as b: page = b.open(url)``; records every request URL."""
+    """``with HeadlessBrowser() as b: page = b.open(url)``; records every request URL.
 
-    def __init__(self, executable: str = CHROMIUM) -> None:
+    ``viewport`` (``{"width": w, "height": h}``, default :data:`VIEWPORT`) is the page size in CSS
+    pixels (device scale factor 1); the 3D canvas is what the docked panels leave of it."""
+
+    def __init__(self, executable: str = CHROMIUM, viewport: dict | None = None) -> None:
         if not os.access(executable, os.X_OK):
             raise FileNotFoundError(f"{executable} is missing: run `bash scripts/install-browser.sh`")
         self.executable = executable
+        self.viewport = dict(viewport or VIEWPORT)
         self.requests: list[str] = []
         self.console: list[str] = []
 
@@ -53,7 +57,7 @@ class HeadlessBrowser:
         self._pw = sync_playwright().start()
         self.context = self._pw.chromium.launch_persistent_context(
             self._tmp.name, executable_path=self.executable, headless=True,
-            args=list(CHROMIUM_FLAGS), viewport=VIEWPORT)
+            args=list(CHROMIUM_FLAGS), viewport=self.viewport)
         self.context.on("request", lambda req: self.requests.append(req.url))
         return self
 
@@ -164,6 +168,42 @@ CLIENT_METER_JS = """(() => {
 })();"""
 """Init script: records, in the page, every message batch the viser websocket worker hands to the
 page (time, messages, pose messages) and every WebGL frame drawn (one ``clear`` per frame)."""
+
+
+def parse_viewport(text: str) -> dict:
+    """``"960x540"`` -> ``{"width": 960, "height": 540}``."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"a viewport is WIDTHxHEIGHT, e.g. 1280x720, not {text!r}") from None
+    if w <= 0 or h <= 0:
+        raise ValueError(f"a viewport needs a positive size, not {text!r}")
+    return {"width": w, "height": h}
+
+
+def with_pixel_ratio(url: str, ratio: float | None) -> str:
+    """``url`` with viser's ``fixedDpr`` query parameter: the 3D canvas is drawn at ``ratio``
+    device pixels per CSS pixel (viser otherwise adapts it between 0.75 and 1 x the screen's).
+    ``None``: ``url`` unchanged."""
+    if ratio is None:
+        return url
+    if not ratio > 0:
+        raise ValueError(f"a pixel ratio must be positive, not {ratio!r}")
+    from urllib.parse import urlsplit, urlunsplit
+
+    parts = urlsplit(url)
+    query = "&".join(q for q in (parts.query, f"fixedDpr={ratio:g}") if q)
+    return urlunsplit((parts.scheme, parts.netloc, parts.path or "/", query, parts.fragment))
+
+
+def canvas_size(page) -> list[int] | None:
+    """``[width, height]`` in device pixels of the page's largest canvas outside the uPlot plots
+    (viser's 3D view), or None."""
+    return page.evaluate("""() => { let best = null;
+      for (const c of document.querySelectorAll('canvas'))
+        if (!c.closest('.uplot') && (!best || c.width * c.height > best[0] * best[1]))
+          best = [c.width, c.height];
+      return best; }""")
 
 
 def install_client_meter(context) -> None:

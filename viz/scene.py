@@ -12,7 +12,8 @@ are sent together inside ``server.atomic()``, under ``self.lock``.
 Cost per frame (measured with ``eed bench view --browser``, viz/README.md): one position and one
 orientation message per *drawn* body that moved (bodies without a drawn geom get no frame), the
 contact points when they change, and the CoM trail at most every ``trail_period`` seconds (the
-trail is a few hundred line segments the browser rebuilds on every update). A ground plane is drawn
+trail is a point cloud of a few hundred dots: as line segments, its updates took a quarter of the
+browser's CPU per rendered frame in software WebGL). A ground plane is drawn
 as a band at most ``2 * plane_half_width`` wide across the walking direction (MuJoCo's floor of the
 replica is 2 m wide; the planar walker's feet are 6 cm off its centre line): in software WebGL every
 floor pixel costs, and the narrow band cut the browser's CPU per rendered frame by ~20 %
@@ -31,6 +32,8 @@ import trimesh
 from viz.plots import RingBuffer
 
 GROUND_COLOR = (235, 235, 228)
+TRAIL_DOT = 0.008
+"""Diameter of the CoM trail's dots (m); a dot is added when the CoM moved 2 mm since the last."""
 
 
 def geom_rgb(model: mujoco.MjModel, g: int) -> tuple[tuple[int, int, int], float]:
@@ -178,9 +181,12 @@ class MujocoScene:
                     wxyz=self.data.xquat[b].copy())
             for g in geoms:
                 self._add_geom(g, path)
-        self.trail_handle = scene.add_line_segments(
-            f"{self.root}/com_trail", points=np.zeros((1, 2, 3), np.float32),
-            colors=(40, 40, 40), thickness=0.006, visible=False)
+        # dots, not line segments: in headless chromium (software WebGL) each update of a
+        # line-segments node cost ~10 ms per rendered frame at 5 updates/s, a point cloud's
+        # update next to nothing (viz/README.md)
+        self.trail_handle = scene.add_point_cloud(
+            f"{self.root}/com_trail", points=np.zeros((1, 3), np.float32), colors=(40, 40, 40),
+            point_size=TRAIL_DOT, point_shape="circle", precision="float32", visible=False)
         self.contact_handle = scene.add_point_cloud(
             f"{self.root}/contacts", points=np.zeros((1, 3), np.float32), colors=(230, 30, 30),
             point_size=0.035, point_shape="circle", precision="float32", visible=False)
@@ -276,8 +282,7 @@ class MujocoScene:
     def _send_trail(self, now: float) -> None:
         self._trail_dirty = False
         if len(self.trail) >= 2:
-            pts = self.trail.view().astype(np.float32)
-            self.trail_handle.points = np.stack((pts[:-1], pts[1:]), axis=1)
+            self.trail_handle.points = self.trail.view().astype(np.float32)
             self.trail_handle.visible = True
             self._trail_sent = now
 

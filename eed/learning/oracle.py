@@ -174,8 +174,7 @@ def main(argv=None) -> int:
             row = {"seed": seed, "trial": trial, "u_star": walk(cfg, env, trial, False),
                    "oracle": walk(cfg, env, trial, True, args.candidates, phases)}
             rows.append(row)
-            if not args.json:
-                print(json.dumps(row), file=sys.stderr, flush=True)
+            print(json.dumps(row), file=sys.stderr, flush=True)  # progress (stdout holds the result)
     summary = {"walks": len(rows), "u_star_success": sum(r["u_star"]["success"] for r in rows),
                "oracle_success": sum(r["oracle"]["success"] for r in rows),
                "terrain": args.terrain, "spring_damping": args.spring_damping, "speed": args.speed,

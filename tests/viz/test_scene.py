@@ -118,9 +118,9 @@ def test_trail_and_footprints(server):
     q[0] += 0.1                                  # slide forward 10 cm
     scene.show_qpos(q)
     assert len(scene.trail) == 2
-    segs = scene.trail_handle.points
-    assert segs.shape == (1, 2, 3)
-    np.testing.assert_allclose(segs[0, 1, 0] - segs[0, 0, 0], 0.1, atol=1e-6)
+    dots = scene.trail_handle.points             # a point cloud: cheap to update in the browser
+    assert isinstance(scene.trail_handle, viser.PointCloudHandle) and dots.shape == (2, 3)
+    np.testing.assert_allclose(dots[1, 0] - dots[0, 0], 0.1, atol=1e-6)
     q[1] += 0.2                                  # lift off: no contact
     scene.show_qpos(q)
     assert scene.ground_contacts()[0].shape == (0, 3) and not scene.contact_handle.visible
