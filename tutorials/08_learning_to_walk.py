@@ -254,8 +254,9 @@ if "SS" in pairs:
 # Is that something a better model could fix? `python -m eed.learning.oracle` plans with *the replica
 # itself* as the model: at every DS step it simulates each candidate kick on a copy of the MuJoCo state
 # and applies the one with the smallest Eq. (21) loss over H = 3 steps. On the same 30 starts of 0-15 mm
-# ground it walked 6/30 where u* alone walked 11/30: minimising the DS energy loss perfectly does not
-# keep the robot on the ground, so no learned DS model can add value through that loss there. (It takes
+# ground it walked 6/30 where u* alone walked 11/30 (choosing the swing controls the same way by
+# Eq. 23: 1/30): minimising the paper's losses perfectly does not keep the robot on the ground, so no
+# learned model can add value through them there. (It takes
 # a few minutes, so it is not run here.) The failures of this run, if it has any:
 
 # %%
