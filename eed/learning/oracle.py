@@ -42,10 +42,13 @@ from eed.params import PlannerParams
 from eed.states import measure
 
 
-def rollout_loss(env, agent: WalkingAgent, frame, u, H: int, step_loss) -> float:
+def rollout_loss(env, agent: WalkingAgent, frame, u, H: int, step_loss,
+                 follow_support: bool = False) -> float:
     """``sum_k step_loss(k, x_k)`` over H simulated steps after applying control ``u`` now (the
     theoretical controls afterwards, from a copy of the agent), with the states ``x_k`` measured with
-    the start's support leg (as the learned model predicts them); the replica is restored."""
+    the start's support leg (as the learned model predicts them) or, with ``follow_support``, with the
+    support leg of the phase each simulated step is in (for horizons that run past a phase switch);
+    the replica is restored."""
     gp = agent.tracker.state
     snap = snapshot_state(env)
     ghost = copy.deepcopy(agent)
@@ -55,20 +58,22 @@ def rollout_loss(env, agent: WalkingAgent, frame, u, H: int, step_loss) -> float
         command = controller.control(frame, gp, np.atleast_1d(u), robot=agent.robot, gait=agent.gait)
         for k in range(H):
             nxt = env.step(command)
-            total += float(step_loss(k, agent.state_vector(measure(nxt, gp.support, agent.robot))))
-            if k + 1 < H:
+            if k + 1 < H or follow_support:
                 ghost.observe(nxt)
                 command = ghost.act(nxt)
+            leg = ghost.tracker.state.support if follow_support else gp.support
+            total += float(step_loss(k, agent.state_vector(measure(nxt, leg, agent.robot))))
     finally:
         restore_state(env, snap)
     return total
 
 
-def ds_rollout_loss(env, agent: WalkingAgent, frame, u: float, H: int, E_star: float) -> float:
+def ds_rollout_loss(env, agent: WalkingAgent, frame, u: float, H: int, E_star: float,
+                    follow_support: bool = False) -> float:
     """Eq. (21) summed over H simulated steps after applying kick ``u`` now (u* afterwards)."""
     idx = [agent.layout.index(n) for n in ("E_g", "E_R", "E_T", "E_S")]
     return rollout_loss(env, agent, frame, [u], H,
-                        lambda k, x: -np.exp(-abs(E_star - float(np.sum(x[idx])))))
+                        lambda k, x: -np.exp(-abs(E_star - float(np.sum(x[idx])))), follow_support)
 
 
 class OracleAgent:
@@ -76,12 +81,13 @@ class OracleAgent:
     by simulating candidates on the replica (see the module docstring)."""
 
     def __init__(self, config: LearnConfig, env, candidates: int = 7, H: int = 3,
-                 phases: tuple[str, ...] = (DS,)):
+                 phases: tuple[str, ...] = (DS,), follow_support: bool = False):
         self.inner = WalkingAgent(dataclasses.replace(config, control_space="none"), {}, explore=False)
         self.env, self.candidates, self.H, self.phases = env, candidates, H, tuple(phases)
+        self.follow_support = follow_support
         self.chosen_offsets: list[float] = []
 
-    _OWN = ("inner", "env", "candidates", "H", "phases", "chosen_offsets")
+    _OWN = ("inner", "env", "candidates", "H", "phases", "follow_support", "chosen_offsets")
 
     def __getattr__(self, name):  # begin_trial, observe, com_from_support, distance ...
         return getattr(self.inner, name)
@@ -111,11 +117,13 @@ class OracleAgent:
         grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, lo.size)
         if gp.phase == DS:
             E_star = ds_reference(ag.robot, ag.gait).E_star
-            losses = [ds_rollout_loss(self.env, ag, frame, float(u[0]), self.H, E_star) for u in grid]
+            losses = [ds_rollout_loss(self.env, ag, frame, float(u[0]), self.H, E_star, self.follow_support)
+                      for u in grid]
         else:  # Eq. (23) with the references of this step's problem (deviation G5)
             loss = problem.loss
             losses = [rollout_loss(self.env, ag, frame, u, self.H,
-                                   lambda k, xk: float(evaluate(loss, xk)[k])) for u in grid]
+                                   lambda k, xk: float(evaluate(loss, xk)[k]), self.follow_support)
+                      for u in grid]
         best = grid[int(np.argmin(losses))]
         self.chosen_offsets.append(float(np.max(np.abs(best - u_star))))
         ag._last["u"] = best.copy()
@@ -127,12 +135,13 @@ OracleDSAgent = OracleAgent
 
 
 def walk(config: LearnConfig, env, trial: int, oracle: bool, candidates: int = 7,
-         phases: tuple[str, ...] = (DS,)) -> dict:
+         phases: tuple[str, ...] = (DS,), H: int = 3, follow_support: bool = False) -> dict:
     """One evaluation walk from the start of ``trial`` with u* or with the oracle."""
     from eed.learning.mbrl import reset_kwargs, trial_seed
     from eed.learning.trial import run_trial
 
-    agent = (OracleAgent(config, env, candidates, phases=phases) if oracle else
+    agent = (OracleAgent(config, env, candidates, H=H, phases=phases, follow_support=follow_support)
+             if oracle else
              WalkingAgent(dataclasses.replace(config, control_space="none"), {}, explore=False))
     seed = trial_seed(config, trial)
     r = run_trial(env, agent, trial=trial, seed=seed, target_distance=config.target_distance,
@@ -156,6 +165,10 @@ def main(argv=None) -> int:
     p.add_argument("--starts", type=int, default=3, help="evaluation starts per seed (trials 10000...)")
     p.add_argument("--candidates", type=int, default=7,
                    help="values tried per control dimension (DS: K kicks; SS: a K x K grid)")
+    p.add_argument("--horizon", type=int, default=3,
+                   help="steps each candidate is simulated and scored (default H = 3, Sec. III-D)")
+    p.add_argument("--follow-support", action="store_true",
+                   help="measure each simulated step with its own phase's support leg (for long horizons)")
     p.add_argument("--phases", choices=("ds", "ss", "both"), default="ds",
                    help="where the oracle plans (default ds; u* elsewhere)")
     p.add_argument("--target-distance", type=float, default=None,
@@ -172,13 +185,15 @@ def main(argv=None) -> int:
         for i in range(args.starts):
             trial = 10_000 + i
             row = {"seed": seed, "trial": trial, "u_star": walk(cfg, env, trial, False),
-                   "oracle": walk(cfg, env, trial, True, args.candidates, phases)}
+                   "oracle": walk(cfg, env, trial, True, args.candidates, phases, args.horizon,
+                                         args.follow_support)}
             rows.append(row)
             print(json.dumps(row), file=sys.stderr, flush=True)  # progress (stdout holds the result)
     summary = {"walks": len(rows), "u_star_success": sum(r["u_star"]["success"] for r in rows),
                "oracle_success": sum(r["oracle"]["success"] for r in rows),
                "terrain": args.terrain, "spring_damping": args.spring_damping, "speed": args.speed,
-               "candidates": args.candidates, "phases": args.phases, "target_distance_m": target}
+               "candidates": args.candidates, "phases": args.phases, "horizon": args.horizon, "follow_support": args.follow_support,
+               "target_distance_m": target}
     print(json.dumps({"summary": summary, "walks": rows} if args.json else summary))
     return 0
 
