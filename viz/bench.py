@@ -4,8 +4,9 @@
 Producers: ``--walker learn`` is the learning loop itself (:class:`eed.learning.mbrl.Learner`, Fig. 4,
 on the replica, ``--samples`` seconds of samples per variant, no evaluation trial): its step time is
 the interval between successive steps of a trial (agent + pMPC + replica + the viewer's ``push``),
-unpaced, as ``eed learn`` runs. ``--walker toy`` (:mod:`viz.toy`) and ``--walker replica`` (the
-replica standing) are simple stand-ins, each step = physics + building a
+unpaced, as ``eed learn`` runs. ``--walker toy`` (:mod:`viz.toy`), ``--walker replica`` (the
+replica standing) and ``--walker replica-scripted`` (the replica under the No-pMPC controls of
+:mod:`viz.replica`: it walks, falls, restarts) are simple stand-ins, each step = physics + building a
 :class:`viz.sources.ViewFrame` + ``QueueSource.push``. Variants, in this order:
 
 * ``none``    -- nobody pulls (the queue just drops its oldest frames);
@@ -29,7 +30,9 @@ the viewer thread's wall and CPU time per tick: wall well above CPU means it wai
 for a core).
 
 For the stand-ins each variant runs paced at 40 Hz (``paced``: compute time per step, and steps
-that missed their 25 ms slot) and then as fast as it can (``max``: steps per second). Printed as
+that missed their 25 ms slot) and then as fast as it can (``max``: steps per second); with a
+browser, each mode also has the page's rates (``client``) over all of it: the walker moves (nearly)
+all the time, which makes the stand-ins the steadier frame-rate measurement. Printed as
 JSON with ratios against ``none``.
 """
 
@@ -46,8 +49,10 @@ import numpy as np
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seconds", type=float, default=3.0, help="seconds per variant and mode")
-    parser.add_argument("--walker", choices=("learn", "toy", "replica"), default="learn",
-                        help="the producer timed: the learning loop (default) or a stand-in")
+    parser.add_argument("--walker", choices=("learn", "toy", "replica", "replica-scripted"),
+                        default="learn",
+                        help="the producer timed: the learning loop (default) or a stand-in (the "
+                             "toy, the replica standing, or walking under the No-pMPC controls)")
     parser.add_argument("--samples", type=float, default=8.0,
                         help="--walker learn: seconds of samples per variant")
     parser.add_argument("--browser", action="store_true",
@@ -67,9 +72,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def make_walker(kind: str):
-    if kind == "replica":
+    if kind in ("replica", "replica-scripted"):
         from viz.replica import ReplicaWalker
-        return ReplicaWalker(mode="stand")
+        return ReplicaWalker(mode="stand" if kind == "replica" else "scripted")
     from viz.toy import ToyWalker
     return ToyWalker()
 
@@ -263,25 +268,36 @@ def run_learn(args: argparse.Namespace, variants: list[str]) -> dict:
 
 
 def run_variant(name: str, walker, seconds: float) -> dict:
+    """One variant with a stand-in walker: paced at 40 Hz, then as fast as it can; with a browser,
+    the page's rates (:func:`viz.headless.client_meter`) over each mode."""
     from viz.app import ViewerApp
+    from viz.headless import canvas_size, client_meter, page_clock
     from viz.sources import QueueSource
 
     source = QueueSource(f"bench {name}")
     app = ViewerApp(walker.model, source, port=0, verbose=False).start() if name != "none" else None
     out: dict = {}
+    page = browser = None
     with contextlib.ExitStack() as stack:
         if app is not None:
             stack.callback(app.stop)
-            connected, _, _ = stack.enter_context(browser_on(
+            connected, browser, page = stack.enter_context(browser_on(
                 app.url, lambda: len(app.server.get_clients()), name.startswith("browser"),
                 19 if name == "browser_nice" else 0))
             if connected is not None:
                 out["client_connected"] = connected
         for mode, rate in (("paced", 1.0), ("max", 0.0)):
             updates0 = app.scene_updates if app else 0
+            if page is not None:
+                page_t0, cpu0, wall0 = page_clock(page), browser.cpu_seconds(), time.perf_counter()
             out[mode] = time_producer(walker, source.push, seconds, rate)
             if app is not None:
                 out[mode]["scene_updates_per_s"] = round((app.scene_updates - updates0) / seconds, 1)
+            if page is not None:  # what the page received and drew while the walker ran
+                wall = time.perf_counter() - wall0
+                out[mode]["client"] = client_meter(page, page_t0)
+                out[mode]["browser_cpu_fraction"] = round((browser.cpu_seconds() - cpu0) / wall, 3)
+                out[mode]["canvas"] = canvas_size(page)
         if app is not None:
             out["viewer_errors"] = len(app.errors)
     return out

@@ -11,8 +11,8 @@ from urllib.parse import urlparse
 import numpy as np
 import pytest
 
-from viz.headless import (HeadlessBrowser, chromium_available, close_notifications, uplot_digest,
-                          wait_for)
+from viz.headless import (HeadlessBrowser, chromium_available, client_meter, close_notifications,
+                          install_client_meter, page_clock, uplot_digest, wait_for)
 
 pytestmark = [
     pytest.mark.browser,
@@ -28,6 +28,7 @@ def viewer():
     demo = start_demo()
     app, source, producer, speeds = demo.app, demo.source, demo.producer, demo.speeds
     with HeadlessBrowser() as browser:
+        install_client_meter(browser.context)
         page = browser.open(app.url)
         connected = wait_for(lambda: len(app.server.get_clients()) == 1, timeout=40)
         page.wait_for_function("document.querySelectorAll('.uplot canvas').length >= 2",
@@ -59,6 +60,20 @@ def test_server_side_render_is_not_blank(viewer):
             break
         time.sleep(1.0)
     assert darks[-1] > 0.002, f"only {[f'{d:.4%}' for d in darks]} dark pixels: the walker is not in view"
+
+
+def test_client_meter_counts_what_the_page_receives_and_draws(viewer):
+    # the toy walks all the time: the page gets pose batches and draws new frames; a render counts
+    # as distinct only after a pose batch, so there are never more distinct frames than either
+    page = viewer["page"]
+    t0 = page_clock(page)
+    time.sleep(1.5)
+    rates = client_meter(page, t0)
+    assert rates["seconds"] == pytest.approx(1.5, abs=0.5)
+    assert rates["pose_batches_per_s"] > 3 and rates["renders_per_s"] > 3, rates
+    assert 0 < rates["distinct_frames_per_s"] <= min(rates["renders_per_s"],
+                                                     rates["pose_batches_per_s"]), rates
+    assert rates["messages_per_pose_batch"] >= 2   # position + orientation of a moved body
 
 
 def test_energy_plot_changes_while_running_and_freezes_while_paused(viewer):
