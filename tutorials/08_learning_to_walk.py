@@ -255,8 +255,9 @@ if "SS" in pairs:
 # itself* as the model: at every DS step it simulates each candidate kick on a copy of the MuJoCo state
 # and applies the one with the smallest Eq. (21) loss over H = 3 steps. On the same 30 starts of 0-15 mm
 # ground it walked 6/30 where u* alone walked 11/30 (choosing the swing controls the same way by
-# Eq. 23: 1/30): minimising the paper's losses perfectly does not keep the robot on the ground, so no
-# learned model can add value through them there. (It takes
+# Eq. 23: 1/30): minimising the paper's losses perfectly over H = 3 steps does not keep the robot on
+# the ground. Scored over 16 steps (400 ms) across the lift-off, on whichever leg supports, the same DS
+# oracle walks 23/30: the value is there for a model that can predict across the phase switch. (It takes
 # a few minutes, so it is not run here.) The failures of this run, if it has any:
 
 # %%
