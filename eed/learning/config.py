@@ -62,13 +62,15 @@ class LearnConfig:
         0.0, "w_T", "-",
         "0 = Eq. (23) as printed; > 0 (option, deviation L12): the SS loss gains a term "
         "-w_T exp(-|theta_T* - theta_T|), theta_T* = -5 deg (Sec. IV-C3), beside the two 0.5-weighted "
-        "swing terms (falls on rough ground end with the torso pitched over, model_quality.md section 8)")
+        "swing terms (tried because falls on rough ground end with the torso pitched over; measured worse than "
+        "No pMPC with L13, results.md 'Session 3')")
     ss_torso_control: bool = param(
         False, "-", "-",
         "False = Eq. (22): the SS controls are the swing leg's; True (option, deviation L13): the support "
         "hip rate psi_sup_dot is a third SS control, in a box of +-delta around the torso hold "
-        "K_T (theta_T - theta_T*), learned and planned like the others (falls on rough ground end with "
-        "the torso pitched over, which the swing controls barely move: model_quality.md section 8)")
+        "K_T (theta_T - theta_T*), learned and planned like the others (tried because falls on rough "
+        "ground end with the torso pitched over, which the swing controls barely move; measured: 1/30 "
+        "walks vs No pMPC's 11/30 on 0-15 mm, results.md 'Session 3')")
     spring_damping: float | None = param(
         None, "c", "N m s/rad", "replica default when None (eed.sim.robot.ReplicaParams); set for the harder condition")
 
