@@ -32,6 +32,7 @@ from eed.gait.phases import DS, SS, GaitPhase, PhaseTracker
 from eed.gait.problem import step_problem
 from eed.learning.config import LearnConfig
 from eed.learning.dataset import Dataset
+from eed.model.lookahead import LookaheadModel
 from eed.model.transition import TransitionModel
 from eed.observation import SensorFrame, leg_slice
 from eed.params import GaitParams, PlannerParams, RobotParams
@@ -40,6 +41,8 @@ from eed.planner.pmpc import PMPC, PMPCOptions
 from eed.states import STATE_FORMULATIONS, Measurements, measure
 
 PHASE_U = {DS: 1, SS: 2}
+LOOK = "LOOK"
+"""Key of the DS lookahead model (deviation L14) in the agent's models, beside "DS" and "SS"."""
 
 
 @dataclass
@@ -81,8 +84,8 @@ class WalkingAgent:
         self.delta = planner.delta_sim if delta is None else delta
         self.explore = explore
         self.options = pmpc_options or PMPCOptions(H=planner.H)
-        self.models: dict[str, TransitionModel] = dict(models or {})
-        self.planners = {ph: PMPC(mdl, self.options).prepare() for ph, mdl in self.models.items()}
+        self.models: dict[str, TransitionModel | LookaheadModel] = {}
+        self.set_models(models or {})
         self.on_command = None
         """Called with this step's command as soon as it is known, before the ahead plan: a robot
         sends it then (``HardwareEnv.send_now``), so the plan's time is not in the command's latency."""
@@ -95,9 +98,11 @@ class WalkingAgent:
 
     # --- model handling --------------------------------------------------------------------------
 
-    def set_models(self, models: dict[str, TransitionModel]) -> None:
+    def set_models(self, models: dict) -> None:
+        """``{"DS": TransitionModel, "SS": TransitionModel, "LOOK": LookaheadModel}`` (any may be absent)."""
         self.models = dict(models)
-        self.planners = {ph: PMPC(mdl, self.options).prepare() for ph, mdl in self.models.items()}
+        self.planners = {ph: PMPC(mdl, self.options).prepare() for ph, mdl in self.models.items()
+                         if ph in (DS, SS)}
 
     @property
     def gait(self) -> GaitParams:
@@ -156,15 +161,21 @@ class WalkingAgent:
         u_star = np.clip(box_now.u_star[0], lo, hi)
         pending = self._pending
         model = self.models.get(gp.phase)
+        plans_here = gp.phase in self.config.planned_phases()  # Deviation: L8 (option)
+        # Deviation: L14 (option): the DS kick comes from the learned lookahead model, chosen now
+        look = gp.phase == DS and self.config.ds_lookahead > 0 and plans_here
+        if look:
+            model = self.models.get(LOOK)
         if mode == "none":
             u, source = u_star, "u*"
-        elif pending is not None and pending.phase == gp.phase and pending.support == gp.support:
+        elif look and model is not None:
+            u, source = self._lookahead_kick(model, x, lo, hi, u_star)
+        elif not look and pending is not None and pending.phase == gp.phase and pending.support == gp.support:
             u, source = np.clip(pending.u, lo, hi), "plan"
-        elif model is None and self.explore and (self.config.plan_phases == "both" or gp.phase == SS):
+        elif model is None and self.explore and plans_here:
             u, source = self._rng.uniform(lo, hi), "explore"
         else:
             u, source = u_star, "u*"
-        plans_here = self.config.plan_phases == "both" or gp.phase == SS  # Deviation: L8 (option)
         if (self.explore and self.config.explore_noise > 0.0 and mode != "none" and plans_here
                 and source != "explore"):
             # Deviation: L11 (option): dither the learning trials' controls so that u is not a function
@@ -179,10 +190,19 @@ class WalkingAgent:
         # the control actually commanded, after the clamp, in task space (what the model learns from)
         u_real = self._realised(command, gp)
         self._pending = (self._plan_ahead(gp, x, u_real, mode, rate)
-                         if model is not None and mode != "none" and plans_here else None)
+                         if model is not None and mode != "none" and plans_here and not look else None)
         self._last = {"x": x, "u": u_real, "phase": gp.phase, "support": gp.support, "E": m.E.copy(),
                       "source": source, "pending": pending, "frame": frame_vector(frame)}
         return command
+
+    def _lookahead_kick(self, model: LookaheadModel, x, lo, hi, u_star) -> tuple[np.ndarray, str]:
+        """Deviation L14: the best of the model's candidate kicks in this step's box [lo, hi], planned
+        from the measured state (no ahead step: a 25-row prediction takes well under a millisecond);
+        u* if the prediction fails."""
+        try:
+            return np.array([model.choose(x, float(lo[0]), float(hi[0]))]), "plan"
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+            return u_star, "u*"
 
     def _realised(self, command: np.ndarray, gp: GaitPhase) -> np.ndarray:
         sl_sup = slice(2 * gp.support, 2 * gp.support + 2)

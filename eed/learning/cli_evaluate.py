@@ -16,12 +16,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
-def load_models(rundir) -> dict:
-    """The saved models of a run, ``{"DS": TransitionModel, "SS": ...}`` (phases without a file are
-    absent: the agent uses u* there)."""
+def load_models(rundir, trial: int | None = None) -> dict:
+    """The saved models of a run (the latest, or those fitted after ``trial``), ``{"DS":
+    TransitionModel, "SS": ..., "LOOK": LookaheadModel}`` (phases without a file are absent: the
+    agent uses u* there)."""
+    from eed.model.lookahead import LookaheadModel
     from eed.model.transition import TransitionModel
 
-    return {ph.upper(): TransitionModel.from_dict(arrays) for ph, arrays in rundir.load_models().items()}
+    kinds = {"ds": TransitionModel, "ss": TransitionModel, "look": LookaheadModel}
+    return {ph.upper(): kinds[ph].from_dict(arrays) for ph, arrays in rundir.load_models(trial).items()}
 
 
 def run(args) -> int:

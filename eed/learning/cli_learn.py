@@ -27,7 +27,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--fit", choices=FITS, default="nlml",
                         help="model hyperparameters: nlml (paper) or fixed-lengthscales (option L7)")
     parser.add_argument("--plan-phases", choices=PLAN_PHASES, default="both",
-                        help="plan in both phases (paper) or only in SS with u* in DS (option L8)")
+                        help="plan in both phases (paper), only in SS with u* in DS, or only in DS "
+                             "with u* in SS (option L8)")
+    parser.add_argument("--ds-lookahead", type=int, default=0, metavar="H",
+                        help="option L14: choose each DS kick with a learned model of the Eq. (21) loss "
+                             "over the next H steps (default 0: the paper's DS pMPC)")
     parser.add_argument("--explore-noise", type=float, default=0.0, metavar="SIGMA",
                         help="option L11: add U(-SIGMA*delta, SIGMA*delta) to every learning trial's "
                              "controls (default 0: the paper)")
@@ -63,7 +67,7 @@ def config_from_args(args) -> LearnConfig:
                        spring_damping=args.spring_damping, initial_speed=args.initial_speed,
                        fit=args.fit, plan_phases=args.plan_phases,
                        explore_noise=args.explore_noise, ss_torso_weight=args.ss_torso_weight,
-                       ss_torso_control=args.ss_torso_control)
+                       ss_torso_control=args.ss_torso_control, ds_lookahead=args.ds_lookahead)
 
 
 def run(args) -> int:

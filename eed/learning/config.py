@@ -16,7 +16,7 @@ from eed.params import param
 STATES = ("eed", "tde2", "standard")
 CONTROL_SPACES = ("state-aware", "full", "none")
 FITS = ("nlml", "fixed-lengthscales")
-PLAN_PHASES = ("both", "ss")
+PLAN_PHASES = ("both", "ss", "ds")
 TERRAINS = ("flat", "rough10", "rough15")
 
 
@@ -50,7 +50,8 @@ class LearnConfig:
     plan_phases: str = param(
         "both", "-", "-",
         "Sec. III-D plans in both phases ('both'); 'ss' (option, deviation L8) applies u* in DS and plans "
-        "only in SS (walking-notes: DS lasts 1-3 steps and no model predicted the DS energy sum)")
+        "only in SS (walking-notes: DS lasts 1-3 steps and no model predicted the DS energy sum); 'ds' "
+        "(option, L8) plans only in DS and applies u* in SS (the oracle's SS)")
     explore_noise: float = param(
         0.0, "sigma", "delta",
         "0 = the paper (controls are the plan or u*); > 0 (option, deviation L11): in every learning "
@@ -71,6 +72,12 @@ class LearnConfig:
         "K_T (theta_T - theta_T*), learned and planned like the others (tried because falls on rough "
         "ground end with the torso pitched over, which the swing controls barely move; measured: 1/30 "
         "walks vs No pMPC's 11/30 on 0-15 mm, results.md 'Session 3')")
+    ds_lookahead: int = param(
+        0, "H_L", "steps",
+        "0 = the paper (the DS kick is planned with the DS model, Eq. 2); > 0 (option, deviation L14): "
+        "the kick is the best of 25 in the state-aware box by a learned model of the Eq. (21) loss of "
+        "each of the next H_L steps on the leg supporting it (eed.model.lookahead; tried because the "
+        "replica-as-model oracle gained +30-40 points only with H = 16 steps scored across the lift-off)")
     spring_damping: float | None = param(
         None, "c", "N m s/rad", "replica default when None (eed.sim.robot.ReplicaParams); set for the harder condition")
 
@@ -92,8 +99,16 @@ class LearnConfig:
             raise ValueError(f"explore_noise must lie in [0, 1] (a fraction of delta), got {self.explore_noise}")
         if not (0.0 <= self.ss_torso_weight < float("inf")):
             raise ValueError(f"ss_torso_weight must be finite and >= 0, got {self.ss_torso_weight}")
+        if not 0 <= int(self.ds_lookahead) <= 80 or int(self.ds_lookahead) != self.ds_lookahead:
+            raise ValueError(f"ds_lookahead must be an integer number of steps in [0, 80], got {self.ds_lookahead}")
+        if self.ds_lookahead and self.plan_phases == "ss":
+            raise ValueError("ds_lookahead plans the DS kick: it needs plan_phases 'both' or 'ds', not 'ss'")
         if self.n_frequencies < 1:
             raise ValueError(f"n_frequencies must be >= 1, got {self.n_frequencies}")
+
+    def planned_phases(self) -> tuple[str, ...]:
+        """The phases whose controls are planned (deviation L8: ``plan_phases``)."""
+        return {"both": ("DS", "SS"), "ss": ("SS",), "ds": ("DS",)}[self.plan_phases]
 
     def speed_at(self, distance_m: float) -> float:
         """v_p at a walked distance: the fixed speed, or 0.3 / 0.7 m/s alternating every 5 m (Fig. 10)."""

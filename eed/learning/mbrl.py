@@ -76,10 +76,36 @@ def reset_kwargs(config: LearnConfig, seed: int) -> dict:
     return {"initial_speed": nominal_entry_speed(config) * spread}
 
 
-def fit_models(dataset: Dataset, config: LearnConfig) -> dict[str, TransitionModel]:
+def lookahead_data(out: RunDir, H: int) -> tuple[np.ndarray, np.ndarray]:
+    """Deviation L14: the lookahead samples (:func:`eed.model.lookahead.lookahead_samples`) of every
+    saved trial of a run, from the trial logs."""
+    from eed.model.lookahead import lookahead_samples
+
+    Zs, Ys = [], []
+    for path in out.trial_files():
+        with np.load(path, allow_pickle=False) as d:
+            if "log_x" not in d.files:
+                continue
+            Z, Y = lookahead_samples(d["log_x"], d["log_u"], d["log_phase"], d["log_E"],
+                                     d["log_E_star"], H)
+        Zs.append(Z)
+        Ys.append(Y)
+    if not Zs:
+        return np.zeros((0, 0)), np.zeros((0, H))
+    return np.vstack(Zs), np.vstack(Ys)
+
+
+def fit_models(dataset: Dataset, config: LearnConfig, out: RunDir | None = None) -> dict:
     """DS and SS models on every sample so far (Sec. III-D: "updated using samples collected from
-    all previous trials")."""
-    models = {}
+    all previous trials"); with ``config.ds_lookahead`` (deviation L14) also the DS lookahead model
+    ("LOOK") on the saved trial logs of ``out``."""
+    models: dict = {}
+    if config.ds_lookahead and out is not None:
+        from eed.model.lookahead import LookaheadModel
+
+        Z, Y = lookahead_data(out, config.ds_lookahead)
+        if len(Z) >= MIN_SAMPLES_TO_FIT:
+            models["LOOK"] = LookaheadModel(n_frequencies=config.n_frequencies, seed=config.seed).fit(Z, Y)
     for phase in ("DS", "SS"):
         X, U, Xn = dataset.buffer(phase).arrays()
         if len(X) >= MIN_SAMPLES_TO_FIT:
@@ -153,7 +179,7 @@ class Learner:
         self.progress = Progress(config.samples_s, progress)
         self._on_step = on_step
         if len(self.agent.dataset):
-            self.agent.set_models(fit_models(self.agent.dataset, config))
+            self.agent.set_models(fit_models(self.agent.dataset, config, out))
 
     def on_step(self, record: dict) -> None:
         """Forward a step record (with the run's samples so far) to the caller's hook (the viewer)."""
@@ -192,7 +218,7 @@ class Learner:
         self.out.save_trial(index, arrays(result.log), result.metrics())
         self.trials.append({"trial": index, **result.metrics()})
         t0 = time.perf_counter()
-        models = fit_models(self.agent.dataset, self.config)
+        models = fit_models(self.agent.dataset, self.config, self.out)
         self.agent.set_models(models)
         self.out.save_models({ph.lower(): m.to_dict() for ph, m in models.items()}, trial=index)
         self.trials[-1]["fit_s"] = round(time.perf_counter() - t0, 3)

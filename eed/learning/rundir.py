@@ -159,7 +159,8 @@ class RunDir:
             os.fsync(fh.fileno())
 
     def save_models(self, models: dict[str, dict[str, np.ndarray]], trial: int | None = None) -> None:
-        """``models = {"ds": arrays, "ss": arrays}`` (each from ``TransitionModel.to_dict()``), as the
+        """``models = {"ds": arrays, "ss": arrays}`` (each from ``TransitionModel.to_dict()``; "look":
+        ``LookaheadModel.to_dict()`` with deviation L14), as the
         latest models and, with ``trial``, also as the models fitted after that trial."""
         self.models.mkdir(parents=True, exist_ok=True)
         for phase, arrays in models.items():
@@ -170,7 +171,7 @@ class RunDir:
     def load_models(self, trial: int | None = None) -> dict[str, dict[str, np.ndarray]]:
         """The latest models, or those fitted after ``trial``."""
         out = {}
-        for phase in ("ds", "ss"):
+        for phase in ("ds", "ss", "look"):
             name = f"{phase}.npz" if trial is None else f"trial_{trial:04d}_{phase}.npz"
             f = self.models / name
             if f.exists():

@@ -112,6 +112,14 @@ VALUE_METHODS = (
      {"ss_torso_control": True, "ss_torso_weight": 1.0}),
     ("tde2sstorso", "TDE2, SS only, + support-hip control and torso term (L8, L12, L13)",
      {"state": "tde2", "plan_phases": "ss", "ss_torso_control": True, "ss_torso_weight": 1.0}),
+    # added at 17:13 UTC (session 4) before any of their sweep outcomes (one pilot run, seed 0 on 0-15 mm,
+    # was looked at), after the replica-as-model oracle gained +30-40 points only when each kick was
+    # scored over 16 steps across the lift-off with u* in SS: the kick from a learned model of those
+    # 16 step losses (L14), SS u* (L8 'ds'); 'lookdither' also dithers the learning trials' kicks (L11)
+    ("look", "DS kick from the learned 16-step loss model, u* in SS (L8, L14)",
+     {"ds_lookahead": 16, "plan_phases": "ds"}),
+    ("lookdither", "as look, learning trials' kicks dithered by +-0.5 delta (L8, L11, L14)",
+     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5}),
 )
 VALUE = Experiment("value", "Learning adds value? Ours vs No pMPC on the same seeds", tuple(
     Variant(f"{m}-{c}", f"{mlabel}; {clabel}", {**mo, **co})
@@ -221,18 +229,13 @@ def evaluate_task(run_dir: str, trial: int | None, n: int, overrides_json: str, 
     from eed.learning.cli_evaluate import load_models
     from eed.learning.mbrl import evaluate_models, make_env
     from eed.learning.rundir import RunDir
-    from eed.model.transition import TransitionModel
 
     cache = _cache(run_dir, cache_name)
     if cache.exists():
         return json.loads(cache.read_text())
     rd = RunDir(run_dir)
     config = dataclasses.replace(rd.config(), **json.loads(overrides_json))
-    if trial is None:
-        models = load_models(rd)
-    else:
-        arrays = rd.load_models(trial=trial)
-        models = {ph.upper(): TransitionModel.from_dict(a) for ph, a in arrays.items()}
+    models = load_models(rd, trial)
     if not models and config.control_space != "none":
         raise FileNotFoundError(f"{run_dir}: no models saved for trial {trial}")
     result = evaluate_models(config, models, make_env(config), n=n, seed_offset=seed_offset)
