@@ -42,6 +42,9 @@ def add_arguments(parser) -> None:
                              "simulator's (central differences of the replica along a u*-driven trial)")
     parser.add_argument("--falls", action="store_true",
                         help="instead: how the run's failed trials fail (torso pitch-over vs hip drop)")
+    parser.add_argument("--lookahead", action="store_true",
+                        help="instead (an L14 run): does the learned lookahead model rank the DS kicks "
+                             "as the replica does? (one evaluation walk, each state's kicks simulated)")
 
 
 def run(args) -> int:
@@ -51,6 +54,10 @@ def run(args) -> int:
         return _sensitivity(args)
     if args.falls:
         return _falls(args)
+    if args.lookahead:
+        from eed.learning import lookahead_check as lc
+
+        return _report(args, lc.check, lambda r: r, lc.format_check)
     try:
         options = dg.DiagnoseOptions(fractions=_fractions(args.fractions), test_fraction=args.test_fraction,
                                      horizon=args.horizon, n_frequencies=args.frequencies,

@@ -112,7 +112,7 @@ VALUE_METHODS = (
      {"ss_torso_control": True, "ss_torso_weight": 1.0}),
     ("tde2sstorso", "TDE2, SS only, + support-hip control and torso term (L8, L12, L13)",
      {"state": "tde2", "plan_phases": "ss", "ss_torso_control": True, "ss_torso_weight": 1.0}),
-    # added at 17:13 UTC (session 4) before any of their sweep outcomes (one pilot run, seed 0 on 0-15 mm,
+    # added at 16:47 UTC (session 4) before any of their sweep outcomes (one pilot run, seed 0 on 0-15 mm,
     # was looked at), after the replica-as-model oracle gained +30-40 points only when each kick was
     # scored over 16 steps across the lift-off with u* in SS: the kick from a learned model of those
     # 16 step losses (L14), SS u* (L8 'ds'); 'lookdither' also dithers the learning trials' kicks (L11)

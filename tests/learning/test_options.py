@@ -118,3 +118,60 @@ def test_torso_control_is_a_third_ss_control_that_the_data_and_run_dir_keep(expl
     np.testing.assert_array_equal(back.ss.arrays()[1], dataset.ss.arrays()[1])
     with pytest.raises(ValueError):
         rd.load_dataset(dataset.D)  # 2-control buffers refuse 3-control samples
+
+
+def test_lookahead_option_is_validated_and_off_by_default():
+    assert LearnConfig().ds_lookahead == 0 and LearnConfig().planned_phases() == ("DS", "SS")
+    assert LearnConfig(plan_phases="ds").planned_phases() == ("DS",)
+    for bad in (dict(ds_lookahead=-1), dict(ds_lookahead=81), dict(ds_lookahead=2.5),
+                dict(ds_lookahead=16, plan_phases="ss")):
+        with pytest.raises(ValueError):
+            LearnConfig(**bad)
+    on = LearnConfig(ds_lookahead=16, plan_phases="ds")
+    assert LearnConfig.from_json(on.to_json()) == on
+
+
+def test_lookahead_run_learns_saves_and_uses_its_kick_model(tmp_path):
+    """A short L14 run: the lookahead model is fitted from the trial logs, saved, reloaded, and its
+    choice is the DS kick of an evaluation step (SS stays u* with plan_phases 'ds')."""
+    from eed.gait.phases import DS, SS
+    from eed.learning.agent import LOOK, WalkingAgent
+    from eed.learning.cli_evaluate import load_models
+    from eed.learning.mbrl import Learner, lookahead_data, make_env, reset_kwargs, trial_seed
+    from eed.model.lookahead import LookaheadModel
+
+    cfg = LearnConfig(samples_s=8.0, seed=3, max_trial_s=4.0, ds_lookahead=6, plan_phases="ds")
+    rd = RunDir(tmp_path / "run")
+    learner = Learner(cfg, rd, progress=False)
+    learner.run_one()  # first trial: DS kicks explored, no model yet
+    assert isinstance(learner.agent.models.get(LOOK), LookaheadModel)
+    Z, Y = lookahead_data(rd, 6)
+    assert Z.shape[1] == learner.agent.layout.dim() + 1 and Y.shape[1] == 6 and len(Z) >= 10
+    models = load_models(rd)
+    assert set(models) >= {"DS", "SS", LOOK} and models[LOOK].H == 6
+    env = make_env(cfg)
+    calls = []
+    choose = models[LOOK].choose
+
+    def spy(x, lo, hi):
+        calls.append((lo, hi, choose(x, lo, hi)))
+        return calls[-1][2]
+
+    models[LOOK].choose = spy
+    agent = WalkingAgent(cfg, models, explore=False)
+    seed = trial_seed(cfg, 7)
+    frame = env.reset(seed=seed, **reset_kwargs(cfg, seed))
+    agent.begin_trial(frame, 7)
+    sources = {DS: set(), SS: set()}
+    for _ in range(80):
+        command = agent.act(frame)
+        last = agent._last
+        sources[last["phase"]].add(last["source"])
+        if last["phase"] == DS:  # the commanded kick is the model's choice, inside the step's box
+            lo, hi, chosen = calls[-1]
+            assert lo <= chosen <= hi and last["u"][0] == pytest.approx(chosen, abs=1e-9)
+        frame = env.step(command)
+        agent.observe(frame)
+        if env.termination(frame) is not None:
+            break
+    assert sources[DS] == {"plan"} and sources[SS] == {"u*"}

@@ -1,0 +1,152 @@
+"""Does the learned lookahead model (deviation L14) rank the kicks as the replica does?
+
+The L14 planner picks, at each DS step, the kick whose *predicted* 16-step Eq. (21) loss is smallest.
+It helps only if the model's ranking of the kicks at a fixed state matches the truth, which a good
+out-of-sample fit does not guarantee (in closed-loop data the kick is nearly a function of the state;
+:mod:`eed.learning.sensitivity` shows that trap for the one-step models). So this measures the ranking
+directly against the replica:
+
+* an evaluation walk with the run's final models (no learning, trial ``EVAL_TRIAL``) in the run's
+  condition; at every DS step it reaches,
+* ``K`` kicks spread over that step's state-aware box are scored twice: by the model
+  (``LookaheadModel.loss``) and by simulating each on a copy of the replica for H steps, each step's
+  loss measured on the leg supporting it, with the agent's own policy afterwards
+  (:func:`eed.learning.oracle.rollout_loss`, ``follow_support``);
+* per state: the rank correlation of the two scores over the K kicks, and the replica's loss of the
+  model's choice, of u* and of the best kick (the *regret* of a choice = its loss minus the best's).
+
+Summary: the median rank correlation, the mean regret of the model's choice against u*'s, and the
+share of states where the model's choice scored better / worse than u* on the replica.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from eed import kinematics
+from eed.gait.phases import DS
+from eed.gait.reference import ds_reference
+from eed.observation import leg_slice
+from eed.states import measure
+
+EVAL_TRIAL = 20_000
+"""Trial index (seed) of the checked walk: not a learning or evaluation trial's start."""
+
+
+def _rank(a: np.ndarray) -> np.ndarray:
+    r = np.empty(a.size)
+    r[np.argsort(a, kind="stable")] = np.arange(a.size)
+    return r
+
+
+def rank_correlation(a, b) -> float:
+    """Spearman's rank correlation of two score vectors (NaN if either is constant)."""
+    ra, rb = _rank(np.asarray(a, float)), _rank(np.asarray(b, float))
+    if np.std(ra) == 0 or np.std(rb) == 0 or np.ptp(a) == 0 or np.ptp(b) == 0:
+        return float("nan")
+    return float(np.corrcoef(ra, rb)[0, 1])
+
+
+class _CheckingAgent:
+    """The run's agent; at each DS step (at most ``max_states``) it scores K kicks by the model and
+    by the replica before acting as usual."""
+
+    _OWN = ("agent", "env", "K", "max_states", "rows")
+
+    def __init__(self, agent, env, candidates: int, max_states: int):
+        self.agent, self.env, self.K, self.max_states = agent, env, candidates, max_states
+        self.rows: list[dict] = []
+
+    def __getattr__(self, name):  # begin_trial, observe, com_from_support ...
+        return getattr(self.agent, name)
+
+    def __setattr__(self, name, value):  # distance, on_command: the agent's
+        if name in self._OWN:
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self.agent, name, value)
+
+    def act(self, frame):
+        from eed.learning.oracle import ds_rollout_loss
+
+        ag = self.agent
+        look = ag.models.get("LOOK")
+        command = ag.act(frame)
+        gp = ag.tracker.state
+        if look is None or gp.phase != DS or len(self.rows) >= self.max_states:
+            return command
+        x = ag._last["x"]
+        m = measure(frame, gp.support, ag.robot)
+        rate = m.sup.psi_dot + frame.theta_T_dot
+        phi_act = float(kinematics.task_from_local(*frame.theta_act[leg_slice(gp.support)],
+                                                   ag.robot.theta_knee)[0])
+        box = ag._problem(gp.phase, x, rate, "state-aware", 1, phi_act).box
+        lo, hi, u_star = float(box.lo[0][0]), float(box.hi[0][0]), float(box.u_star[0][0])
+        u_star = min(max(u_star, lo), hi)
+        kicks = np.linspace(lo, hi, self.K)
+        H = ag.config.ds_lookahead
+        E_star = ds_reference(ag.robot, ag.gait).E_star
+        true = np.array([ds_rollout_loss(self.env, ag, frame, float(u), H, E_star, True)
+                         for u in np.r_[kicks, u_star]])
+        pred = look.loss(x, kicks)
+        chosen = int(np.argmin(pred))
+        best = float(true[:-1].min())
+        self.rows.append({"rank_corr": rank_correlation(pred, true[:-1]),
+                          "loss_model_choice": float(true[chosen]), "loss_u_star": float(true[-1]),
+                          "loss_best": best, "kick_model": float(kicks[chosen]), "u_star": u_star})
+        return command
+
+
+def check(run_dir, candidates: int = 9, max_states: int = 150) -> dict:
+    """The ranking check of a saved L14 run's final models (module docstring)."""
+    from eed.learning.agent import WalkingAgent
+    from eed.learning.cli_evaluate import load_models
+    from eed.learning.mbrl import make_env, planner_options, reset_kwargs, trial_seed
+    from eed.learning.rundir import RunDir
+    from eed.learning.trial import run_trial
+
+    rd = RunDir(run_dir)
+    config = rd.config()
+    if not config.ds_lookahead:
+        raise ValueError(f"{run_dir}: not a --ds-lookahead run (deviation L14)")
+    models = load_models(rd)
+    if "LOOK" not in models:
+        raise FileNotFoundError(f"{run_dir}: no saved lookahead model (models/look.npz)")
+    env = make_env(config)
+    agent = _CheckingAgent(WalkingAgent(config, models, explore=False, pmpc_options=planner_options(False)),
+                           env, candidates, max_states)
+    seed = trial_seed(config, EVAL_TRIAL)
+    result = run_trial(env, agent, trial=EVAL_TRIAL, seed=seed, target_distance=config.target_distance,
+                       max_steps=int(config.max_trial_s * 40), reset_kwargs=reset_kwargs(config, seed))
+    return {"run": str(run_dir), "walk": {"success": result.success, "distance_m": round(result.distance_m, 3),
+                                          "reason": result.reason},
+            "candidates": candidates, "horizon": config.ds_lookahead, "states": agent.rows,
+            "summary": summarise(agent.rows)}
+
+
+def summarise(rows: list[dict]) -> dict:
+    if not rows:
+        return {"states": 0}
+    rc = np.array([r["rank_corr"] for r in rows])
+    model = np.array([r["loss_model_choice"] for r in rows])
+    ustar = np.array([r["loss_u_star"] for r in rows])
+    best = np.array([r["loss_best"] for r in rows])
+    return {"states": len(rows), "rank_corr_median": float(np.nanmedian(rc)) if np.isfinite(rc).any() else None,
+            "regret_model": float(np.mean(model - best)), "regret_u_star": float(np.mean(ustar - best)),
+            "model_better_than_u_star": float(np.mean(model < ustar - 1e-9)),
+            "model_worse_than_u_star": float(np.mean(model > ustar + 1e-9))}
+
+
+def format_check(report: dict) -> str:
+    s, w = report["summary"], report["walk"]
+    if not s.get("states"):
+        return f"{report['run']}: the walk reached no DS step with a lookahead model"
+    return "\n".join([
+        f"Lookahead model (L14) vs the replica on {s['states']} DS states of one evaluation walk "
+        f"({w['distance_m']} m, {w['reason']}); {report['candidates']} kicks per state, H = {report['horizon']}",
+        f"  median rank correlation, model vs replica loss over the kicks: {s['rank_corr_median']:+.2f}",
+        f"  mean regret on the replica (loss - best kick's): model's choice {s['regret_model']:.3f}, "
+        f"u* {s['regret_u_star']:.3f}",
+        f"  model's choice better than u* on the replica in {100 * s['model_better_than_u_star']:.0f} % "
+        f"of states, worse in {100 * s['model_worse_than_u_star']:.0f} %",
+    ])
