@@ -150,3 +150,55 @@ def format_check(report: dict) -> str:
         f"  model's choice better than u* on the replica in {100 * s['model_better_than_u_star']:.0f} % "
         f"of states, worse in {100 * s['model_worse_than_u_star']:.0f} %",
     ])
+
+
+def compare_targets(train_dirs, test_dirs, H: int = 16, n_frequencies: int = 100) -> dict:
+    """Out-of-sample quality of the two targets L14 could learn, fitted on the trial logs of
+    ``train_dirs`` and tested on those of ``test_dirs`` (other seeds): the absolute energy error
+    ``|E*_t - 1^T E_{t+k}|`` and the step loss ``-exp(-|.|)`` (the one it learns), same inputs. Per horizon step k,
+    the RMSE normalised by the test targets' standard deviation (1 = no better than a constant), and
+    R^2 of the summed loss over the H steps (what the kick is chosen by)."""
+    from eed.learning.mbrl import lookahead_data
+    from eed.learning.rundir import RunDir
+    from eed.model.lgmff import LGMFF
+
+    def load(dirs, target):
+        parts = [lookahead_data(RunDir(d), H, target) for d in dirs]
+        parts = [p for p in parts if len(p[0])]
+        if not parts:
+            raise FileNotFoundError(f"no DS steps in the trial logs of {list(dirs)}")
+        return np.vstack([p[0] for p in parts]), np.vstack([p[1] for p in parts])
+
+    out: dict = {"H": H}
+    for target in ("loss", "abs_error"):
+        (Ztr, ytr), (Zte, yte) = load(train_dirs, target), load(test_dirs, target)
+        mean, _ = LGMFF(n_frequencies, 0).fit(Ztr, ytr).predict(Zte)
+        nrmse = np.sqrt(np.mean((mean - yte) ** 2, axis=0)) / np.maximum(yte.std(axis=0), 1e-12)
+        out[target] = {"nrmse_per_step": [round(float(v), 3) for v in nrmse],
+                       "test_quantiles_p50_p99": [round(float(np.quantile(yte, q)), 3) for q in (0.5, 0.99)]}
+        if target == "loss":
+            out.update(train_samples=len(Ztr), test_samples=len(Zte))
+            s_true, s_pred = yte.sum(axis=1), mean.sum(axis=1)
+            out["loss"]["summed_r2"] = round(float(1.0 - np.mean((s_true - s_pred) ** 2) / s_true.var()), 3)
+    return out
+
+
+def main(argv=None) -> int:
+    import argparse
+    import json
+
+    p = argparse.ArgumentParser(prog="python -m eed.learning.lookahead_check",
+                                description="L14 lookahead model checks (see eed diagnose DIR --lookahead)")
+    p.add_argument("--compare-targets", nargs="+", metavar="TRAIN_DIR", required=True,
+                   help="run directories to fit on")
+    p.add_argument("--test", nargs="+", metavar="TEST_DIR", required=True, help="run directories to test on")
+    p.add_argument("--horizon", type=int, default=16)
+    args = p.parse_args(argv)
+    print(json.dumps(compare_targets(args.compare_targets, args.test, args.horizon), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

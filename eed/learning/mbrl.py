@@ -76,7 +76,7 @@ def reset_kwargs(config: LearnConfig, seed: int) -> dict:
     return {"initial_speed": nominal_entry_speed(config) * spread}
 
 
-def lookahead_data(out: RunDir, H: int) -> tuple[np.ndarray, np.ndarray]:
+def lookahead_data(out: RunDir, H: int, target: str = "loss") -> tuple[np.ndarray, np.ndarray]:
     """Deviation L14: the lookahead samples (:func:`eed.model.lookahead.lookahead_samples`) of every
     saved trial of a run, from the trial logs."""
     from eed.model.lookahead import lookahead_samples
@@ -87,7 +87,7 @@ def lookahead_data(out: RunDir, H: int) -> tuple[np.ndarray, np.ndarray]:
             if "log_x" not in d.files:
                 continue
             Z, Y = lookahead_samples(d["log_x"], d["log_u"], d["log_phase"], d["log_E"],
-                                     d["log_E_star"], H)
+                                     d["log_E_star"], H, target)
         Zs.append(Z)
         Ys.append(Y)
     if not Zs:

@@ -40,13 +40,16 @@ DS_CODE = 0
 """The step log's ``phase`` value of a DS step (:meth:`eed.learning.agent.WalkingAgent.observe`)."""
 
 
-def lookahead_samples(x, u, phase, E, E_star, H: int) -> tuple[np.ndarray, np.ndarray]:
+def lookahead_samples(x, u, phase, E, E_star, H: int, target: str = "loss") -> tuple[np.ndarray, np.ndarray]:
     """``(Z (N, D + 1), Y (N, H))`` from one trial's step log: every DS step t gives
     ``z = [x_t, u_t]`` and ``y_k = -exp(-|E*_t - sum(E_{t+k})|)`` (k = 1..H, padded with the last step).
 
     ``x`` (T, D) states, ``u`` (T, >= 1) controls (the kick is column 0 in DS), ``phase`` (T,) codes,
     ``E`` (T, 4) energies on each step's support leg, ``E_star`` (T,) target energies.
+    ``target="abs_error"`` gives ``|E*_t - sum(E_{t+k})|`` instead (for the comparison of targets).
     """
+    if target not in ("loss", "abs_error"):
+        raise ValueError(f"target must be 'loss' or 'abs_error', got {target!r}")
     x, u, E = (np.asarray(a, dtype=float) for a in (x, u, E))
     phase, E_star = np.asarray(phase).reshape(-1), np.asarray(E_star, dtype=float).reshape(-1)
     T = x.shape[0]
@@ -63,7 +66,9 @@ def lookahead_samples(x, u, phase, E, E_star, H: int) -> tuple[np.ndarray, np.nd
         return np.zeros((0, x.shape[1] + 1)), np.zeros((0, H))
     ahead = np.minimum(ds[:, None] + np.arange(1, H + 1)[None, :], T - 1)
     Z = np.hstack([x[ds], u[ds, :1]])
-    Y = -np.exp(-np.abs(E_star[ds, None] - total[ahead]))
+    Y = np.abs(E_star[ds, None] - total[ahead])
+    if target == "loss":
+        Y = -np.exp(-Y)
     keep = np.all(np.isfinite(Z), axis=1) & np.all(np.isfinite(Y), axis=1)
     return Z[keep], Y[keep]
 

@@ -93,3 +93,13 @@ def test_round_trip_predicts_the_same(bowl):
     for a, b in zip(bowl.predict(x, u), back.predict(x, u)):
         np.testing.assert_array_equal(a, b)
     assert back.candidates == bowl.candidates and back.H == 2
+
+
+def test_abs_error_target_is_the_loss_before_the_exponential():
+    x, u, phase, E, E_star = _log()
+    _, L = lookahead_samples(x, u, phase, E, E_star, H=3)
+    _, A = lookahead_samples(x, u, phase, E, E_star, H=3, target="abs_error")
+    np.testing.assert_allclose(L, -np.exp(-A))
+    assert np.all(A >= 0)
+    with pytest.raises(ValueError):
+        lookahead_samples(x, u, phase, E, E_star, H=3, target="signed")
