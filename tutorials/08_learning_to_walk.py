@@ -267,6 +267,44 @@ summary_f = falls.summary(failures)
 assert summary_f["failures"] == len(failures) and summary_f["torso_over"] <= len(failures)
 
 # %% [markdown]
+# ## 4d. A model that predicts across the lift-off (option L14)
+#
+# The paper's DS model predicts DS states, measured with the DS support leg; it cannot say what a kick
+# does after the lift-off, where the oracle found the value. `eed learn --ds-lookahead 16` learns that
+# directly: `eed.model.lookahead` turns every DS step $t$ of the trial logs into an input
+# $[x_t, u_t]$ and the 16 step losses $-\exp(-|E^* - \mathbf 1^\top \mathbf E_{t+k}|)$, $k = 1..16$, each measured on the
+# leg that supports step $t+k$, and fits one LGM-FF to them; the kick is the best of 25 in the
+# state-aware box by the summed predicted loss. It learns the bounded loss, not the energy error,
+# because the error is heavy-tailed (falls give hundreds of J) and did not predict out of sample
+# (`papers/kuo2023_eed/model_quality.md`, section 9). Here it is fitted to this run's logs (a run
+# *without* the option: any run's logs have what it needs), and we look at what it predicts for the
+# kicks of a few DS states. `eed diagnose DIR --lookahead` checks such a model against the replica,
+# kick by kick; on 0-15 mm ground its ranking of the kicks agreed with the replica's (median rank
+# correlation 0.91-0.97), and the option walked 18/30 starts where u* walked 11/30 (results.md,
+# "Session 4").
+
+# %%
+from eed.learning.mbrl import lookahead_data
+from eed.model.lookahead import LookaheadModel
+
+Z_look, Y_look = lookahead_data(out, 16)
+print(f"{len(Z_look)} DS steps, each with 16 step losses (mean {Y_look.mean():.2f}, in [-1, 0])")
+look = LookaheadModel(n_frequencies=config.n_frequencies, seed=0).fit(Z_look, Y_look)
+fig, ax = plt.subplots(figsize=(6, 3.6))
+rows = np.linspace(0, len(Z_look) - 1, min(4, len(Z_look))).astype(int)
+for i in rows:
+    x_i, u_i = Z_look[i, :-1], Z_look[i, -1]
+    kicks = np.linspace(u_i - 1.2, u_i + 1.2, 25)          # delta = 1.2 rad/s around the applied kick
+    ax.plot(kicks, look.loss(x_i, kicks), label=f"DS step {i}")
+    ax.plot([u_i], look.loss(x_i, [u_i]), "k.", ms=6)
+ax.set_xlabel("kick phi_sup_dot (rad/s)"), ax.set_ylabel("predicted 16-step loss (sum)")
+ax.set_title("lookahead model: the kick's predicted consequences (dot: the kick applied)", fontsize=9)
+ax.legend(fontsize=7)
+fig.tight_layout()
+save(fig, "tutorial_08_lookahead")
+assert np.all((Y_look <= 0) & (Y_look >= -1))
+
+# %% [markdown]
 # ## 5. Watching it live
 #
 # `eed learn --view` starts a viser server on 127.0.0.1:8080 and streams every step: the replica in 3-D,
