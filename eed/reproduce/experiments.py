@@ -120,7 +120,7 @@ VALUE_METHODS = (
      {"ds_lookahead": 16, "plan_phases": "ds"}),
     ("lookdither", "as look, learning trials' kicks dithered by +-0.5 delta (L8, L11, L14)",
      {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5}),
-    # added at 17:22 UTC (session 4) after the look/lookdither sweep at 120 s (rough15 18/30, +23 pp),
+    # added at 17:21 UTC (session 4) after the look/lookdither sweep at 120 s (rough15 18/30, +23 pp),
     # before any of its outcomes: the oracle's success grew with the horizon (H = 3, 8, 16: 6, 16, 23
     # of 30), so the same with 24 steps (600 ms)
     ("lookdither24", "as lookdither with a 24-step (600 ms) lookahead (L8, L11, L14)",
