@@ -125,7 +125,7 @@ VALUE_METHODS = (
     # of 30), so the same with 24 steps (600 ms)
     ("lookdither24", "as lookdither with a 24-step (600 ms) lookahead (L8, L11, L14)",
      {"ds_lookahead": 24, "plan_phases": "ds", "explore_noise": 0.5}),
-    # added at 17:53 UTC (session 4) before any of its outcomes, after `eed diagnose --lookahead` found
+    # added at 17:49 UTC (session 4) before any of its outcomes, after `eed diagnose --lookahead` found
     # lookdither's chosen kick on the upper edge of the state-aware box (u* + delta, a softer kick) in
     # 71-78 % of the DS states of 4 seeds, and the replica-as-model oracle's on a bound in 50 %: the
     # same kick model searching the whole actuator range (the "standard pMPC" box of Sec. V-A2)
