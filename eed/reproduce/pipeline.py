@@ -36,7 +36,8 @@ def run_target(args, command: str, executor=None, learn_fn=None, evaluate_fn=Non
         failed += [{"run_dir": a.run_dir, "error": o["error"]} for a, o in zip(todo, outcomes) if not o["ok"]]
     done = [a for a in atts if ex.is_finished(a.run_dir)]
     checkpoints = _checkpoints(args, exp, budget)
-    evals, eval_failed = _evaluations(args, exp, done, checkpoints, executor, evaluate_fn or ex.evaluate_task)
+    evals, eval_failed = _evaluations(args, exp, done, checkpoints, executor, evaluate_fn or ex.evaluate_task,
+                                      chosen)
     failed += eval_failed
     from eed.reproduce.value import value_figure
 
@@ -75,10 +76,11 @@ def _checkpoints(args, exp: ex.Experiment, budget: float) -> list[float]:
     return [min(d, budget) for d in cps]
 
 
-def _evaluations(args, exp, done, checkpoints, executor, evaluate_fn) -> tuple[dict, list]:
+def _evaluations(args, exp, done, checkpoints, executor, evaluate_fn, chosen=None) -> tuple[dict, list]:
     """Evaluation outcomes ``{(run_dir, d): dict}``: the closing evaluation at the full budget, the
     models after the checkpoint trial otherwise (when the run keeps per-trial models), and Fig. 10's
-    cross-performing ``{(run_dir, "cross"): dict}``."""
+    cross-performing ``{(run_dir, "cross"): dict}``. For ``value`` the earlier checkpoints (a learning
+    curve) are evaluated only when ``--checkpoints`` asks, for the ``chosen`` variants."""
     # Interpretation P1: the success at d is an evaluation of the models after the trial reaching d
     evals, jobs, keys = {}, [], []
     for a in done:
@@ -90,7 +92,9 @@ def _evaluations(args, exp, done, checkpoints, executor, evaluate_fn) -> tuple[d
                 continue
             if k == len(metrics) - 1:
                 evals[(a.run_dir, d)] = summary["evaluation"]  # the closing evaluation: same models
-            elif ex.has_trial_models(a.run_dir, k) and exp.name in ("fig5", "fig7", "fig9", "fig10"):
+            elif ex.has_trial_models(a.run_dir, k) and (
+                    exp.name in ("fig5", "fig7", "fig9", "fig10")
+                    or (exp.name == "value" and args.checkpoints and (chosen is None or a.variant in chosen))):
                 if args.analyse_only and not (Path(a.run_dir) / "reproduce" / f"eval_trial{k:04d}.json").exists():
                     continue
                 jobs.append((a.run_dir, k, 1, "{}", f"eval_trial{k:04d}"))

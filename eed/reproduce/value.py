@@ -124,6 +124,7 @@ def value_figure(args, exp, atts, done, checkpoints, evals, out: Path, command: 
                 summary[cond].setdefault("objective", {})[m] = o
                 obj_rows.append([clabel, mlabel, len(dirs), o["ss_steps"], f"{o['rms_phi_deg']:.2f}",
                                  f"{o['rms_psi_deg']:.2f}", o["ds_steps"], f"{o['mean_abs_dE_J']:.3f}"])
+    curve_rows = _curve_rows(rows, checkpoints, atts[0].config.samples_s)
     _plot(out / "value.png", summary, f"{exp.title} ({len(done)} finished attempts, "
           f"{atts[0].config.samples_s:g} s of samples, {ex.VALUE_TRIALS} evaluation walks each)")
     text = (f"### {exp.title}\n\nSuccess of the evaluation walks (final models, {ex.VALUE_TRIALS} walks per "
@@ -136,10 +137,34 @@ def value_figure(args, exp, atts, done, checkpoints, evals, out: Path, command: 
             + tables.markdown_table(["Condition", "Method", "attempts", "SS steps", "RMS phi_swg - phi* (deg)",
                                      "RMS psi^w_swg - S_psi (deg)", "DS steps", "mean abs(E_sum - E*) (J)"],
                                     obj_rows)
+            + (("\nLearning curves (`--checkpoints`): the success of one evaluation walk (trial 10 000's "
+                "start) with the models saved after the trial in which the samples first reached each "
+                "duration (interpretation P1), over the seeds evaluated.\n\n"
+                + tables.markdown_table(["Condition", "Method"] + [f"{d:g} s" for d in checkpoints], curve_rows))
+               if curve_rows else "")
             + f"\n{tables.provenance(command)}.\n")
     (out / "value.md").write_text(text)
     return {"markdown": text, "files": [str(out / "value.png"), str(out / "value.csv"), str(out / "value.md")],
             "rows": rows, "summary": summary}
+
+
+def _curve_rows(rows: list[dict], checkpoints: list[float], budget: float) -> list[list[str]]:
+    """Per condition and method with evaluated earlier checkpoints: ``k/n`` seeds walking at each."""
+    early = [d for d in checkpoints if d < budget]
+    out = []
+    for cond, clabel, _ in ex.VALUE_CONDITIONS:
+        for m, mlabel, _ in ex.VALUE_METHODS:
+            mine = [r for r in rows if r["variant"] == f"{m}-{cond}"]
+            if not any(r.get(f"source_at_{d:g}s") == "eval" for r in mine for d in early):
+                continue
+            cells = []
+            for d in checkpoints:
+                got = [r[f"success_at_{d:g}s"] for r in mine
+                       if r.get(f"source_at_{d:g}s") == "eval" or (d >= budget and r.get("eval_success") is not None)]
+                got = [bool(g) for g in got if g is not None]
+                cells.append(tables.rate_text(sum(got), len(got)) if got else "-")
+            out.append([clabel, mlabel] + cells)
+    return out
 
 
 def _plot(path: Path, summary: dict, title: str) -> None:

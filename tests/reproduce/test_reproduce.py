@@ -329,6 +329,28 @@ def test_variants_option_runs_only_the_chosen_and_rejects_unknown(tmp_path):
         pipeline.run_target(bad, "test", learn_fn=fake_learn, evaluate_fn=fake_value_evaluate)
 
 
+def test_value_checkpoints_give_a_learning_curve_for_the_chosen_variants_only(tmp_path):
+    CALLS.clear()
+    EVALS.clear()
+    base = ("value", "--attempts", "3", "--samples", "120", "--out", str(tmp_path), "--workers", "1")
+    pipeline.run_target(parse(*base, "--variants", "nopmpc-rough15,ours-rough15"), "test",
+                        learn_fn=fake_learn, evaluate_fn=fake_value_evaluate)
+    assert not any(e[3].startswith("eval_trial") for e in EVALS)  # no --checkpoints: no curve
+    EVALS.clear()
+    r = pipeline.run_target(parse(*base, "--variants", "ours-rough15", "--checkpoints", "30,120"), "test",
+                            learn_fn=fake_learn, evaluate_fn=fake_value_evaluate)
+    curve = [e for e in EVALS if e[3].startswith("eval_trial")]
+    # the models after trial 0 (30 s of samples) of each chosen attempt, nothing for No pMPC
+    assert sorted(e[:4] for e in curve) == [("ours-rough15", f"seed_{k}", 0, "eval_trial0000") for k in range(3)]
+    row = next(x for x in r["rows"] if x["variant"] == "ours-rough15" and x["seed"] == 0)
+    assert row["source_at_30s"] == "eval" and row["success_at_30s"] is True
+    md = (tmp_path / "value.md").read_text()
+    line = next(ln for ln in md.splitlines() if ln.startswith("| 0-15 mm") and "Ours (paper-faithful)" in ln
+                and "Learning curves" not in ln and ln.count("|") == 5)
+    # seeds 0 and 2 walk at 30 s (the fake evaluation) and at 120 s (fake_learn's closing evaluation)
+    assert line.split("|")[3].strip() == "2/3 = 67 %" and line.split("|")[4].strip() == "2/3 = 67 %"
+
+
 def test_objective_stats_scores_planned_and_u_star_steps_not_exploration(tmp_path):
     from eed.gait.reference import swing_reference
     from eed.learning.rundir import RunDir
