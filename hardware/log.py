@@ -10,10 +10,12 @@ Why this format: JSON keeps every record self-describing and readable by the vis
 tutorials and any other language without this package (msgpack is not installed, and a schema in
 struct+numpy bytes would have to be versioned by hand for every new planner output); the binary
 length + CRC framing is what makes a torn tail detectable, which plain JSON lines cannot promise.
-Each record is handed to the OS as soon as it is appended (a SIGKILL loses nothing already
-appended; at 40 Hz a record is ~1 kB, so ~100 write calls per second cost well under 1 ms), and a
-background thread calls ``os.fsync`` every ``fsync_interval`` = 1 s, so a power cut loses at most
-~1 s (fsync itself takes ~12 ms, up to 100 ms, here: it must not run inside the 40 Hz loop).
+Each record is encoded when it is appended and handed to the OS by a writer thread within
+milliseconds (a SIGKILL loses only the records still queued: ~2 ms of them measured), which also
+calls ``os.fsync`` every ``fsync_interval`` = 1 s, so a power cut loses at most ~1 s. Neither runs in
+the caller's 40 Hz loop: fsync takes ~12 ms, up to 100 ms, here, and a plain ``write(2)`` of a 4 kB
+step now and then stalls for 10-50 ms on this VM's disk (measured session 4: 2-4 of ~770 writes in
+20 s, while a loop without writes beside it never passed 2 ms).
 
 Readers stop at the first incomplete or corrupt record and say so (``LogContents.truncated``).
 Arrays are stored as ``{"$nd": dtype, "shape": [...], "data": [...]}`` and come back as numpy
@@ -22,6 +24,7 @@ arrays; non-finite floats as ``{"$f": "inf"}`` (JSON has no inf/nan). Record kin
 
 from __future__ import annotations
 
+import collections
 import json
 import math
 import os
@@ -113,7 +116,8 @@ def encode_record(record: dict) -> bytes:
 
 
 class TrialLog:
-    """Append-only writer. Use as a context manager; every append reaches the OS immediately."""
+    """Append-only writer. Use as a context manager; every append is encoded at once and reaches
+    the OS within milliseconds, from a writer thread (which also fsyncs every ``fsync_interval``)."""
 
     def __init__(self, path: str | os.PathLike, meta: dict | None = None, fsync_interval: float = 1.0) -> None:
         self.path = Path(path)
@@ -130,28 +134,54 @@ class TrialLog:
         if new:
             self._f.write(MAGIC)
         self.records = 0
+        self._written = 0
         self._synced = 0
+        self._error: BaseException | None = None
+        self._pending: collections.deque[bytes] = collections.deque()
+        self._wake = threading.Event()
         self._stop = threading.Event()
-        # fsync (~12 ms, up to 100 ms measured on this machine) runs in a thread, never in the
-        # caller's 40 Hz loop
-        self._syncer = threading.Thread(target=self._sync_loop, name="trial-log-fsync", daemon=True)
-        self._syncer.start()
+        # write(2) itself stalls for 10-50 ms now and then on this VM's disk (and fsync takes ~12 ms,
+        # up to 100 ms): both run in this thread, never in the caller's 40 Hz loop
+        self._writer = threading.Thread(target=self._write_loop, name="trial-log-writer", daemon=True)
+        self._writer.start()
         if meta is not None:
             self.append({"kind": "meta", **meta})
 
-    def _sync_loop(self) -> None:
-        while not self._stop.wait(self.fsync_interval):
-            if self.records != self._synced:
-                n = self.records
-                try:
-                    os.fsync(self._f.fileno())
-                except (OSError, ValueError):  # closed meanwhile
+    def _drain(self) -> None:
+        chunks = []
+        while self._pending:
+            chunks.append(self._pending.popleft())
+        if chunks:
+            self._f.write(b"".join(chunks))   # unbuffered: the records reach the OS now
+            self._written += len(chunks)
+
+    def _write_loop(self) -> None:
+        next_sync = time.monotonic() + self.fsync_interval
+        try:
+            while True:
+                self._wake.wait(timeout=max(0.0, next_sync - time.monotonic()))
+                self._wake.clear()
+                self._drain()
+                if time.monotonic() >= next_sync:
+                    if self._written != self._synced:
+                        n = self._written
+                        os.fsync(self._f.fileno())
+                        self._synced = n
+                    next_sync = time.monotonic() + self.fsync_interval
+                if self._stop.is_set():
+                    self._drain()
                     return
-                self._synced = n
+        except BaseException as exc:  # noqa: BLE001  (disk full, closed file): reported by append/close
+            self._error = exc
 
     def append(self, record: dict) -> None:
-        self._f.write(encode_record(record))  # unbuffered: one write(2) per record
+        """Encode the record now (a snapshot of its values) and queue it for the writer thread,
+        which hands it to the OS within milliseconds."""
+        if self._error is not None:
+            raise OSError(f"trial log {self.path}: the writer failed: {self._error!r}") from self._error
+        self._pending.append(encode_record(record))
         self.records += 1
+        self._wake.set()
 
     # convenience writers for the record kinds of LOG_FORMAT.md
     def trial_start(self, trial: int, **info) -> None:
@@ -178,10 +208,19 @@ class TrialLog:
 
     def close(self) -> None:
         self._stop.set()
-        self._syncer.join(timeout=5.0)
+        self._wake.set()
+        self._writer.join(timeout=5.0)
         if not self._f.closed:
-            os.fsync(self._f.fileno())
-            self._f.close()
+            try:
+                if not self._writer.is_alive():
+                    self._drain()             # whatever the writer had not written (or if it failed)
+                os.fsync(self._f.fileno())
+            except OSError as exc:
+                self._error = self._error or exc
+            finally:
+                self._f.close()
+        if self._error is not None:
+            raise OSError(f"trial log {self.path}: the writer failed: {self._error!r}") from self._error
 
     def __enter__(self) -> "TrialLog":
         return self

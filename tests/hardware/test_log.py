@@ -161,3 +161,53 @@ def test_fsync_runs_in_the_background_not_in_append(tmp_path, monkeypatch):
     assert threads.count(False) >= 3         # the background thread synced, about every 0.2 s
     assert threads.count(True) == 1          # the caller's thread only in close(), never in append
     assert len(read_log(tmp_path / "bg.eedlog").of_kind("tick")) == log.records
+
+
+class _ProxyFile:
+    """A log file whose write() notes the calling thread (and can fail like a full disk)."""
+
+    def __init__(self, f, fail=False):
+        self.f, self.fail, self.threads = f, fail, []
+
+    def write(self, data):
+        import threading
+
+        self.threads.append(threading.current_thread() is threading.main_thread())
+        if self.fail:
+            raise OSError(28, "No space left on device")
+        return self.f.write(data)
+
+    def fileno(self):
+        return self.f.fileno()
+
+    @property
+    def closed(self):
+        return self.f.closed
+
+    def close(self):
+        self.f.close()
+
+
+def test_writes_happen_in_the_writer_thread_in_order(tmp_path):
+    log = TrialLog(tmp_path / "w.eedlog", fsync_interval=0.05)
+    proxy = log._f = _ProxyFile(log._f)
+    for i in range(200):
+        log.append({"kind": "tick", "i": i})
+        if i % 50 == 0:
+            time.sleep(0.02)  # let the writer run now and then
+    log.close()
+    assert proxy.threads and not any(proxy.threads)  # never the caller's thread
+    assert [r["i"] for r in read_log(tmp_path / "w.eedlog").of_kind("tick")] == list(range(200))
+
+
+def test_a_failing_writer_is_reported_not_silent(tmp_path):
+    log = TrialLog(tmp_path / "full.eedlog")
+    log._f = _ProxyFile(log._f, fail=True)
+    log.append({"kind": "tick", "i": 0})
+    deadline = time.monotonic() + 5.0
+    while log._error is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    with pytest.raises(OSError, match="writer failed"):
+        log.append({"kind": "tick", "i": 1})
+    with pytest.raises(OSError):
+        log.close()
