@@ -55,6 +55,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "toy, the replica standing, or walking under the No-pMPC controls)")
     parser.add_argument("--samples", type=float, default=8.0,
                         help="--walker learn: seconds of samples per variant")
+    parser.add_argument("--learn-options", default="{}", metavar="JSON",
+                        help="--walker learn: LearnConfig fields of the timed run as a JSON object, e.g. "
+                             "'{\"ds_lookahead\": 16, \"plan_phases\": \"ds\"}' (default: the paper's)")
     parser.add_argument("--browser", action="store_true",
                         help="also measure with headless chromium connected (needs /usr/bin/chromium)")
     parser.add_argument("--repeats", type=int, default=3,
@@ -164,7 +167,7 @@ def viewer_numbers(stats: dict, t_start: float, wall: float, moving) -> dict:
             "viewer_errors": len(stats["errors"])}
 
 
-def time_learner(variant: str, samples_s: float, run_dir) -> dict:
+def time_learner(variant: str, samples_s: float, run_dir, options: dict | None = None) -> dict:
     """Learn for ``samples_s`` seconds of samples with or without the live view; step intervals."""
     from eed.learning.config import LearnConfig
     from eed.learning.mbrl import Learner
@@ -173,7 +176,7 @@ def time_learner(variant: str, samples_s: float, run_dir) -> dict:
     from viz.live import start_live_view
 
     with_view, own_process, with_browser, niceness = LEARN_VARIANTS[variant]
-    config = LearnConfig(samples_s=samples_s)
+    config = LearnConfig(**{**(options or {}), "samples_s": samples_s})
     stamps: list[tuple[float, int]] = []
     push_s: list[float] = []
     view = (start_live_view(port=0, verbose=False, process=own_process) if with_view else None)
@@ -226,6 +229,23 @@ def time_learner(variant: str, samples_s: float, run_dir) -> dict:
     return out
 
 
+def learn_options(args: argparse.Namespace) -> dict:
+    """``--learn-options`` as a dict of LearnConfig fields (ValueError if it is not one)."""
+    import dataclasses
+
+    from eed.learning.config import LearnConfig
+
+    try:
+        options = json.loads(getattr(args, "learn_options", "{}") or "{}")
+    except json.JSONDecodeError as err:
+        raise ValueError(f"--learn-options is not JSON: {err}") from None
+    known = {f.name for f in dataclasses.fields(LearnConfig)}
+    if not isinstance(options, dict) or set(options) - known:
+        raise ValueError(f"--learn-options must be a JSON object of LearnConfig fields ({', '.join(sorted(known))})")
+    LearnConfig(**options)  # validates the values
+    return options
+
+
 def run_learn(args: argparse.Namespace, variants: list[str]) -> dict:
     import os
     import tempfile
@@ -235,7 +255,7 @@ def run_learn(args: argparse.Namespace, variants: list[str]) -> dict:
     with tempfile.TemporaryDirectory(prefix="eed-bench-view-") as tmp:
         for r in range(args.repeats):  # interleaved: none, viewer, ..., none, viewer, ...
             for v in variants:
-                runs[v].append(time_learner(v, args.samples, f"{tmp}/{v}-{r}"))
+                runs[v].append(time_learner(v, args.samples, f"{tmp}/{v}-{r}", learn_options(args)))
     ratios = {}
     others = [v for v in variants if v != "none"]
     for v in (others if "none" in variants else []):
@@ -262,7 +282,7 @@ def run_learn(args: argparse.Namespace, variants: list[str]) -> dict:
         summary["none"] = {"step_ms_mean": [r["step_interval"]["ms_mean"] for r in runs["none"]],
                            "step_ms_p99": [r["step_interval"]["ms_p99"] for r in runs["none"]]}
     return {"benchmark": "view", "walker": "learn", "samples_s_per_variant": args.samples,
-            "repeats": args.repeats, "browser": dict(BROWSER), "load_before": load_before,
+            "learn_options": learn_options(args), "repeats": args.repeats, "browser": dict(BROWSER), "load_before": load_before,
             "load_after": os.getloadavg(), "summary": summary, "results": runs,
             "ratio_vs_none": ratios}
 
@@ -327,6 +347,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"eed bench view: {err}")
         return 2
     BROWSER.update(viewport=args.viewport, pixel_ratio=args.pixel_ratio)
+    try:
+        learn_options(args)
+    except ValueError as err:
+        print(f"eed bench view: {err}")
+        return 2
     if args.walker == "learn":
         print(json.dumps(run_learn(args, variants), indent=None if args.json else 1))
         return 0

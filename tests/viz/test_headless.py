@@ -49,7 +49,19 @@ def test_bench_view_runs_only_the_chosen_variants(capsys):
 
 
 @pytest.mark.parametrize("argv", [["--variants", "browser"], ["--variants", "nonsense"],
-                                  ["--viewport", "wide"], ["--pixel-ratio", "0"]])
+                                  ["--viewport", "wide"], ["--pixel-ratio", "0"],
+                                  ["--learn-options", "[1"], ["--learn-options", '{"bogus": 1}'],
+                                  ["--learn-options", '{"ds_lookahead": 16, "plan_phases": "ss"}']])
 def test_bench_view_refuses_bad_options(argv, capsys):
     assert eed_main(["bench", "view", "--walker", "toy", "--seconds", "0.3", *argv]) == 2
     assert "eed bench view:" in capsys.readouterr().out
+
+
+def test_learn_options_become_the_timed_runs_config():
+    import argparse
+
+    from viz.bench import learn_options
+
+    opts = learn_options(argparse.Namespace(learn_options='{"ds_lookahead": 16, "plan_phases": "ds"}'))
+    assert opts == {"ds_lookahead": 16, "plan_phases": "ds"}
+    assert learn_options(argparse.Namespace(learn_options="{}")) == {}
