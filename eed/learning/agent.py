@@ -136,6 +136,16 @@ class WalkingAgent:
         m = measure(frame, support, self.robot)
         return m.P_z, m.P_x_dot
 
+    def measured(self, frame: SensorFrame, gp: GaitPhase) -> tuple[Measurements, np.ndarray, float, float]:
+        """What a step's problem is built from: the measurements with this phase's support leg, the
+        state vector, the support leg's world rotation rate (it forecasts the SS references,
+        deviation G5) and the support leg's actuator-side phi (the DS knee guard)."""
+        m = measure(frame, gp.support, self.robot)
+        rate = m.sup.psi_dot + frame.theta_T_dot
+        phi_act = float(kinematics.task_from_local(*frame.theta_act[leg_slice(gp.support)],
+                                                   self.robot.theta_knee)[0])
+        return m, self.state_vector(m), rate, phi_act
+
     def _problem(self, phase: str, x, rate: float, mode: str, H: int, phi_sup_act=None):
         """Loss (Eq. 21 / 23) and control space (Eq. 24-30) of a plan starting from state x."""
         return step_problem(phase, x, self.layout, rate, H=H, mode=mode, delta=self.delta,
@@ -147,13 +157,8 @@ class WalkingAgent:
         assert self.tracker is not None, "begin_trial() first"
         self.tracker.update(frame.F_foot)
         gp: GaitPhase = self.tracker.state
-        m = measure(frame, gp.support, self.robot)
-        x = self.state_vector(m)
+        m, x, rate, phi_act = self.measured(frame, gp)
         mode = self.config.control_space
-        # the support leg's world rotation rate forecasts the SS references (deviation G5)
-        rate = m.sup.psi_dot + frame.theta_T_dot
-        phi_act = float(kinematics.task_from_local(*frame.theta_act[leg_slice(gp.support)],
-                                                   self.robot.theta_knee)[0])
         # this step's box, from the measured state (its first row bounds this step's control)
         box_now = self._problem(gp.phase, x, rate, "state-aware" if mode == "none" else mode, 1,
                                 phi_act).box

@@ -23,11 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from eed import kinematics
 from eed.gait.phases import DS
 from eed.gait.reference import ds_reference
-from eed.observation import leg_slice
-from eed.states import measure
 
 EVAL_TRIAL = 20_000
 """Trial index (seed) of the checked walk: not a learning or evaluation trial's start."""
@@ -75,11 +72,7 @@ class _CheckingAgent:
         gp = ag.tracker.state
         if look is None or gp.phase != DS or len(self.rows) >= self.max_states:
             return command
-        x = ag._last["x"]
-        m = measure(frame, gp.support, ag.robot)
-        rate = m.sup.psi_dot + frame.theta_T_dot
-        phi_act = float(kinematics.task_from_local(*frame.theta_act[leg_slice(gp.support)],
-                                                   ag.robot.theta_knee)[0])
+        _, x, rate, phi_act = ag.measured(frame, gp)
         box = ag._problem(gp.phase, x, rate, "state-aware", 1, phi_act).box
         lo, hi, u_star = float(box.lo[0][0]), float(box.hi[0][0]), float(box.u_star[0][0])
         u_star = min(max(u_star, lo), hi)

@@ -29,7 +29,6 @@ import sys
 
 import numpy as np
 
-from eed import kinematics
 from eed.gait import controller
 from eed.gait.losses import evaluate
 from eed.gait.phases import DS, SS
@@ -37,7 +36,6 @@ from eed.gait.reference import ds_reference
 from eed.learning.agent import WalkingAgent
 from eed.learning.config import TERRAINS, LearnConfig
 from eed.learning.sensitivity import restore_state, snapshot_state
-from eed.observation import leg_slice
 from eed.params import PlannerParams
 from eed.states import measure
 
@@ -104,11 +102,7 @@ class OracleAgent:
         gp = ag.tracker.state
         if gp.phase not in self.phases:
             return command
-        m = measure(frame, gp.support, ag.robot)
-        x = ag.state_vector(m)
-        rate = m.sup.psi_dot + frame.theta_T_dot
-        phi_act = float(kinematics.task_from_local(*frame.theta_act[leg_slice(gp.support)],
-                                                   ag.robot.theta_knee)[0])
+        _, x, rate, phi_act = ag.measured(frame, gp)
         problem = ag._problem(gp.phase, x, rate, "state-aware", self.H, phi_act)
         lo, hi = problem.box.lo[0], problem.box.hi[0]
         u_star = np.asarray(ag._last["u"], dtype=float)
