@@ -25,6 +25,8 @@ import numpy as np
 
 from eed.gait.phases import DS
 from eed.gait.reference import ds_reference
+from eed.learning.agent import LOOK
+from eed.learning.oracle import AgentWrapper, ds_rollout_loss
 
 EVAL_TRIAL = 20_000
 """Trial index (seed) of the checked walk: not a learning or evaluation trial's start."""
@@ -44,30 +46,19 @@ def rank_correlation(a, b) -> float:
     return float(np.corrcoef(ra, rb)[0, 1])
 
 
-class _CheckingAgent:
+class _CheckingAgent(AgentWrapper):
     """The run's agent; at each DS step (at most ``max_states``) it scores K kicks by the model and
     by the replica before acting as usual."""
 
-    _OWN = ("agent", "env", "K", "max_states", "rows")
+    _OWN = ("inner", "env", "K", "max_states", "rows")
 
     def __init__(self, agent, env, candidates: int, max_states: int):
-        self.agent, self.env, self.K, self.max_states = agent, env, candidates, max_states
+        self.inner, self.env, self.K, self.max_states = agent, env, candidates, max_states
         self.rows: list[dict] = []
 
-    def __getattr__(self, name):  # begin_trial, observe, com_from_support ...
-        return getattr(self.agent, name)
-
-    def __setattr__(self, name, value):  # distance, on_command: the agent's
-        if name in self._OWN:
-            object.__setattr__(self, name, value)
-        else:
-            setattr(self.agent, name, value)
-
     def act(self, frame):
-        from eed.learning.oracle import ds_rollout_loss
-
-        ag = self.agent
-        look = ag.models.get("LOOK")
+        ag = self.inner
+        look = ag.models.get(LOOK)
         command = ag.act(frame)
         gp = ag.tracker.state
         if look is None or gp.phase != DS or len(self.rows) >= self.max_states:
@@ -103,7 +94,7 @@ def check(run_dir, candidates: int = 9, max_states: int = 150) -> dict:
     if not config.ds_lookahead:
         raise ValueError(f"{run_dir}: not a --ds-lookahead run (deviation L14)")
     models = load_models(rd)
-    if "LOOK" not in models:
+    if LOOK not in models:
         raise FileNotFoundError(f"{run_dir}: no saved lookahead model (models/look.npz)")
     env = make_env(config)
     agent = _CheckingAgent(WalkingAgent(config, models, explore=False, pmpc_options=planner_options(False)),

@@ -74,7 +74,25 @@ def ds_rollout_loss(env, agent: WalkingAgent, frame, u: float, H: int, E_star: f
                         lambda k, x: -np.exp(-abs(E_star - float(np.sum(x[idx])))), follow_support)
 
 
-class OracleAgent:
+class AgentWrapper:
+    """An agent that wraps a :class:`WalkingAgent` (``self.inner``) and replaces its ``act``: every
+    other attribute (``begin_trial``, ``observe``, ``distance``, ``on_command`` ...) reads and writes
+    the inner agent's, so :func:`eed.learning.trial.run_trial` drives it like the agent itself.
+    Subclasses list their own attributes in ``_OWN``."""
+
+    _OWN: tuple[str, ...] = ("inner",)
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def __setattr__(self, name, value):
+        if name in self._OWN:
+            object.__setattr__(self, name, value)
+        else:
+            setattr(self.inner, name, value)
+
+
+class OracleAgent(AgentWrapper):
     """A "No pMPC" agent whose DS kicks (and, with ``phases`` holding SS, swing controls) are chosen
     by simulating candidates on the replica (see the module docstring)."""
 
@@ -86,15 +104,6 @@ class OracleAgent:
         self.chosen_offsets: list[float] = []
 
     _OWN = ("inner", "env", "candidates", "H", "phases", "follow_support", "chosen_offsets")
-
-    def __getattr__(self, name):  # begin_trial, observe, com_from_support, distance ...
-        return getattr(self.inner, name)
-
-    def __setattr__(self, name, value):
-        if name in self._OWN:
-            object.__setattr__(self, name, value)
-        else:
-            setattr(self.inner, name, value)
 
     def act(self, frame) -> np.ndarray:
         ag = self.inner
