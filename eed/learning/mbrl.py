@@ -76,26 +76,32 @@ def reset_kwargs(config: LearnConfig, seed: int) -> dict:
     return {"initial_speed": nominal_entry_speed(config) * spread}
 
 
-def lookahead_data(out: RunDir, H: int, target: str = "loss") -> tuple[np.ndarray, np.ndarray]:
+def lookahead_data(out: RunDir, H: int, target: str = "loss",
+                   cache: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Deviation L14: the lookahead samples (:func:`eed.model.lookahead.lookahead_samples`) of every
-    saved trial of a run, from the trial logs."""
+    saved trial of a run, from the trial logs. ``cache`` (a dict the caller keeps) holds each saved
+    trial's samples, so that a refit after every trial reads only the new trial's file."""
     from eed.model.lookahead import lookahead_samples
 
+    cache = {} if cache is None else cache
     Zs, Ys = [], []
     for path in out.trial_files():
-        with np.load(path, allow_pickle=False) as d:
-            if "log_x" not in d.files:
-                continue
-            Z, Y = lookahead_samples(d["log_x"], d["log_u"], d["log_phase"], d["log_E"],
-                                     d["log_E_star"], H, target)
-        Zs.append(Z)
-        Ys.append(Y)
+        key = (path.name, H, target)
+        if key not in cache:  # trial files are written once (atomically) and never change
+            with np.load(path, allow_pickle=False) as d:
+                cache[key] = (lookahead_samples(d["log_x"], d["log_u"], d["log_phase"], d["log_E"],
+                                                d["log_E_star"], H, target)
+                              if "log_x" in d.files else None)
+        if cache[key] is not None:
+            Zs.append(cache[key][0])
+            Ys.append(cache[key][1])
     if not Zs:
         return np.zeros((0, 0)), np.zeros((0, H))
     return np.vstack(Zs), np.vstack(Ys)
 
 
-def fit_models(dataset: Dataset, config: LearnConfig, out: RunDir | None = None) -> dict:
+def fit_models(dataset: Dataset, config: LearnConfig, out: RunDir | None = None,
+               look_cache: dict | None = None) -> dict:
     """DS and SS models on every sample so far (Sec. III-D: "updated using samples collected from
     all previous trials"); with ``config.ds_lookahead`` (deviation L14) also the DS lookahead model
     ("LOOK") on the saved trial logs of ``out``."""
@@ -103,7 +109,7 @@ def fit_models(dataset: Dataset, config: LearnConfig, out: RunDir | None = None)
     if config.ds_lookahead and out is not None:
         from eed.model.lookahead import LookaheadModel
 
-        Z, Y = lookahead_data(out, config.ds_lookahead)
+        Z, Y = lookahead_data(out, config.ds_lookahead, cache=look_cache)
         if len(Z) >= MIN_SAMPLES_TO_FIT:
             models["LOOK"] = LookaheadModel(n_frequencies=config.n_frequencies, seed=config.seed).fit(Z, Y)
     for phase in ("DS", "SS"):
@@ -178,8 +184,9 @@ class Learner:
         self.trials = out.metrics()
         self.progress = Progress(config.samples_s, progress)
         self._on_step = on_step
+        self._look_cache: dict = {}  # L14: each saved trial's lookahead samples, read once
         if len(self.agent.dataset):
-            self.agent.set_models(fit_models(self.agent.dataset, config, out))
+            self.agent.set_models(fit_models(self.agent.dataset, config, out, self._look_cache))
 
     def on_step(self, record: dict) -> None:
         """Forward a step record (with the run's samples so far) to the caller's hook (the viewer)."""
@@ -218,7 +225,7 @@ class Learner:
         self.out.save_trial(index, arrays(result.log), result.metrics())
         self.trials.append({"trial": index, **result.metrics()})
         t0 = time.perf_counter()
-        models = fit_models(self.agent.dataset, self.config, self.out)
+        models = fit_models(self.agent.dataset, self.config, self.out, self._look_cache)
         self.agent.set_models(models)
         self.out.save_models({ph.lower(): m.to_dict() for ph, m in models.items()}, trial=index)
         self.trials[-1]["fit_s"] = round(time.perf_counter() - t0, 3)

@@ -146,6 +146,12 @@ def test_lookahead_run_learns_saves_and_uses_its_kick_model(tmp_path):
     learner.run_one()  # first trial: DS kicks explored, no model yet
     assert isinstance(learner.agent.models.get(LOOK), LookaheadModel)
     Z, Y = lookahead_data(rd, 6)
+    cache = {}
+    for _ in range(2):  # the cache gives the same samples, read once per saved trial
+        Zc, Yc = lookahead_data(rd, 6, cache=cache)
+        np.testing.assert_array_equal(Zc, Z)
+        np.testing.assert_array_equal(Yc, Y)
+    assert sorted(k[0] for k in cache) == sorted(p.name for p in rd.trial_files())
     assert Z.shape[1] == learner.agent.layout.dim() + 1 and Y.shape[1] == 6 and len(Z) >= 10
     models = load_models(rd)
     assert set(models) >= {"DS", "SS", LOOK} and models[LOOK].H == 6
