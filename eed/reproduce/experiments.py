@@ -131,6 +131,16 @@ VALUE_METHODS = (
     # same kick model searching the whole actuator range (the "standard pMPC" box of Sec. V-A2)
     ("lookfull", "as lookdither, the kick searched over the actuator range (L8, L11, L14, 'full')",
      {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "control_space": "full"}),
+    # added at 19:15 UTC (session 5) before any of their outcomes (no pilot looked at), after lookfull
+    # walked less than lookdither (14/60 vs 30/60 on 0-15 mm) although its chosen kicks sat on the box
+    # edge: a kick far from the data has a predicted loss that reverts to the prior mean, so where every
+    # sampled kick looks bad an unexplored one looks good (choosing by the mean alone is optimistic).
+    # 'lookpess' picks the kick by mean + 1 std of the summed loss (L15); 'lookwidepess' does so in a
+    # box twice as wide, u* +- 2 delta (L15), its learning trials' dither clipped into that box
+    ("lookpess", "as lookdither, the kick chosen by mean + 1 std of the predicted loss (L8, L11, L14, L15)",
+     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "look_risk": 1.0}),
+    ("lookwidepess", "as lookpess, the kick searched in u* +- 2 delta (L8, L11, L14, L15)",
+     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "look_risk": 1.0, "look_width": 2.0}),
 )
 VALUE = Experiment("value", "Learning adds value? Ours vs No pMPC on the same seeds", tuple(
     Variant(f"{m}-{c}", f"{mlabel}; {clabel}", {**mo, **co})
