@@ -146,9 +146,10 @@ class WalkingAgent:
                                                    self.robot.theta_knee)[0])
         return m, self.state_vector(m), rate, phi_act
 
-    def _problem(self, phase: str, x, rate: float, mode: str, H: int, phi_sup_act=None):
-        """Loss (Eq. 21 / 23) and control space (Eq. 24-30) of a plan starting from state x."""
-        return step_problem(phase, x, self.layout, rate, H=H, mode=mode, delta=self.delta,
+    def _problem(self, phase: str, x, rate: float, mode: str, H: int, phi_sup_act=None, width: float = 1.0):
+        """Loss (Eq. 21 / 23) and control space (Eq. 24-30) of a plan starting from state x; ``width``
+        scales the box's half-width delta (deviation L15)."""
+        return step_problem(phase, x, self.layout, rate, H=H, mode=mode, delta=self.delta * width,
                             robot=self.robot, gait=self.gait, planner=self.planner_params,
                             phi_sup_act=phi_sup_act, torso_weight=self.config.ss_torso_weight,
                             torso_control=self.config.ss_torso_control)
@@ -171,6 +172,10 @@ class WalkingAgent:
         look = gp.phase == DS and self.config.ds_lookahead > 0 and plans_here
         if look:
             model = self.models.get(LOOK)
+            if self.config.look_width != 1.0 and mode == "state-aware":
+                # Deviation: L15 (option): the kick is searched, and dithered, in u* +- w_L delta
+                wide = self._problem(gp.phase, x, rate, mode, 1, phi_act, self.config.look_width).box
+                lo, hi = wide.lo[0], wide.hi[0]
         if mode == "none":
             u, source = u_star, "u*"
         elif look and model is not None:
@@ -205,7 +210,7 @@ class WalkingAgent:
         from the measured state (no ahead step: a 25-row prediction takes well under a millisecond);
         u* if the prediction fails."""
         try:
-            return np.array([model.choose(x, float(lo[0]), float(hi[0]))]), "plan"
+            return np.array([model.choose(x, float(lo[0]), float(hi[0]), self.config.look_risk)]), "plan"
         except (ValueError, FloatingPointError, np.linalg.LinAlgError):
             return u_star, "u*"
 

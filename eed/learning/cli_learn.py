@@ -32,6 +32,12 @@ def add_arguments(parser) -> None:
     parser.add_argument("--ds-lookahead", type=int, default=0, metavar="H",
                         help="option L14: choose each DS kick with a learned model of the Eq. (21) loss "
                              "over the next H steps (default 0: the paper's DS pMPC)")
+    parser.add_argument("--look-risk", type=float, default=0.0, metavar="KAPPA",
+                        help="option L15: choose the lookahead kick by mean + KAPPA std of its predicted "
+                             "loss (default 0: by the mean)")
+    parser.add_argument("--look-width", type=float, default=1.0, metavar="W",
+                        help="option L15: search the lookahead kick in u* +- W delta (default 1: the "
+                             "state-aware box)")
     parser.add_argument("--explore-noise", type=float, default=0.0, metavar="SIGMA",
                         help="option L11: add U(-SIGMA*delta, SIGMA*delta) to every learning trial's "
                              "controls (default 0: the paper)")
@@ -67,7 +73,8 @@ def config_from_args(args) -> LearnConfig:
                        spring_damping=args.spring_damping, initial_speed=args.initial_speed,
                        fit=args.fit, plan_phases=args.plan_phases,
                        explore_noise=args.explore_noise, ss_torso_weight=args.ss_torso_weight,
-                       ss_torso_control=args.ss_torso_control, ds_lookahead=args.ds_lookahead)
+                       ss_torso_control=args.ss_torso_control, ds_lookahead=args.ds_lookahead,
+                       look_risk=args.look_risk, look_width=args.look_width)
 
 
 def run(args) -> int:

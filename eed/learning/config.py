@@ -78,6 +78,16 @@ class LearnConfig:
         "the kick is the best of 25 in the state-aware box by a learned model of the Eq. (21) loss of "
         "each of the next H_L steps on the leg supporting it (eed.model.lookahead; tried because the "
         "replica-as-model oracle gained +30-40 points only with H = 16 steps scored across the lift-off)")
+    look_risk: float = param(
+        0.0, "kappa", "-",
+        "0 = L14's choice by the summed predicted loss; > 0 (option, deviation L15): by the summed "
+        "mean + kappa * sqrt(summed variance), so that a kick far from the data, whose predicted loss "
+        "reverts to the prior mean, does not look better than the sampled ones (needs ds_lookahead)")
+    look_width: float = param(
+        1.0, "w_L", "delta",
+        "1 = L14 searches the state-aware box u* +- delta (Eq. 29); > 1 (option, deviation L15): "
+        "u* +- w_L delta, intersected with the actuator range, and the learning trials' dither is "
+        "clipped into that box (needs ds_lookahead)")
     spring_damping: float | None = param(
         None, "c", "N m s/rad", "replica default when None (eed.sim.robot.ReplicaParams); set for the harder condition")
 
@@ -103,6 +113,12 @@ class LearnConfig:
             raise ValueError(f"ds_lookahead must be an integer number of steps in [0, 80], got {self.ds_lookahead}")
         if self.ds_lookahead and self.plan_phases == "ss":
             raise ValueError("ds_lookahead plans the DS kick: it needs plan_phases 'both' or 'ds', not 'ss'")
+        if not 0.0 <= self.look_risk < float("inf"):
+            raise ValueError(f"look_risk must be finite and >= 0, got {self.look_risk}")
+        if not 1.0 <= self.look_width <= 5.0:
+            raise ValueError(f"look_width must lie in [1, 5] (a multiple of delta), got {self.look_width}")
+        if (self.look_risk or self.look_width != 1.0) and not self.ds_lookahead:
+            raise ValueError("look_risk and look_width shape the lookahead kick: they need ds_lookahead > 0")
         if self.n_frequencies < 1:
             raise ValueError(f"n_frequencies must be >= 1, got {self.n_frequencies}")
 

@@ -107,14 +107,22 @@ class LookaheadModel:
         """Expected Eq. (21) loss summed over the H steps, for each kick in ``u`` (N,)."""
         return np.sum(self.predict(x, u)[0], axis=1)
 
-    def choose(self, x, lo: float, hi: float) -> float:
+    def choose(self, x, lo: float, hi: float, risk: float = 0.0) -> float:
         """The kick with the smallest expected loss among ``candidates`` evenly spread over [lo, hi]
-        (the first of equal ones); always inside [lo, hi]."""
-        lo, hi = float(lo), float(hi)
+        (the first of equal ones); always inside [lo, hi]. ``risk`` = kappa > 0 (deviation L15)
+        scores each kick by ``sum_k m_k + kappa sqrt(sum_k v_k)`` instead: a pessimistic choice that
+        prefers kicks the data has seen (the predictive variance grows away from them)."""
+        lo, hi, risk = float(lo), float(hi), float(risk)
         if not (np.isfinite(lo) and np.isfinite(hi)) or hi < lo:
             raise ValueError(f"need a finite box lo <= hi, got [{lo}, {hi}]")
+        if not (np.isfinite(risk) and risk >= 0.0):
+            raise ValueError(f"risk must be finite and >= 0, got {risk}")
         u = np.linspace(lo, hi, self.candidates)
-        cost = self.loss(x, u)
+        if risk > 0.0:
+            mean, var = self.predict(x, u)
+            cost = np.sum(mean, axis=1) + risk * np.sqrt(np.sum(var, axis=1))
+        else:
+            cost = self.loss(x, u)
         if not np.all(np.isfinite(cost)):
             raise FloatingPointError("the lookahead loss is not finite")
         return float(np.clip(u[int(np.argmin(cost))], lo, hi))

@@ -129,6 +129,13 @@ def test_lookahead_option_is_validated_and_off_by_default():
             LearnConfig(**bad)
     on = LearnConfig(ds_lookahead=16, plan_phases="ds")
     assert LearnConfig.from_json(on.to_json()) == on
+    assert (LearnConfig().look_risk, LearnConfig().look_width) == (0.0, 1.0)
+    for bad in (dict(look_risk=-0.5), dict(look_risk=float("inf")), dict(look_width=0.5), dict(look_width=6.0),
+                dict(look_risk=1.0, ds_lookahead=0), dict(look_width=2.0, ds_lookahead=0)):
+        with pytest.raises(ValueError):
+            LearnConfig(**{"ds_lookahead": 16, "plan_phases": "ds", **bad})
+    wide = LearnConfig(ds_lookahead=16, plan_phases="ds", look_risk=1.0, look_width=2.0)
+    assert LearnConfig.from_json(wide.to_json()) == wide
 
 
 def test_lookahead_run_learns_saves_and_uses_its_kick_model(tmp_path):
@@ -159,8 +166,8 @@ def test_lookahead_run_learns_saves_and_uses_its_kick_model(tmp_path):
     calls = []
     choose = models[LOOK].choose
 
-    def spy(x, lo, hi):
-        calls.append((lo, hi, choose(x, lo, hi)))
+    def spy(x, lo, hi, risk=0.0):
+        calls.append((lo, hi, choose(x, lo, hi, risk), risk))
         return calls[-1][2]
 
     models[LOOK].choose = spy
@@ -174,10 +181,28 @@ def test_lookahead_run_learns_saves_and_uses_its_kick_model(tmp_path):
         last = agent._last
         sources[last["phase"]].add(last["source"])
         if last["phase"] == DS:  # the commanded kick is the model's choice, inside the step's box
-            lo, hi, chosen = calls[-1]
+            lo, hi, chosen, _ = calls[-1]
             assert lo <= chosen <= hi and last["u"][0] == pytest.approx(chosen, abs=1e-9)
         frame = env.step(command)
         agent.observe(frame)
         if env.termination(frame) is not None:
             break
     assert sources[DS] == {"plan"} and sources[SS] == {"u*"}
+    # L15: with look_width 2 the kick is searched in u* +- 2 delta (inside the actuator range), with
+    # the configured risk; the paper's box u* +- delta lies inside it
+    wide_cfg = dataclasses.replace(cfg, look_width=2.0, look_risk=1.0)
+    calls.clear()
+    agent = WalkingAgent(wide_cfg, models, explore=False)
+    frame = env.reset(seed=seed, **reset_kwargs(cfg, seed))
+    agent.begin_trial(frame, 7)
+    for _ in range(80):
+        command = agent.act(frame)
+        if agent._last["phase"] == DS:
+            break
+        frame = env.step(command)
+        agent.observe(frame)
+    lo, hi, chosen, risk = calls[-1]
+    _, x, rate, phi_act = agent.measured(frame, agent.tracker.state)
+    paper = agent._problem(DS, x, rate, "state-aware", 1, phi_act).box
+    assert risk == 1.0 and lo <= paper.lo[0, 0] and paper.hi[0, 0] <= hi
+    assert hi - lo > 1.5 * (paper.hi[0, 0] - paper.lo[0, 0]) and lo <= chosen <= hi
