@@ -17,7 +17,18 @@ removes them where the operating system permits:
   on this machine (measured with ``gc.callbacks`` during ``eed learn --robot``). :class:`TrialGC`
   collects and freezes the heap when a trial starts and disables automatic collection while it
   runs; collection is re-enabled when the trial ends (model fitting runs between trials).
-  Reference counting still frees everything that is not in a reference cycle.
+  Reference counting still frees everything that is not in a reference cycle;
+* **helper threads holding the GIL** (the trial-log writer, the partial.npz writer, a viewer):
+  a helper at the normal priority can be preempted, by any other process, while it holds the
+  interpreter lock, and the loop then waits for it however high its own priority (priority
+  inversion); a helper that inherited the loop's SCHED_FIFO priority is worse, since the loop
+  cannot preempt an equal-priority thread at all. :func:`enter_realtime` therefore puts every
+  other thread of the process, and (through ``threading.setprofile``) every thread started later,
+  at ``SCHED_FIFO`` ``helper_offset`` below the loop on the loop's CPUs: the loop preempts them the
+  moment it is runnable, and nothing outside the process preempts them while they hold the lock.
+  The lock's switch interval drops from 5 ms to ``switch_interval``, which bounds how long the
+  loop waits for a helper to hand the lock over (between two bytecodes of the helper; a long C
+  call that holds the lock still delays it, so helpers keep their C calls short).
 """
 
 from __future__ import annotations
@@ -42,6 +53,12 @@ class RealtimeParams:
         20, "-", "-", "chosen here: SCHED_FIFO priority of the controller (eed learn --robot)")
     nice_fallback: int = param(
         -10, "-", "-", "chosen here: nice value when SCHED_FIFO is not permitted")
+    helper_offset: int = param(
+        10, "-", "-", "chosen here: the process's helper threads run SCHED_FIFO this far below its "
+        "loop (never below 1)")
+    switch_interval: float = param(
+        0.0005, "s", "-", "chosen here: sys.setswitchinterval of a real-time process (Python's "
+        "default 5 ms is a fifth of the 25 ms period)")
 
 
 @dataclass(frozen=True)
@@ -102,11 +119,56 @@ def enter_realtime(priority: int, cpus: tuple[int, ...] | None = None,
         except OSError as exc2:
             notes.append(f"nice {nice_fallback} refused ({exc2}); running at the normal priority")
             policy, level = "none", os.nice(0)
+    if policy == "SCHED_FIFO":
+        helpers = lower_helper_threads(helper_priority(level), current)
+        if helpers:
+            notes.append(f"{helpers} helper thread(s) at SCHED_FIFO {helper_priority(level)}")
+        sys.setswitchinterval(RealtimeParams().switch_interval)
     message = f"real-time: {policy} {level} on CPUs {list(current)}" + (
         "; " + "; ".join(notes) if notes else "")
     if log is not None:
         log(message, file=sys.stderr, flush=True) if log is print else log(message)
     return RealtimeStatus(policy=policy, level=level, cpus=current, message=message)
+
+
+def helper_priority(loop_priority: int, offset: int = RealtimeParams().helper_offset) -> int:
+    """SCHED_FIFO priority of the helper threads of a loop at ``loop_priority``: ``offset`` below
+    it, never below 1 (the lowest real-time priority) and always below the loop when it can be."""
+    return max(1, min(int(loop_priority) - int(offset), int(loop_priority) - 1))
+
+
+def _set_thread(tid: int, priority: int, cpus: tuple[int, ...] | None) -> bool:
+    """SCHED_FIFO ``priority`` (and affinity ``cpus``) for the thread ``tid`` (0 = the caller);
+    False when refused (the thread keeps its scheduling)."""
+    try:
+        if cpus is not None:
+            os.sched_setaffinity(tid, cpus)
+        os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(int(priority)))
+        return True
+    except (AttributeError, OSError):
+        return False
+
+
+def lower_helper_threads(priority: int, cpus: tuple[int, ...] | None) -> int:
+    """Put every thread of this process except the caller at SCHED_FIFO ``priority`` on ``cpus``,
+    now and (through ``threading.setprofile``) for every thread started from now on; returns how
+    many running threads were set. Linux schedules threads one by one: ``os.sched_setscheduler``
+    takes a thread id (``Thread.native_id``)."""
+    import threading
+
+    me = threading.get_ident()
+    count = 0
+    for thread in threading.enumerate():
+        if thread.ident == me or thread.native_id is None or not thread.is_alive():
+            continue
+        count += _set_thread(thread.native_id, priority, cpus)
+
+    def at_thread_start(frame, event, arg):  # runs once, in the new thread, before its run()
+        sys.setprofile(None)
+        _set_thread(0, priority, cpus)
+
+    threading.setprofile(at_thread_start)
+    return count
 
 
 def controller_cpus() -> tuple[int, ...] | None:

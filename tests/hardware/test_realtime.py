@@ -34,11 +34,50 @@ def test_enter_realtime_uses_sched_fifo_when_permitted(monkeypatch):
     monkeypatch.setattr(R.os, "sched_setscheduler", lambda pid, pol, prm: calls.append((pid, pol, prm.sched_priority)))
     monkeypatch.setattr(R.os, "sched_setaffinity", lambda pid, cpus: calls.append(("aff", tuple(cpus))))
     monkeypatch.setattr(R.os, "sched_getaffinity", lambda pid: {0})
+    helpers, intervals = [], []
+    monkeypatch.setattr(R, "lower_helper_threads", lambda prio, cpus: helpers.append((prio, cpus)) or 2)
+    monkeypatch.setattr(R.sys, "setswitchinterval", intervals.append)
     lines = []
     st = R.enter_realtime(20, cpus=(0,), log=lines.append)
     assert st.policy == "SCHED_FIFO" and st.level == 20 and st.cpus == (0,)
     assert calls == [("aff", (0,)), (0, os.SCHED_FIFO, 20)]
-    assert lines == ["real-time: SCHED_FIFO 20 on CPUs [0]"]
+    assert helpers == [(10, (0,))] and intervals == [R.RealtimeParams().switch_interval]
+    assert lines == ["real-time: SCHED_FIFO 20 on CPUs [0]; 2 helper thread(s) at SCHED_FIFO 10"]
+
+
+def test_helper_priority_stays_below_the_loop_and_at_least_one():
+    assert R.helper_priority(20) == 10 and R.helper_priority(30) == 20
+    assert R.helper_priority(5) == 1 and R.helper_priority(2) == 1 and R.helper_priority(1) == 1
+
+
+def test_helper_threads_running_and_started_later_go_below_the_loop(monkeypatch):
+    import threading
+
+    calls = []
+    monkeypatch.setattr(R.os, "sched_setscheduler", lambda tid, pol, prm: calls.append((tid, pol, prm.sched_priority)))
+    monkeypatch.setattr(R.os, "sched_setaffinity", lambda tid, cpus: calls.append(("aff", tid, tuple(cpus))))
+    go = threading.Event()
+    running = threading.Thread(target=go.wait, daemon=True)
+    running.start()
+    try:
+        n = R.lower_helper_threads(10, (0,))
+        assert n >= 1
+        assert ("aff", running.native_id, (0,)) in calls and (running.native_id, os.SCHED_FIFO, 10) in calls
+        tids = [c[1] if c[0] == "aff" else c[0] for c in calls]
+        assert threading.get_native_id() not in tids  # never the caller
+        calls.clear()
+        later = threading.Thread(target=lambda: None)
+        later.start()
+        later.join()
+        assert calls == [("aff", 0, (0,)), (0, os.SCHED_FIFO, 10)]  # set in the new thread itself
+        calls.clear()
+        monkeypatch.setattr(R.os, "sched_setscheduler", _refuse)
+        refused = threading.Thread(target=lambda: None)
+        refused.start()
+        refused.join()  # a refusal leaves the thread as it is and does not raise
+    finally:
+        threading.setprofile(None)
+        go.set()
 
 
 def test_enter_realtime_falls_back_to_nice_then_to_nothing_and_says_so(monkeypatch):
