@@ -41,16 +41,21 @@ def add_arguments(parser) -> None:
     probe.add_argument("--robot", default="127.0.0.1:9740", help="HOST:PORT of the robot")
     probe.add_argument("--seconds", type=float, default=2.0)
     rep = sub.add_parser("report", help="numbers of a trial log: steps, control-step time, deadline misses")
-    rep.add_argument("log", help="a .eedlog file written by eed learn --robot (HardwareEnv)")
+    rep.add_argument("log", help="a .eedlog file written by eed learn --robot (HardwareEnv); its "
+                     "LOG.stalls.jsonl, when present, attributes misses to machine stalls")
 
 
 def run(args) -> int:
     if args.action == "emulate":
         return _emulate(args)
     if args.action == "report":
-        from hardware.log import read_log, summary
+        from pathlib import Path
 
-        print(json.dumps(summary(read_log(args.log))))
+        from hardware.log import read_log, summary
+        from hardware.stalls import read_stalls
+
+        watch = Path(str(args.log) + ".stalls.jsonl")  # written beside the log by the stall watch
+        print(json.dumps(summary(read_log(args.log), stalls=read_stalls(watch) if watch.exists() else None)))
         return 0
     return _probe(args)
 

@@ -37,8 +37,8 @@ import numpy as np
 from eed.observation import SensorFrame
 from hardware.interface import BoomParams, HardwareFrame, YawAccumulator, distance_walked
 from hardware.log import TrialLog
-from hardware.realtime import (RealtimeParams, RealtimeStatus, StealClock, TrialGC, controller_cpus,
-                               enter_realtime)
+from hardware.realtime import (RealtimeParams, RealtimeStatus, StealClock, ThreadSchedClock, TrialGC,
+                               controller_cpus, enter_realtime)
 from hardware.safety import KeyboardEStop, SafeRobot
 
 
@@ -80,6 +80,17 @@ class HardwareEnv:
         """Hypervisor steal of this process's CPUs, logged per step (the part of a late step no
         code or scheduling inside the machine can remove)."""
         self._steal_last = math.nan
+        self.sched: ThreadSchedClock | None = None
+        """The loop thread's CPU and run-queue time (created at the first :meth:`reset`, in that thread)."""
+        self._sched_last = (math.nan, math.nan)
+        self.trace_path: str | None = None
+        """With a path (``EED_HW_TRACE``), a :class:`hardware.trace.StackSampler` records the loop
+        thread's stack and keeps each late step's samples, from its frame's arrival to its command
+        (latency > 20 ms)."""
+        self.sampler = None
+        self.stallwatch = None
+        """The stall watch process (:mod:`hardware.stalls`), started with real-time scheduling at the
+        first :meth:`reset`: SCHED_FIFO 5 above the loop on its CPU, writing ``<log>.stalls.jsonl``."""
 
     def _sensor(self, frame: HardwareFrame) -> SensorFrame:
         """The frame for the learner, with the hardware-only readings in ``extras``."""
@@ -102,6 +113,19 @@ class HardwareEnv:
             self.steal = StealClock(self.realtime.cpus)
             if self.log is not None:
                 self.log.event("realtime", **self.realtime.as_dict())
+        # before the trial starts: starting a process takes tens of ms
+        if (self.stallwatch is None and self.log is not None and self.realtime is not None
+                and self.realtime.policy == "SCHED_FIFO" and stallwatch_from_environment()):
+            from hardware.stalls import spawn
+
+            self.stallwatch = spawn(str(self.log.path) + ".stalls.jsonl", self.realtime.cpus,
+                                    self.realtime.level + 5)
+        if self.trace_path is not None and self.sampler is None:
+            from hardware.trace import StackSampler
+
+            fifo = self.realtime is not None and self.realtime.policy == "SCHED_FIFO"
+            self.sampler = StackSampler(self.trace_path).start(
+                self.realtime.level + 5 if fifo else None, self.realtime.cpus if fifo else None)
         self.gc.begin()  # a full collection now, none inside the 40 Hz loop
         frame = self.robot.start_trial(seed=seed, terrain=self.terrain, initial_speed=float(initial_speed))
         self.trial = frame.trial
@@ -115,6 +139,9 @@ class HardwareEnv:
         self._t_step = time.monotonic()
         self._sent = None
         self._steal_last = self.steal.read() if self.log is not None else math.nan
+        if self.sched is None and self.log is not None:
+            self.sched = ThreadSchedClock()
+        self._sched_last = self.sched.read() if self.sched is not None else (math.nan, math.nan)
         return self._sensor(frame)
 
     def send_now(self, u_act) -> np.ndarray:
@@ -135,7 +162,10 @@ class HardwareEnv:
         call, ``after`` command sent -> this call (work done after sending: the plan, with
         send_now), ``wait`` blocked for the next frame, ``steal`` hypervisor steal of the
         controller's CPUs since the previous command (covers this command's latency; 10 ms ticks;
-        NaN where unknown), ``misses``
+        NaN where unknown), ``cpu`` and ``runq`` the loop thread's time on a CPU and waiting on a run
+        queue over the same window (:class:`hardware.realtime.ThreadSchedClock`), ``t_sent`` the
+        command's time (``time.monotonic``; with the latency it places the step against the stall
+        watch, :mod:`hardware.stalls`), ``misses``
         the safety layer's running deadline-miss count."""
         t_call = time.monotonic()
         requested = np.array(u_act, dtype=float)
@@ -148,6 +178,9 @@ class HardwareEnv:
         # steal since the previous command: covers this command's latency window, off its path
         steal_now = self.steal.read() if self.log is not None else math.nan
         steal, self._steal_last = steal_now - self._steal_last, steal_now
+        sched_now = self.sched.read() if self.sched is not None else (math.nan, math.nan)
+        cpu, runq = (a - b for a, b in zip(sched_now, self._sched_last))
+        self._sched_last = sched_now
         t_read0 = time.monotonic()
         frame = self.robot.read()
         t2 = time.monotonic()
@@ -159,10 +192,12 @@ class HardwareEnv:
             self.log.sensor(frame)
             self.log.timing(frame.seq, compute=t0 - self._t_step, send=t1 - t0, after=t_call - t1 if early else 0.0,
                             wait=t2 - t_read0, latency=latency if latency is not None else float("nan"),
-                            misses=self.robot.deadline_misses, steal=steal)
+                            misses=self.robot.deadline_misses, steal=steal, cpu=cpu, runq=runq, t_sent=t1)
             if self.robot.trial_end is not None and not self._end_logged:
                 self.log.event(self.robot.trial_end, trial=self.trial)
                 self._end_logged = True
+        if self.sampler is not None and latency is not None and latency > 0.020:
+            self.sampler.keep(self.frame.seq, t1 - latency, t1)  # the late frame: arrival -> command
         self.frame = frame
         self._t_step = t2
         return self._sensor(frame)
@@ -213,6 +248,16 @@ class HardwareEnv:
     def close(self) -> None:
         self.gc.end()
         self.steal.close()
+        if self.sched is not None:
+            self.sched.close()
+        if self.sampler is not None:
+            self.sampler.close()
+        if self.stallwatch is not None:
+            self.stallwatch.terminate()
+            try:
+                self.stallwatch.wait(timeout=2.0)
+            except Exception:  # noqa: BLE001 - never let the watch keep a run from closing
+                self.stallwatch.kill()
         try:
             self.robot.close()
         finally:
@@ -232,6 +277,11 @@ def realtime_from_environment() -> bool:
     return os.environ.get("EED_HW_REALTIME", "1").strip().lower() not in ("0", "no", "off", "false")
 
 
+def stallwatch_from_environment() -> bool:
+    """``EED_HW_STALLWATCH=0`` turns the stall watch off (default on, with real-time scheduling)."""
+    return os.environ.get("EED_HW_STALLWATCH", "1").strip().lower() not in ("0", "no", "off", "false")
+
+
 def robot_env(address: str, log_path: str | os.PathLike | None = None, timeout: float = 1.0,
               keyboard: bool = True, realtime: bool | None = None) -> HardwareEnv:
     """Connect to the robot at HOST:PORT behind the safety layer. Every trial is logged as it runs
@@ -248,6 +298,7 @@ def robot_env(address: str, log_path: str | os.PathLike | None = None, timeout: 
     log = TrialLog(path, meta={"source": "robot", "address": address, "boom": dataclasses.asdict(BoomParams())})
     env = HardwareEnv(robot, log=log, trial_gc=TrialGC())
     env.realtime_wanted = realtime if realtime is not None else realtime_from_environment()
+    env.trace_path = os.environ.get("EED_HW_TRACE") or None
     if keyboard:
         kb = KeyboardEStop(robot.switch)
         if kb.start():

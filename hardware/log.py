@@ -245,14 +245,17 @@ class LogContents:
         return [frame_from_record(r) for r in self.of_kind("sensor")]
 
 
-def summary(contents: LogContents, deadline: float = 0.025) -> dict:
+def summary(contents: LogContents, deadline: float = 0.025, stalls=None) -> dict:
     """Numbers of a controller-side log (written by :class:`hardware.learning.HardwareEnv`):
     steps, trials and how they ended; control-step compute time (frame read -> command sent) and
     latency (frame arrival -> command sent) median / p99 / max in ms; deadline misses as
     :mod:`hardware.safety` defines them: steps with latency > ``deadline`` plus frames never
     answered (a gap in the frame sequence numbers answered within a trial, ``frames_skipped``).
-    Logs written before latencies were recorded count compute > ``deadline`` instead."""
+    Logs written before latencies were recorded count compute > ``deadline`` instead. With
+    ``stalls`` (the (K, 2) gaps of :func:`hardware.stalls.read_stalls`), also how many of the misses
+    a machine stall explains (:func:`hardware.stalls.attribute`)."""
     compute, latency, steal, skipped = [], [], [], 0
+    placed = []  # steps with t_sent, for the stall attribution
     last_seq = None
     for r in contents.records:
         kind = r.get("kind")
@@ -266,8 +269,11 @@ def summary(contents: LogContents, deadline: float = 0.025) -> dict:
             if "latency" in r and np.isfinite(r["latency"]):
                 latency.append(r["latency"])
                 steal.append(r.get("steal", np.nan))
-            if last_seq is not None and "seq" in r:
-                skipped += max(0, int(r["seq"]) - int(last_seq) - 1)
+            gap = max(0, int(r["seq"]) - int(last_seq) - 1) if last_seq is not None and "seq" in r else 0
+            skipped += gap
+            if "t_sent" in r and "latency" in r:
+                placed.append({"t_sent": r["t_sent"], "latency": r["latency"], "skipped": gap,
+                               "wait": r.get("wait", 0.0)})
             last_seq = r.get("seq")
     compute_ms, latency_ms = np.array(compute) * 1e3, np.array(latency) * 1e3
     ends: dict[str, int] = {}
@@ -289,6 +295,11 @@ def summary(contents: LogContents, deadline: float = 0.025) -> dict:
                    steal_s_total=float(np.nansum(steal)),
                    deadline_definition="latency (frame arrival -> command sent) > 1/f, or a frame never "
                                        "answered (hardware.safety)")
+        if stalls is not None and placed:
+            from hardware.stalls import attribute
+
+            out["stall_attribution"] = {**attribute(placed, stalls, deadline), "stalls": int(len(stalls)),
+                                        "stalled_s": float(np.sum(stalls[:, 1] - stalls[:, 0])) if len(stalls) else 0.0}
     elif compute_ms.size:
         out.update(deadline_misses=int(np.sum(compute_ms > 1e3 * deadline)),
                    deadline_definition="compute (frame read -> command sent) > 1/f (log without latencies)")

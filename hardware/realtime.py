@@ -257,6 +257,37 @@ class StealClock:
             self._fd = None
 
 
+class ThreadSchedClock:
+    """The scheduler's account of one thread (``/proc/self/task/TID/schedstat``, the thread that
+    creates the clock): ``read() -> (cpu_s, runq_s)``, the time it has run on a CPU and the time it
+    has waited on a run queue, runnable but not running (preempted, or waiting for a CPU), since it
+    started. Logged per control step, these tell a late step's cause apart: its own work (cpu), other
+    tasks on its CPU (runq), or neither: blocked (for the interpreter lock, or I/O). (NaN, NaN) when
+    unavailable; ``read()`` costs a few microseconds."""
+
+    def __init__(self) -> None:
+        import threading
+
+        try:
+            self._fd: int | None = os.open(f"/proc/self/task/{threading.get_native_id()}/schedstat", os.O_RDONLY)
+        except (OSError, AttributeError):
+            self._fd = None
+
+    def read(self) -> tuple[float, float]:
+        if self._fd is None:
+            return math.nan, math.nan
+        try:
+            fields = os.pread(self._fd, 256, 0).split()
+            return int(fields[0]) * 1e-9, int(fields[1]) * 1e-9
+        except (OSError, IndexError, ValueError):
+            return math.nan, math.nan
+
+    def close(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
 def parse_steal(data: bytes, names: set[bytes]) -> int:
     """Sum of the steal ticks (8th number) of the ``cpuN`` lines of ``/proc/stat`` named in ``names``."""
     total = 0

@@ -12,6 +12,7 @@ BENCHMARKS = {
     "pmpc": "eed.bench.pmpc",    # pMPC iteration and plan time, fast vs readable (issue: LGM-FF)
     "loop": "eed.bench.loop",    # real-time control-step timing (issue: hardware)
     "view": "viz.bench",         # learning-loop step timing with and without the viewer (viser)
+    "stalls": "eed.bench.stalls",  # how often the machine itself stops (issue: hardware)
 }
 
 

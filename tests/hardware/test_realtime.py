@@ -375,8 +375,9 @@ def test_robot_env_enters_real_time_at_the_first_trial_and_logs_it(tmp_path):
         env.reset(seed=0)
         inside = (os.sched_getscheduler(0), sorted(os.sched_getaffinity(0)), gc.isenabled())
         env.step(np.zeros(4)); env.end_trial("test"); env.close()
+        watch = env.stallwatch.poll() if env.stallwatch is not None else "none"
         print(json.dumps({{"policy": inside[0], "cpus": inside[1], "gc_in_trial": inside[2],
-                          "gc_after": gc.isenabled()}}))
+                          "gc_after": gc.isenabled(), "watch": watch}}))
     """)
     try:
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
@@ -390,6 +391,10 @@ def test_robot_env_enters_real_time_at_the_first_trial_and_logs_it(tmp_path):
     assert "real-time: " + event[0]["policy"] in out.stderr
     if event[0]["policy"] == "SCHED_FIFO":
         assert child["policy"] == os.SCHED_FIFO and event[0]["level"] == R.RealtimeParams().controller_priority
+        # the stall watch ran beside the loop and ended with it; its file sits beside the log
+        assert child["watch"] not in ("none", None) and (tmp_path / "rt.eedlog.stalls.jsonl").exists()
+    timing = read_log(tmp_path / "rt.eedlog").of_kind("timing")
+    assert timing and all(k in timing[0] for k in ("t_sent", "cpu", "runq", "latency"))
     if os.cpu_count() >= 2 and "affinity" not in event[0]["message"]:
         assert child["cpus"] == [0] == event[0]["cpus"]
     assert child["gc_in_trial"] is False and child["gc_after"] is True
