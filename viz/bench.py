@@ -19,6 +19,8 @@ replica standing) and ``--walker replica-scripted`` (the replica under the No-pM
   machine would);
 * ``browser_nice`` -- the same with every chromium thread at nice 19 (``--browser``): the browser only
   gets the CPU the control loop leaves, as a viewer on a separate machine (or a niced one) would;
+* ``browser_noaa`` -- ``browser`` with WebGL multisampling off in chromium
+  (:data:`viz.headless.NO_MSAA_FLAGS`): what the antialiasing costs the software renderer per frame;
 * ``browser_thread`` -- (``--walker learn --browser``) ``viewer_thread`` with the browser.
 
 With a browser, the *client side* is measured in the page (:func:`viz.headless.client_meter`):
@@ -104,7 +106,7 @@ BROWSER = {"viewport": "1280x720", "pixel_ratio": None}
 
 
 @contextlib.contextmanager
-def browser_on(url: str, clients, enabled: bool, niceness: int = 0):
+def browser_on(url: str, clients, enabled: bool, niceness: int = 0, extra_args: tuple[str, ...] = ()):
     """Headless chromium on ``url`` while the block runs (if ``enabled``), with the client meter
     installed, at :data:`BROWSER`'s viewport and pixel ratio; ``clients()`` counts the viewer's
     connected clients. Yields ``(connected, browser, page)`` (``(None, None, None)`` if not
@@ -115,7 +117,7 @@ def browser_on(url: str, clients, enabled: bool, niceness: int = 0):
     from viz.headless import (HeadlessBrowser, install_client_meter, parse_viewport, wait_for,
                               with_pixel_ratio)
 
-    with HeadlessBrowser(viewport=parse_viewport(BROWSER["viewport"])) as browser:
+    with HeadlessBrowser(viewport=parse_viewport(BROWSER["viewport"]), extra_args=extra_args) as browser:
         install_client_meter(browser.context)
         page = browser.open(with_pixel_ratio(url, BROWSER["pixel_ratio"]))
         connected = bool(wait_for(lambda: clients() > 0, timeout=40))
@@ -150,7 +152,15 @@ LEARN_VARIANTS = {
     "browser": (True, True, True, 0),
     "browser_thread": (True, False, True, 0),
     "browser_nice": (True, True, True, 19),
+    "browser_noaa": (True, True, True, 0),
 }
+
+
+def browser_args(variant: str) -> tuple[str, ...]:
+    """Extra chromium flags of a browser variant: ``browser_noaa`` turns WebGL MSAA off."""
+    from viz.headless import NO_MSAA_FLAGS
+
+    return NO_MSAA_FLAGS if variant == "browser_noaa" else ()
 
 
 def viewer_numbers(stats: dict, t_start: float, wall: float, moving) -> dict:
@@ -186,7 +196,7 @@ def time_learner(variant: str, samples_s: float, run_dir, options: dict | None =
         if view is not None:
             stack.callback(view.stop)
             connected, browser, page = stack.enter_context(browser_on(
-                view.url, view.client_count, with_browser, niceness))
+                view.url, view.client_count, with_browser, niceness, browser_args(variant)))
             if connected is not None:
                 out["client_connected"] = connected
         if page is not None:
@@ -303,7 +313,7 @@ def run_variant(name: str, walker, seconds: float) -> dict:
             stack.callback(app.stop)
             connected, browser, page = stack.enter_context(browser_on(
                 app.url, lambda: len(app.server.get_clients()), name.startswith("browser"),
-                19 if name == "browser_nice" else 0))
+                19 if name == "browser_nice" else 0, browser_args(name)))
             if connected is not None:
                 out["client_connected"] = connected
         for mode, rate in (("paced", 1.0), ("max", 0.0)):
@@ -330,7 +340,8 @@ def run(args: argparse.Namespace) -> int:
         if not chromium_available():
             print("eed bench view: --browser needs /usr/bin/chromium (scripts/install-browser.sh)")
             return 2
-        variants += ["browser", "browser_nice"] + (["browser_thread"] if args.walker == "learn" else [])
+        variants += ["browser", "browser_nice", "browser_noaa"] + (
+            ["browser_thread"] if args.walker == "learn" else [])
     if args.variants is not None:
         chosen = [v.strip() for v in args.variants.split(",") if v.strip()]
         unknown = [v for v in chosen if v not in variants]

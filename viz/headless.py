@@ -16,6 +16,9 @@ CHROMIUM_FLAGS = (
     "--no-first-run", "--disable-background-networking", "--disable-component-update",
     "--disable-sync",
 )
+NO_MSAA_FLAGS = ("--webgl-msaa-sample-count=0", "--webgl-antialiasing-mode=none")
+"""Chromium flags that turn WebGL multisampling off whatever the page asks for (``eed bench view``'s
+``browser_noaa`` variant: does SwiftShader's per-frame cost sit in the MSAA resolve?)."""
 VIEWPORT = {"width": 1280, "height": 720}  # smaller viewports let the WebGL notice block clicks
 
 
@@ -42,11 +45,13 @@ class HeadlessBrowser:
     ``viewport`` (``{"width": w, "height": h}``, default :data:`VIEWPORT`) is the page size in CSS
     pixels (device scale factor 1); the 3D canvas is what the docked panels leave of it."""
 
-    def __init__(self, executable: str = CHROMIUM, viewport: dict | None = None) -> None:
+    def __init__(self, executable: str = CHROMIUM, viewport: dict | None = None,
+                 extra_args: tuple[str, ...] = ()) -> None:
         if not os.access(executable, os.X_OK):
             raise FileNotFoundError(f"{executable} is missing: run `bash scripts/install-browser.sh`")
         self.executable = executable
         self.viewport = dict(viewport or VIEWPORT)
+        self.extra_args = tuple(extra_args)
         self.requests: list[str] = []
         self.console: list[str] = []
 
@@ -57,7 +62,7 @@ class HeadlessBrowser:
         self._pw = sync_playwright().start()
         self.context = self._pw.chromium.launch_persistent_context(
             self._tmp.name, executable_path=self.executable, headless=True,
-            args=list(CHROMIUM_FLAGS), viewport=self.viewport)
+            args=list(CHROMIUM_FLAGS) + list(self.extra_args), viewport=self.viewport)
         self.context.on("request", lambda req: self.requests.append(req.url))
         return self
 

@@ -65,3 +65,29 @@ def test_learn_options_become_the_timed_runs_config():
     opts = learn_options(argparse.Namespace(learn_options='{"ds_lookahead": 16, "plan_phases": "ds"}'))
     assert opts == {"ds_lookahead": 16, "plan_phases": "ds"}
     assert learn_options(argparse.Namespace(learn_options="{}")) == {}
+
+
+def test_the_noaa_variant_launches_chromium_with_msaa_off(monkeypatch):
+    """``browser_noaa`` differs from ``browser`` only by the MSAA flags, and they reach the launch."""
+    import sys
+    import types
+
+    from viz import headless
+    from viz.bench import browser_args
+
+    assert browser_args("browser") == () and browser_args("browser_nice") == ()
+    assert browser_args("browser_noaa") == headless.NO_MSAA_FLAGS
+    launched = {}
+
+    class FakeChromium:
+        def launch_persistent_context(self, user_dir, **kw):
+            launched.update(kw)
+            return types.SimpleNamespace(on=lambda *a: None, close=lambda: None)
+
+    fake = types.SimpleNamespace(chromium=FakeChromium(), stop=lambda: None)
+    monkeypatch.setitem(sys.modules, "playwright.sync_api",
+                        types.SimpleNamespace(sync_playwright=lambda: types.SimpleNamespace(start=lambda: fake)))
+    monkeypatch.setattr(headless.os, "access", lambda *a: True)
+    browser = headless.HeadlessBrowser(extra_args=browser_args("browser_noaa")).__enter__()
+    assert launched["args"] == list(headless.CHROMIUM_FLAGS) + list(headless.NO_MSAA_FLAGS)
+    browser._tmp.cleanup()
