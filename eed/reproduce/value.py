@@ -13,6 +13,8 @@ resampled together). The issue's target: at least +30 percentage points in at le
 
 from __future__ import annotations
 
+import csv
+import json
 import textwrap
 from pathlib import Path
 
@@ -80,13 +82,44 @@ def _successes(result: dict) -> list[bool]:
     return [True] * k + [False] * (n - k)
 
 
+def _cell(text: str):
+    """A value.csv cell back as written by :func:`eed.reproduce.tables.write_csv`."""
+    if text == "":
+        return None
+    if text in ("True", "False"):
+        return text == "True"
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def recorded_rows(path: Path, exp, present: set[tuple[str, int]]) -> list[dict]:
+    """The rows of an earlier ``value.csv`` at ``path`` whose attempts have no run directory here.
+
+    Run directories are not committed (hundreds of MB), so ``value.csv`` is the record of the attempts
+    measured before: a re-analysis keeps the rows of this experiment's variants it cannot recompute,
+    marked ``row_source = "value.csv"``, and recomputes those whose run directory exists."""
+    if not path.exists():
+        return []
+    names = {v.name for v in exp.variants}
+    with open(path, newline="") as fh:
+        rows = [{k: _cell(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    return [{**r, "row_source": "value.csv"} for r in rows
+            if r.get("experiment") == exp.name and r.get("variant") in names
+            and (r["variant"], r["seed"]) not in present]
+
+
 def value_figure(args, exp, atts, done, checkpoints, evals, out: Path, command: str) -> dict:
-    """Rows (one per attempt), the paired table per condition, the PNG and the markdown."""
+    """Rows (one per attempt: from its run directory, or kept from the earlier ``value.csv`` when the
+    run directory is gone), the paired table per condition, the PNG and the markdown."""
     rows = []
+    present = {(a.variant, a.seed) for a in atts if Path(a.run_dir, "metrics.jsonl").exists()}
     for a in atts:
         if not Path(a.run_dir, "metrics.jsonl").exists():
             continue
         r = figures.attempt_row(a, checkpoints, evals)
+        r["row_source"] = "run_dir"
         e, closing = evals.get((a.run_dir, "value")), ex.read_summary(a.run_dir)
         if e is not None and closing is not None:
             ev = closing["evaluation"]
@@ -94,6 +127,8 @@ def value_figure(args, exp, atts, done, checkpoints, evals, out: Path, command: 
             r.update(value_success_rate=float(np.mean(walks)), value_walks=len(walks),
                      value_distances_m=[ev["distance_m"]] + list(e["distances_m"]))
         rows.append(r)
+    kept = recorded_rows(out / "value.csv", exp, present)
+    rows += kept
     tables.write_csv(out / "value.csv", rows)
     learners = [m for m, _, _ in ex.VALUE_METHODS if m != "nopmpc"]
     header = ["Condition"] + [label for _, label, _ in ex.VALUE_METHODS] + [
@@ -142,6 +177,9 @@ def value_figure(args, exp, atts, done, checkpoints, evals, out: Path, command: 
                 "duration (interpretation P1), over the seeds evaluated.\n\n"
                 + tables.markdown_table(["Condition", "Method"] + [f"{d:g} s" for d in checkpoints], curve_rows))
                if curve_rows else "")
+            + (f"\n{len(kept)} of the {len(rows)} attempts' rows were kept from the earlier `value.csv` (their "
+               "run directories are not here; the objective table covers only the run directories "
+               "present).\n" if kept else "")
             + f"\n{tables.provenance(command)}.\n")
     (out / "value.md").write_text(text)
     return {"markdown": text, "files": [str(out / "value.png"), str(out / "value.csv"), str(out / "value.md")],
@@ -159,7 +197,7 @@ def _curve_rows(rows: list[dict], checkpoints: list[float], budget: float) -> li
                 continue
             cells = []
             for d in checkpoints:
-                got = [r[f"success_at_{d:g}s"] for r in mine
+                got = [r.get(f"success_at_{d:g}s") for r in mine
                        if r.get(f"source_at_{d:g}s") == "eval" or (d >= budget and r.get("eval_success") is not None)]
                 got = [bool(g) for g in got if g is not None]
                 cells.append(tables.rate_text(sum(got), len(got)) if got else "-")

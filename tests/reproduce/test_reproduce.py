@@ -351,6 +351,37 @@ def test_value_checkpoints_give_a_learning_curve_for_the_chosen_variants_only(tm
     assert line.split("|")[3].strip() == "2/3 = 67 %" and line.split("|")[4].strip() == "2/3 = 67 %"
 
 
+def caching_value_evaluate(run_dir, trial, n, overrides_json, cache_name, seed_offset=10_000):
+    """fake_value_evaluate, cached in the run directory as ``evaluate_task`` does (--analyse-only reads it)."""
+    result = fake_value_evaluate(run_dir, trial, n, overrides_json, cache_name, seed_offset)
+    cache = Path(run_dir) / "reproduce" / f"{cache_name}.json"
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    cache.write_text(json.dumps(result))
+    return result
+
+
+def test_value_reanalysis_keeps_the_recorded_rows_of_run_directories_that_are_gone(tmp_path):
+    import shutil
+
+    base = ("value", "--attempts", "3", "--samples", "120", "--out", str(tmp_path), "--workers", "1",
+            "--variants", "nopmpc-rough15,ours-rough15")
+    first = pipeline.run_target(parse(*base), "test", learn_fn=fake_learn, evaluate_fn=caching_value_evaluate)
+    shutil.rmtree(tmp_path / "runs" / "ours-rough15" / "seed_2")  # its row is now only in value.csv
+    shutil.rmtree(tmp_path / "runs" / "nopmpc-rough15")
+    again = pipeline.run_target(parse(*base, "--analyse-only"), "test", learn_fn=fake_learn,
+                                evaluate_fn=caching_value_evaluate)
+    assert again["summary"]["rough15"]["rates"] == first["summary"]["rough15"]["rates"]
+    assert again["summary"]["rough15"]["differences"]["ours"] == first["summary"]["rough15"]["differences"]["ours"]
+    src = {(r["variant"], r["seed"]): r["row_source"] for r in again["rows"]}
+    assert src[("ours-rough15", 2)] == "value.csv" and src[("ours-rough15", 0)] == "run_dir"
+    assert src[("nopmpc-rough15", 1)] == "value.csv" and len(src) == 6
+    assert "4 of the 6 attempts' rows were kept" in (tmp_path / "value.md").read_text()
+    # a third analysis keeps them again, not twice
+    third = pipeline.run_target(parse(*base, "--analyse-only"), "test", learn_fn=fake_learn,
+                                evaluate_fn=caching_value_evaluate)
+    assert len(third["rows"]) == 6
+
+
 def test_objective_stats_scores_planned_and_u_star_steps_not_exploration(tmp_path):
     from eed.gait.reference import swing_reference
     from eed.learning.rundir import RunDir
