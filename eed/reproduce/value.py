@@ -139,7 +139,7 @@ def value_figure(args, exp, atts, done, checkpoints, evals, out: Path, command: 
         cells = []
         for m, _, _ in ex.VALUE_METHODS:
             rs = rates[m]
-            walks = [r for r in rows if r["variant"] == f"{m}-{cond}" and "value_distances_m" in r]
+            walks = [r for r in rows if r["variant"] == f"{m}-{cond}" and r.get("value_walks")]
             k = sum(round(r["value_success_rate"] * r["value_walks"]) for r in walks)
             n = sum(r["value_walks"] for r in walks)
             cells.append(f"{tables.rate_text(k, n)} ({len(rs)} seeds)" if rs else "-")

@@ -368,18 +368,21 @@ def test_value_reanalysis_keeps_the_recorded_rows_of_run_directories_that_are_go
     first = pipeline.run_target(parse(*base), "test", learn_fn=fake_learn, evaluate_fn=caching_value_evaluate)
     shutil.rmtree(tmp_path / "runs" / "ours-rough15" / "seed_2")  # its row is now only in value.csv
     shutil.rmtree(tmp_path / "runs" / "nopmpc-rough15")
+    with open(tmp_path / "value.csv", "a") as fh:  # a recorded attempt that never finished: no walks
+        fh.write("value,ours-rough15,7,False" + "," * (len(first["rows"][0]) - 4) + "\n")
     again = pipeline.run_target(parse(*base, "--analyse-only"), "test", learn_fn=fake_learn,
                                 evaluate_fn=caching_value_evaluate)
     assert again["summary"]["rough15"]["rates"] == first["summary"]["rough15"]["rates"]
     assert again["summary"]["rough15"]["differences"]["ours"] == first["summary"]["rough15"]["differences"]["ours"]
     src = {(r["variant"], r["seed"]): r["row_source"] for r in again["rows"]}
     assert src[("ours-rough15", 2)] == "value.csv" and src[("ours-rough15", 0)] == "run_dir"
-    assert src[("nopmpc-rough15", 1)] == "value.csv" and len(src) == 6
-    assert "4 of the 6 attempts' rows were kept" in (tmp_path / "value.md").read_text()
+    assert src[("nopmpc-rough15", 1)] == "value.csv" and src[("ours-rough15", 7)] == "value.csv"
+    assert len(src) == 7
+    assert "5 of the 7 attempts' rows were kept" in (tmp_path / "value.md").read_text()
     # a third analysis keeps them again, not twice
     third = pipeline.run_target(parse(*base, "--analyse-only"), "test", learn_fn=fake_learn,
                                 evaluate_fn=caching_value_evaluate)
-    assert len(third["rows"]) == 6
+    assert len(third["rows"]) == 7
 
 
 def test_objective_stats_scores_planned_and_u_star_steps_not_exploration(tmp_path):
