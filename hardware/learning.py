@@ -38,7 +38,7 @@ from eed.observation import SensorFrame
 from hardware.interface import BoomParams, HardwareFrame, YawAccumulator, distance_walked
 from hardware.log import TrialLog
 from hardware.realtime import (RealtimeParams, RealtimeStatus, StealClock, ThreadSchedClock, TrialGC,
-                               controller_cpus, enter_realtime)
+                               controller_cpus, enter_realtime, thread_faults)
 from hardware.safety import KeyboardEStop, SafeRobot
 
 
@@ -83,6 +83,7 @@ class HardwareEnv:
         self.sched: ThreadSchedClock | None = None
         """The loop thread's CPU and run-queue time (created at the first :meth:`reset`, in that thread)."""
         self._sched_last = (math.nan, math.nan)
+        self._faults_last = (0, 0)
         self.trace_path: str | None = None
         """With a path (``EED_HW_TRACE``), a :class:`hardware.trace.StackSampler` records the loop
         thread's stack and keeps each late step's samples, from its frame's arrival to its command
@@ -142,6 +143,7 @@ class HardwareEnv:
         if self.sched is None and self.log is not None:
             self.sched = ThreadSchedClock()
         self._sched_last = self.sched.read() if self.sched is not None else (math.nan, math.nan)
+        self._faults_last = thread_faults()
         return self._sensor(frame)
 
     def send_now(self, u_act) -> np.ndarray:
@@ -163,7 +165,8 @@ class HardwareEnv:
         send_now), ``wait`` blocked for the next frame, ``steal`` hypervisor steal of the
         controller's CPUs since the previous command (covers this command's latency; 10 ms ticks;
         NaN where unknown), ``cpu`` and ``runq`` the loop thread's time on a CPU and waiting on a run
-        queue over the same window (:class:`hardware.realtime.ThreadSchedClock`), ``t_sent`` the
+        queue over the same window (:class:`hardware.realtime.ThreadSchedClock`), ``majflt``,
+        ``minflt`` the loop thread's major and minor page faults since the previous step, ``t_sent`` the
         command's time (``time.monotonic``; with the latency it places the step against the stall
         watch, :mod:`hardware.stalls`), ``misses``
         the safety layer's running deadline-miss count."""
@@ -181,6 +184,9 @@ class HardwareEnv:
         sched_now = self.sched.read() if self.sched is not None else (math.nan, math.nan)
         cpu, runq = (a - b for a, b in zip(sched_now, self._sched_last))
         self._sched_last = sched_now
+        faults_now = thread_faults()
+        majflt, minflt = (a - b for a, b in zip(faults_now, self._faults_last))
+        self._faults_last = faults_now
         t_read0 = time.monotonic()
         frame = self.robot.read()
         t2 = time.monotonic()
@@ -192,7 +198,8 @@ class HardwareEnv:
             self.log.sensor(frame)
             self.log.timing(frame.seq, compute=t0 - self._t_step, send=t1 - t0, after=t_call - t1 if early else 0.0,
                             wait=t2 - t_read0, latency=latency if latency is not None else float("nan"),
-                            misses=self.robot.deadline_misses, steal=steal, cpu=cpu, runq=runq, t_sent=t1)
+                            misses=self.robot.deadline_misses, steal=steal, cpu=cpu, runq=runq, t_sent=t1,
+                            majflt=majflt, minflt=minflt)
             if self.robot.trial_end is not None and not self._end_logged:
                 self.log.event(self.robot.trial_end, trial=self.trial)
                 self._end_logged = True

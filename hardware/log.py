@@ -254,7 +254,7 @@ def summary(contents: LogContents, deadline: float = 0.025, stalls=None) -> dict
     Logs written before latencies were recorded count compute > ``deadline`` instead. With
     ``stalls`` (the (K, 2) gaps of :func:`hardware.stalls.read_stalls`), also how many of the misses
     a machine stall explains (:func:`hardware.stalls.attribute`)."""
-    compute, latency, steal, skipped = [], [], [], 0
+    compute, latency, steal, majflt, skipped = [], [], [], [], 0
     placed = []  # steps with t_sent, for the stall attribution
     last_seq = None
     for r in contents.records:
@@ -269,6 +269,7 @@ def summary(contents: LogContents, deadline: float = 0.025, stalls=None) -> dict
             if "latency" in r and np.isfinite(r["latency"]):
                 latency.append(r["latency"])
                 steal.append(r.get("steal", np.nan))
+                majflt.append(r.get("majflt", np.nan))
             gap = max(0, int(r["seq"]) - int(last_seq) - 1) if last_seq is not None and "seq" in r else 0
             skipped += gap
             if "t_sent" in r and "latency" in r:
@@ -293,6 +294,8 @@ def summary(contents: LogContents, deadline: float = 0.025, stalls=None) -> dict
                    late_steps=late, frames_skipped=skipped, deadline_misses=late + skipped,
                    late_steps_with_steal=int(np.sum((latency_ms > 1e3 * deadline) & (np.array(steal) > 0))),
                    steal_s_total=float(np.nansum(steal)),
+                   late_steps_with_major_faults=int(np.sum((latency_ms > 1e3 * deadline) & (np.array(majflt) > 0))),
+                   major_faults_total=int(np.nansum(majflt)),
                    deadline_definition="latency (frame arrival -> command sent) > 1/f, or a frame never "
                                        "answered (hardware.safety)")
         if stalls is not None and placed:

@@ -59,6 +59,10 @@ class RealtimeParams:
     switch_interval: float = param(
         0.0005, "s", "-", "chosen here: sys.setswitchinterval of a real-time process (Python's "
         "default 5 ms is a fifth of the 25 ms period)")
+    lock_memory: bool = param(
+        True, "-", "-", "chosen here: a real-time process locks its pages in RAM (mlockall, as "
+        "real-time Linux practice asks) so that no step waits for a page the kernel evicted; "
+        "EED_HW_MLOCK=0 turns it off")
 
 
 @dataclass(frozen=True)
@@ -70,10 +74,50 @@ class RealtimeStatus:
     level: int
     cpus: tuple[int, ...]
     message: str
+    memory_locked: bool = False
 
     def as_dict(self) -> dict:
         return {"policy": self.policy, "level": self.level, "cpus": list(self.cpus),
-                "message": self.message}
+                "message": self.message, "memory_locked": self.memory_locked}
+
+
+MCL_CURRENT, MCL_FUTURE = 1, 2
+"""``mlockall`` flags (Linux, <sys/mman.h>)."""
+
+
+def lock_memory() -> str | None:
+    """Lock every page of this process, present and future, in RAM (``mlockall(MCL_CURRENT |
+    MCL_FUTURE)``); None on success, else why not. Without it the kernel may evict the pages of the
+    interpreter's and the libraries' code and data that a step touches (this project's VM pages out
+    cold pages: DAMON's ``pageout`` scheme), and a step that touches one waits for the disk."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        if libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0:
+            return os.strerror(ctypes.get_errno())
+    except (OSError, AttributeError) as exc:
+        return str(exc)
+    return None
+
+
+def memory_lock_from_environment(default: bool = RealtimeParams().lock_memory) -> bool:
+    """``EED_HW_MLOCK`` (0 / 1) or the default."""
+    value = os.environ.get("EED_HW_MLOCK")
+    return default if value is None else value.strip() not in ("0", "false", "no", "")
+
+
+def thread_faults() -> tuple[int, int]:
+    """(major, minor) page faults of the calling thread since it started (``getrusage(RUSAGE_THREAD)``;
+    (0, 0) where unavailable). A major fault waited for a page to be read in."""
+    import resource
+
+    try:
+        r = resource.getrusage(resource.RUSAGE_THREAD)
+        return int(r.ru_majflt), int(r.ru_minflt)
+    except (AttributeError, OSError, ValueError):
+        return 0, 0
 
 
 def parse_cpus(spec: str | None) -> tuple[int, ...] | None:
@@ -92,10 +136,13 @@ def parse_cpus(spec: str | None) -> tuple[int, ...] | None:
 
 
 def enter_realtime(priority: int, cpus: tuple[int, ...] | None = None,
-                   nice_fallback: int = RealtimeParams().nice_fallback, log=print) -> RealtimeStatus:
+                   nice_fallback: int = RealtimeParams().nice_fallback, log=print,
+                   lock: bool | None = None) -> RealtimeStatus:
     """Give this process ``SCHED_FIFO`` at ``priority`` (1-99), else ``nice(nice_fallback)``, else
-    nothing; pin it to ``cpus`` if given. Never raises for a refusal: each refusal is reported in
-    the one line passed to ``log`` (default ``print``; None = silent) and in the returned status."""
+    nothing; pin it to ``cpus`` if given; with SCHED_FIFO, lock its memory (:func:`lock_memory`)
+    unless ``lock`` is False (None: :func:`memory_lock_from_environment`). Never raises for a
+    refusal: each refusal is reported in the one line passed to ``log`` (default ``print``; None =
+    silent) and in the returned status."""
     notes = []
     if cpus is not None:
         try:
@@ -124,11 +171,16 @@ def enter_realtime(priority: int, cpus: tuple[int, ...] | None = None,
         if helpers:
             notes.append(f"{helpers} helper thread(s) at SCHED_FIFO {helper_priority(level)}")
         sys.setswitchinterval(RealtimeParams().switch_interval)
+    locked = False
+    if policy == "SCHED_FIFO" and (memory_lock_from_environment() if lock is None else lock):
+        why = lock_memory()
+        locked = why is None
+        notes.append("memory locked" if locked else f"mlockall refused ({why})")
     message = f"real-time: {policy} {level} on CPUs {list(current)}" + (
         "; " + "; ".join(notes) if notes else "")
     if log is not None:
         log(message, file=sys.stderr, flush=True) if log is print else log(message)
-    return RealtimeStatus(policy=policy, level=level, cpus=current, message=message)
+    return RealtimeStatus(policy=policy, level=level, cpus=current, message=message, memory_locked=locked)
 
 
 def helper_priority(loop_priority: int, offset: int = RealtimeParams().helper_offset) -> int:

@@ -37,12 +37,48 @@ def test_enter_realtime_uses_sched_fifo_when_permitted(monkeypatch):
     helpers, intervals = [], []
     monkeypatch.setattr(R, "lower_helper_threads", lambda prio, cpus: helpers.append((prio, cpus)) or 2)
     monkeypatch.setattr(R.sys, "setswitchinterval", intervals.append)
+    locks = []
+    monkeypatch.setattr(R, "lock_memory", lambda: locks.append(1))  # None: locked
+    monkeypatch.delenv("EED_HW_MLOCK", raising=False)
     lines = []
     st = R.enter_realtime(20, cpus=(0,), log=lines.append)
     assert st.policy == "SCHED_FIFO" and st.level == 20 and st.cpus == (0,)
     assert calls == [("aff", (0,)), (0, os.SCHED_FIFO, 20)]
     assert helpers == [(10, (0,))] and intervals == [R.RealtimeParams().switch_interval]
-    assert lines == ["real-time: SCHED_FIFO 20 on CPUs [0]; 2 helper thread(s) at SCHED_FIFO 10"]
+    assert lines == ["real-time: SCHED_FIFO 20 on CPUs [0]; 2 helper thread(s) at SCHED_FIFO 10; memory locked"]
+    assert locks == [1] and st.memory_locked and st.as_dict()["memory_locked"] is True
+    # EED_HW_MLOCK=0 (or lock=False) leaves memory as it is; a refusal is reported, not raised
+    monkeypatch.setenv("EED_HW_MLOCK", "0")
+    assert not R.enter_realtime(20, log=None).memory_locked and locks == [1]
+    monkeypatch.delenv("EED_HW_MLOCK")
+    assert not R.enter_realtime(20, log=None, lock=False).memory_locked and locks == [1]
+    monkeypatch.setattr(R, "lock_memory", lambda: "Operation not permitted")
+    lines.clear()
+    st = R.enter_realtime(20, log=lines.append)
+    assert not st.memory_locked and "mlockall refused (Operation not permitted)" in lines[0]
+
+
+def test_lock_memory_locks_the_pages_of_a_process():
+    import subprocess
+    import sys
+
+    code = ("from hardware.realtime import lock_memory; why = lock_memory(); "
+            "kb = [int(l.split()[1]) for l in open('/proc/self/status') if l.startswith('VmLck')][0]; "
+            "print(why, kb)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                         check=True).stdout.split()
+    if out[0] == "None":
+        assert int(out[-1]) > 10_000  # kB: the interpreter's pages at least
+    else:  # not permitted here (no CAP_IPC_LOCK, low RLIMIT_MEMLOCK): a reason, and nothing locked
+        assert int(out[-1]) == 0 and len(out) > 2
+
+
+def test_thread_faults_count_the_calling_threads_faults():
+    major, minor = R.thread_faults()
+    block = np.ones(4_000_000 // 8)  # 4 MB of new pages: minor faults in this thread
+    block[::512] = 2.0
+    major2, minor2 = R.thread_faults()
+    assert major2 >= major and minor2 - minor >= 100
 
 
 def test_helper_priority_stays_below_the_loop_and_at_least_one():
@@ -393,8 +429,10 @@ def test_robot_env_enters_real_time_at_the_first_trial_and_logs_it(tmp_path):
         assert child["policy"] == os.SCHED_FIFO and event[0]["level"] == R.RealtimeParams().controller_priority
         # the stall watch ran beside the loop and ended with it; its file sits beside the log
         assert child["watch"] not in ("none", None) and (tmp_path / "rt.eedlog.stalls.jsonl").exists()
+        # a real-time controller locks its memory (or says why it could not)
+        assert event[0]["memory_locked"] or "mlockall refused" in event[0]["message"]
     timing = read_log(tmp_path / "rt.eedlog").of_kind("timing")
-    assert timing and all(k in timing[0] for k in ("t_sent", "cpu", "runq", "latency"))
+    assert timing and all(k in timing[0] for k in ("t_sent", "cpu", "runq", "latency", "majflt", "minflt"))
     if os.cpu_count() >= 2 and "affinity" not in event[0]["message"]:
         assert child["cpus"] == [0] == event[0]["cpus"]
     assert child["gc_in_trial"] is False and child["gc_after"] is True
