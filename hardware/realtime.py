@@ -60,9 +60,10 @@ class RealtimeParams:
         0.0005, "s", "-", "chosen here: sys.setswitchinterval of a real-time process (Python's "
         "default 5 ms is a fifth of the 25 ms period)")
     lock_memory: bool = param(
-        True, "-", "-", "chosen here: a real-time process locks its pages in RAM (mlockall, as "
-        "real-time Linux practice asks) so that no step waits for a page the kernel evicted; "
-        "EED_HW_MLOCK=0 turns it off")
+        False, "-", "-", "chosen here (measured, hardware/README.md): a real-time process may lock "
+        "its pages in RAM (mlockall, real-time Linux practice) so that no step waits for an evicted "
+        "page; off, because on this VM the loop had no major faults without it and with it the "
+        "steps that allocate (a trial's first, the partial-log flush) were late; EED_HW_MLOCK=1 on")
 
 
 @dataclass(frozen=True)
@@ -140,9 +141,9 @@ def enter_realtime(priority: int, cpus: tuple[int, ...] | None = None,
                    lock: bool | None = None) -> RealtimeStatus:
     """Give this process ``SCHED_FIFO`` at ``priority`` (1-99), else ``nice(nice_fallback)``, else
     nothing; pin it to ``cpus`` if given; with SCHED_FIFO, lock its memory (:func:`lock_memory`)
-    unless ``lock`` is False (None: :func:`memory_lock_from_environment`). Never raises for a
-    refusal: each refusal is reported in the one line passed to ``log`` (default ``print``; None =
-    silent) and in the returned status."""
+    when ``lock`` is True (None: :func:`memory_lock_from_environment`, off by default). Never
+    raises for a refusal: each refusal is reported in the one line passed to ``log`` (default
+    ``print``; None = silent) and in the returned status."""
     notes = []
     if cpus is not None:
         try:

@@ -39,7 +39,7 @@ def test_enter_realtime_uses_sched_fifo_when_permitted(monkeypatch):
     monkeypatch.setattr(R.sys, "setswitchinterval", intervals.append)
     locks = []
     monkeypatch.setattr(R, "lock_memory", lambda: locks.append(1))  # None: locked
-    monkeypatch.delenv("EED_HW_MLOCK", raising=False)
+    monkeypatch.setenv("EED_HW_MLOCK", "1")
     lines = []
     st = R.enter_realtime(20, cpus=(0,), log=lines.append)
     assert st.policy == "SCHED_FIFO" and st.level == 20 and st.cpus == (0,)
@@ -50,11 +50,13 @@ def test_enter_realtime_uses_sched_fifo_when_permitted(monkeypatch):
     # EED_HW_MLOCK=0 (or lock=False) leaves memory as it is; a refusal is reported, not raised
     monkeypatch.setenv("EED_HW_MLOCK", "0")
     assert not R.enter_realtime(20, log=None).memory_locked and locks == [1]
-    monkeypatch.delenv("EED_HW_MLOCK")
+    monkeypatch.delenv("EED_HW_MLOCK")  # off by default (RealtimeParams.lock_memory)
+    assert not R.enter_realtime(20, log=None).memory_locked and locks == [1]
     assert not R.enter_realtime(20, log=None, lock=False).memory_locked and locks == [1]
+    assert R.enter_realtime(20, log=None, lock=True).memory_locked and locks == [1, 1]
     monkeypatch.setattr(R, "lock_memory", lambda: "Operation not permitted")
     lines.clear()
-    st = R.enter_realtime(20, log=lines.append)
+    st = R.enter_realtime(20, log=lines.append, lock=True)
     assert not st.memory_locked and "mlockall refused (Operation not permitted)" in lines[0]
 
 
@@ -429,8 +431,8 @@ def test_robot_env_enters_real_time_at_the_first_trial_and_logs_it(tmp_path):
         assert child["policy"] == os.SCHED_FIFO and event[0]["level"] == R.RealtimeParams().controller_priority
         # the stall watch ran beside the loop and ended with it; its file sits beside the log
         assert child["watch"] not in ("none", None) and (tmp_path / "rt.eedlog.stalls.jsonl").exists()
-        # a real-time controller locks its memory (or says why it could not)
-        assert event[0]["memory_locked"] or "mlockall refused" in event[0]["message"]
+        # memory is locked only when asked (EED_HW_MLOCK=1)
+        assert event[0]["memory_locked"] is False
     timing = read_log(tmp_path / "rt.eedlog").of_kind("timing")
     assert timing and all(k in timing[0] for k in ("t_sent", "cpu", "runq", "latency", "majflt", "minflt"))
     if os.cpu_count() >= 2 and "affinity" not in event[0]["message"]:
