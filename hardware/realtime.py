@@ -63,7 +63,7 @@ class RealtimeParams:
         False, "-", "-", "chosen here (measured, hardware/README.md): a real-time process may lock "
         "its pages in RAM (mlockall, real-time Linux practice) so that no step waits for an evicted "
         "page; off, because on this VM the loop had no major faults without it and with it the "
-        "steps that allocate (a trial's first, the partial-log flush) were late; EED_HW_MLOCK=1 on")
+        "step starting the partial-log flush was late; EED_HW_MLOCK=1 on")
 
 
 @dataclass(frozen=True)
