@@ -215,9 +215,18 @@ def test_replica_model_renders(viewer):
         assert wait_for(lambda: len(demo.app.server.get_clients()) == 1, timeout=40)
         client = next(iter(demo.app.server.get_clients().values()))
         assert wait_for(lambda: demo.app.scene_updates > 5, timeout=10)
-        image = client.get_render(240, 320, timeout=20)
-        dark = (image.astype(int).sum(axis=2) < 300).mean()
-        assert image.std() > 5.0 and dark > 0.002, f"std {image.std():.1f}, dark {dark:.4%}"
+        page.bring_to_front()  # headless chromium may not draw a page left behind the first one
+        # a render can come before the second page has drawn its first frame (once seen in CI: all
+        # white): up to three renders 1 s apart, each judged by the same thresholds
+        seen = []
+        for _ in range(3):
+            image = client.get_render(240, 320, timeout=20)
+            dark = float((image.astype(int).sum(axis=2) < 300).mean())
+            seen.append((round(float(image.std()), 1), f"{dark:.4%}"))
+            if image.std() > 5.0 and dark > 0.002:
+                break
+            time.sleep(1.0)
+        assert image.std() > 5.0 and dark > 0.002, f"renders (std, dark pixels): {seen}"
         page.close()
     finally:
         demo.stop()
