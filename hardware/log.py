@@ -294,8 +294,10 @@ def summary(contents: LogContents, deadline: float = 0.025, stalls=None) -> dict
                    late_steps=late, frames_skipped=skipped, deadline_misses=late + skipped,
                    late_steps_with_steal=int(np.sum((latency_ms > 1e3 * deadline) & (np.array(steal) > 0))),
                    steal_s_total=float(np.nansum(steal)),
-                   late_steps_with_major_faults=int(np.sum((latency_ms > 1e3 * deadline) & (np.array(majflt) > 0))),
-                   major_faults_total=int(np.nansum(majflt)),
+                   # None for logs written before the fault counts were recorded
+                   late_steps_with_major_faults=(int(np.sum((latency_ms > 1e3 * deadline) & (np.array(majflt) > 0)))
+                                                 if np.isfinite(majflt).any() else None),
+                   major_faults_total=int(np.nansum(majflt)) if np.isfinite(majflt).any() else None,
                    deadline_definition="latency (frame arrival -> command sent) > 1/f, or a frame never "
                                        "answered (hardware.safety)")
         if stalls is not None and placed:

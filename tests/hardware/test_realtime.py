@@ -381,6 +381,15 @@ def test_summary_counts_late_steps_and_gaps_in_the_answered_frames(tmp_path):
     assert out["steps"] == 5 and out["late_steps"] == 1 and out["frames_skipped"] == 2
     assert out["deadline_misses"] == 3 and out["late_steps_with_steal"] == 1
     assert out["latency_ms_max"] == pytest.approx(30.0) and out["steal_s_total"] == pytest.approx(0.01)
+    assert out["late_steps_with_major_faults"] is None  # no fault counts in these records: not 0
+    log = TrialLog(tmp_path / "f.eedlog")
+    log.trial_start(1)
+    log.sensor(make_frame(seq=10))
+    for seq, latency, majflt in ((11, 0.030, 2), (12, 0.031, 0), (13, 0.003, 5)):
+        log.timing(seq, compute=latency, latency=latency, majflt=majflt, minflt=0)
+    log.close()
+    out = summary(read_log(tmp_path / "f.eedlog"))
+    assert out["late_steps_with_major_faults"] == 1 and out["major_faults_total"] == 7
 
 
 def test_emulator_knows_when_a_controller_is_commanding():
