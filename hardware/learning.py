@@ -84,6 +84,7 @@ class HardwareEnv:
         """The loop thread's CPU and run-queue time (created at the first :meth:`reset`, in that thread)."""
         self._sched_last = (math.nan, math.nan)
         self._faults_last = (0, 0)
+        self._ready: dict = {}
         self.trace_path: str | None = None
         """With a path (``EED_HW_TRACE``), a :class:`hardware.trace.StackSampler` records the loop
         thread's stack and keeps each late step's samples, from its frame's arrival to its command
@@ -129,6 +130,8 @@ class HardwareEnv:
                 self.realtime.level + 5 if fifo else None, self.realtime.cpus if fifo else None)
         self.gc.begin()  # a full collection now, none inside the 40 Hz loop
         frame = self.robot.start_trial(seed=seed, terrain=self.terrain, initial_speed=float(initial_speed))
+        clock = getattr(self.robot, "clock", time.monotonic)
+        t_started, arrival = clock(), getattr(self.robot, "frame_arrival", None)
         self.trial = frame.trial
         self._end_logged = False
         self.yaw.reset()
@@ -144,6 +147,9 @@ class HardwareEnv:
             self.sched = ThreadSchedClock()
         self._sched_last = self.sched.read() if self.sched is not None else (math.nan, math.nan)
         self._faults_last = thread_faults()
+        # where the first step's latency went before its compute started: in its timing record
+        self._ready = {"arrival_to_started": t_started - arrival if arrival is not None else math.nan,
+                       "started_to_ready": clock() - t_started}
         return self._sensor(frame)
 
     def send_now(self, u_act) -> np.ndarray:
@@ -166,7 +172,9 @@ class HardwareEnv:
         controller's CPUs since the previous command (covers this command's latency; 10 ms ticks;
         NaN where unknown), ``cpu`` and ``runq`` the loop thread's time on a CPU and waiting on a run
         queue over the same window (:class:`hardware.realtime.ThreadSchedClock`), ``majflt``,
-        ``minflt`` the loop thread's major and minor page faults since the previous step, ``t_sent`` the
+        ``minflt`` the loop thread's major and minor page faults since the previous step (and, on a
+        trial's first step, ``arrival_to_started`` and ``started_to_ready``: from its frame's arrival
+        to ``start_trial`` returning, then to the end of :meth:`reset`), ``t_sent`` the
         command's time (``time.monotonic``; with the latency it places the step against the stall
         watch, :mod:`hardware.stalls`), ``misses``
         the safety layer's running deadline-miss count."""
@@ -199,7 +207,8 @@ class HardwareEnv:
             self.log.timing(frame.seq, compute=t0 - self._t_step, send=t1 - t0, after=t_call - t1 if early else 0.0,
                             wait=t2 - t_read0, latency=latency if latency is not None else float("nan"),
                             misses=self.robot.deadline_misses, steal=steal, cpu=cpu, runq=runq, t_sent=t1,
-                            majflt=majflt, minflt=minflt)
+                            majflt=majflt, minflt=minflt, **self._ready)
+            self._ready = {}
             if self.robot.trial_end is not None and not self._end_logged:
                 self.log.event(self.robot.trial_end, trial=self.trial)
                 self._end_logged = True

@@ -270,6 +270,12 @@ class SafeRobot:
                 "estop": self.switch.engaged, "estop_reason": self.switch.reason,
                 **{f"commands_{k}": v for k, v in sorted(self.counts.items())}}
 
+    @property
+    def frame_arrival(self) -> float | None:
+        """Arrival time (this layer's clock) of the last frame read, from which its command's
+        latency counts; None before the first frame."""
+        return self._t_read
+
     # --- internals ----------------------------------------------------------------------------
     def _arrival(self) -> float:
         """Arrival time of the frame just read: the link's own stamp when it keeps one on this

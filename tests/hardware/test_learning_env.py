@@ -128,6 +128,23 @@ def test_planner_outputs_go_into_the_trial_log(tmp_path):
     assert "qpos" not in rec
 
 
+def test_each_trial_start_logs_where_the_first_frames_time_went(tmp_path):
+    log = TrialLog(tmp_path / "r.eedlog")
+    env = env_over(StandInDynamics(), log=log)
+    for seed in (0, 1):
+        env.reset(seed=seed)
+        env.step(np.zeros(4))
+    env.reset(seed=2)
+    env.step(np.zeros(4))
+    env.step(np.zeros(4))  # a later step has no such fields
+    env.close()
+    timing = read_log(tmp_path / "r.eedlog").of_kind("timing")
+    ready = [r for r in timing if "arrival_to_started" in r]
+    assert len(timing) == 4 and len(ready) == 3 and "arrival_to_started" not in timing[-1]
+    for r in ready:  # from the first frame's arrival to start_trial returning, then to the end of reset
+        assert 0.0 <= r["arrival_to_started"] < 5.0 and 0.0 <= r["started_to_ready"] < 5.0
+
+
 def test_after_an_estop_the_next_trial_waits_for_the_operator():
     import threading
 
