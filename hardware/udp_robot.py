@@ -76,6 +76,8 @@ class UdpRobot:
         self.guard = P.SequenceGuard()
         self.rejected: Counter[str] = Counter()
         self.frames_superseded = 0
+        self.frames_discarded = 0
+        """Frames dropped undecoded at a trial start: queued since the last read, of the old trial."""
         self.last_frame: HardwareFrame | None = None
         self.last_arrival: float | None = None
         """When ``last_frame`` reached this host, on ``clock``: the kernel's receive stamp when the
@@ -114,6 +116,18 @@ class UdpRobot:
         if self.sock is not None:
             self.sock.close()
             self.sock = None
+
+    def _discard_pending(self) -> int:
+        """Drop every datagram already queued on the socket, undecoded; returns how many."""
+        assert self.sock is not None
+        self.sock.settimeout(0.0)
+        n = 0
+        while True:
+            try:
+                self.sock.recv(65536)
+            except (socket.timeout, BlockingIOError):
+                return n
+            n += 1
 
     def _recv_frame(self, deadline: float, block: bool) -> HardwareFrame | None:
         """Next valid frame (its kernel arrival time in ``self._arrival``), or None."""
@@ -181,6 +195,10 @@ class UdpRobot:
             raise RuntimeError("UdpRobot is not connected")
         if self.last_frame is None:
             self.read()  # learn the robot's current trial number first
+        # frames queued since the last read (the refit between trials: ~40 per second) belong to the
+        # old trial; decoding them after the RESET would delay the new trial's first frame by ~0.1 ms
+        # each, and its latency counts from its arrival
+        self.frames_discarded += self._discard_pending()
         previous = self.last_frame.trial
         deadline = self.clock() + self.reset_timeout
         while self.clock() < deadline:
@@ -195,6 +213,7 @@ class UdpRobot:
 
     def report(self) -> dict:
         return {"frames_rejected": dict(self.rejected), "frames_superseded": self.frames_superseded,
+                "frames_discarded_between_trials": self.frames_discarded,
                 "kernel_arrival_stamps": self.kernel_stamps}
 
 

@@ -72,6 +72,14 @@ def test_commands_estop_and_socket_fuzz_through_a_real_emulator(emulator, tmp_pa
     assert applied.count([0.5, 0.0, 0.0, 0.0]) >= 30          # commands reach the actuators
     assert robot.counts["clamped"] == fast_sent and robot.trial_end is None
 
+    # frames that queue up between trials (a refit) are dropped undecoded at the next start, which
+    # returns the new trial's first frame
+    time.sleep(0.5)
+    second = robot.start_trial(seed=3)
+    assert second.trial == first.trial + 1 and udp.frames_discarded >= 5
+    assert udp.report()["frames_discarded_between_trials"] == udp.frames_discarded
+    robot.read()
+
     # fuzz the emulator's socket: random bytes, bit flips and replays of commands already accepted
     rng = random.Random(7)
     fuzz = [bytes(rng.randrange(256) for _ in range(rng.randrange(0, 300))) for _ in range(60)]
