@@ -104,6 +104,24 @@ def write_csv(path: Path, rows: list[dict]) -> None:
             w.writerow({k: _fmt(r.get(k)) for k in keys})
 
 
+def read_csv(path: Path) -> list[dict]:
+    """The rows :func:`write_csv` wrote, with their cells back as values (bools, numbers, lists;
+    an empty cell is None)."""
+    with open(path, newline="") as fh:
+        return [{k: _parse(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+
+
+def _parse(text: str):
+    if text == "":
+        return None
+    if text in ("True", "False"):
+        return text == "True"
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
 def _fmt(v):
     if isinstance(v, float):
         return f"{v:.6g}"

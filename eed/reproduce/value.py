@@ -13,8 +13,6 @@ resampled together). The issue's target: at least +30 percentage points in at le
 
 from __future__ import annotations
 
-import csv
-import json
 import textwrap
 from pathlib import Path
 
@@ -82,18 +80,6 @@ def _successes(result: dict) -> list[bool]:
     return [True] * k + [False] * (n - k)
 
 
-def _cell(text: str):
-    """A value.csv cell back as written by :func:`eed.reproduce.tables.write_csv`."""
-    if text == "":
-        return None
-    if text in ("True", "False"):
-        return text == "True"
-    try:
-        return json.loads(text)
-    except ValueError:
-        return text
-
-
 def recorded_rows(path: Path, exp, present: set[tuple[str, int]]) -> list[dict]:
     """The rows of an earlier ``value.csv`` at ``path`` whose attempts have no run directory here.
 
@@ -103,9 +89,7 @@ def recorded_rows(path: Path, exp, present: set[tuple[str, int]]) -> list[dict]:
     if not path.exists():
         return []
     names = {v.name for v in exp.variants}
-    with open(path, newline="") as fh:
-        rows = [{k: _cell(v) for k, v in r.items()} for r in csv.DictReader(fh)]
-    return [{**r, "row_source": "value.csv"} for r in rows
+    return [{**r, "row_source": "value.csv"} for r in tables.read_csv(path)
             if r.get("experiment") == exp.name and r.get("variant") in names
             and (r["variant"], r["seed"]) not in present]
 

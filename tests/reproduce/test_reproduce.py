@@ -411,3 +411,15 @@ def test_objective_stats_scores_planned_and_u_star_steps_not_exploration(tmp_pat
     assert o["ss_steps"] == 3 and o["ds_steps"] == 1
     assert o["rms_phi_deg"] == pytest.approx(2.0) and o["rms_psi_deg"] == pytest.approx(1.0)
     assert o["mean_abs_dE_J"] == pytest.approx(4.0)
+
+
+def test_read_csv_gives_back_what_write_csv_wrote(tmp_path):
+    from eed.reproduce.tables import read_csv, write_csv
+
+    rows = [{"variant": "ours-flat", "seed": 3, "finished": True, "rate": 1 / 3, "walks": [20.0, 1.5]},
+            {"variant": "nopmpc-flat", "seed": 4, "finished": False, "rate": None, "walks": []}]
+    write_csv(tmp_path / "r.csv", rows)
+    back = read_csv(tmp_path / "r.csv")
+    assert back[0]["seed"] == 3 and back[0]["finished"] is True and back[0]["walks"] == [20.0, 1.5]
+    assert back[0]["rate"] == pytest.approx(1 / 3, rel=1e-5) and back[0]["variant"] == "ours-flat"
+    assert back[1]["rate"] is None and back[1]["finished"] is False and back[1]["walks"] == []
