@@ -21,7 +21,8 @@ unchanged:
 Every frame, command and timing is appended to a :class:`hardware.log.TrialLog` as it happens.
 While a trial runs, automatic garbage collection is off (:class:`hardware.realtime.TrialGC`), and
 :func:`robot_env` gives the controller real-time priority where the OS permits
-(:func:`hardware.realtime.enter_realtime`).
+(:func:`hardware.realtime.enter_realtime`), during the trials only (the refit between them runs at
+the normal policy, :class:`hardware.realtime.TrialPriority`).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from eed.observation import SensorFrame
 from hardware.interface import BoomParams, HardwareFrame, YawAccumulator, distance_walked
 from hardware.log import TrialLog
 from hardware.realtime import (RealtimeParams, RealtimeStatus, StealClock, ThreadSchedClock, TrialGC,
-                               controller_cpus, enter_realtime, thread_faults)
+                               TrialPriority, controller_cpus, enter_realtime, thread_faults)
 from hardware.safety import KeyboardEStop, SafeRobot
 
 
@@ -72,6 +73,10 @@ class HardwareEnv:
         (collect + freeze at reset, back on at end_trial / close). Off by default, because a
         caller that never ends its trials would leave the process without collection."""
         self.realtime: RealtimeStatus | None = None
+        self.priority = TrialPriority(None)
+        """SCHED_FIFO during trials only (:class:`hardware.realtime.TrialPriority`): the refit between
+        trials runs at the normal policy, so the kernel's 5 % reserve for normal tasks is not taken
+        back inside the next trial."""
         self.realtime_wanted = False
         """Enter real-time scheduling at the first :meth:`reset`, in the thread that runs the loop
         (a thread's policy and affinity are its own: threads started before, e.g. a viewer's,
@@ -111,6 +116,7 @@ class HardwareEnv:
         self.wait_for_rearm()
         if self.realtime_wanted and self.realtime is None:
             self.realtime = enter_realtime(RealtimeParams().controller_priority, controller_cpus())
+            self.priority = TrialPriority(self.realtime)
             self.steal.close()
             self.steal = StealClock(self.realtime.cpus)
             if self.log is not None:
@@ -129,6 +135,7 @@ class HardwareEnv:
             self.sampler = StackSampler(self.trace_path).start(
                 self.realtime.level + 5 if fifo else None, self.realtime.cpus if fifo else None)
         self.gc.begin()  # a full collection now, none inside the 40 Hz loop
+        self.priority.begin()  # real-time again, for the trial only
         frame = self.robot.start_trial(seed=seed, terrain=self.terrain, initial_speed=float(initial_speed))
         clock = getattr(self.robot, "clock", time.monotonic)
         t_started, arrival = clock(), getattr(self.robot, "frame_arrival", None)
@@ -260,9 +267,11 @@ class HardwareEnv:
         self.gc.end()
         if self.log is not None:
             self.log.trial_end(self.trial, reason, distance=self.distance, **self.robot.report())
+        self.priority.end()  # the refit that follows is not real-time work
 
     def close(self) -> None:
         self.gc.end()
+        self.priority.end()
         self.steal.close()
         if self.sched is not None:
             self.sched.close()

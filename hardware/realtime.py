@@ -11,6 +11,10 @@ removes them where the operating system permits:
   step reported in one log line: ``SCHED_FIFO`` -> ``nice(-10)`` -> unchanged. The kernel's RT
   throttling (``/proc/sys/kernel/sched_rt_runtime_us``, 95 % by default) still leaves other
   processes 5 % of each CPU, so a runaway real-time process cannot lock the machine up;
+* **the kernel's reserve for normal tasks**: a SCHED_FIFO thread that computes for more than
+  0.95 s without sleeping is stopped for ~50 ms (RT throttling; since Linux 6.12 the "fair
+  server"). The refit between trials is such work, so :class:`TrialPriority` keeps SCHED_FIFO to
+  the trials and runs the work between them at the normal policy;
 * **moving between CPUs**: optional affinity (``os.sched_setaffinity``), the robot on one CPU and
   the controller on another, so that neither waits for the other;
 * **the garbage collector**: a full (generation 2) collection of the learning process took 32-480 ms
@@ -266,6 +270,48 @@ class TrialGC:
         if self._was_enabled:
             gc.enable()
         self.active = False
+
+
+class TrialPriority:
+    """SCHED_FIFO only while a trial runs: :meth:`end` (trial end) puts the calling thread (the
+    loop's) back on the normal policy, :meth:`begin` (the next trial's start) gives it its
+    real-time priority again. The work between trials, the model refit above all, then runs as
+    ordinary work.
+
+    Why (measured, hardware/README.md): the kernel keeps 5 % of each CPU for the normal tasks
+    (``sched_rt_runtime_us`` = 950 000 of ``sched_rt_period_us`` = 1 000 000; since Linux 6.12 a
+    "fair server" does it): a SCHED_FIFO thread that computes for more than 0.95 s without sleeping,
+    as a refit on the loop's thread does, is stopped for ~50 ms while the normal tasks of its CPU
+    (kernel workers, the softirq thread that delivers its packets) catch up -- a probe here saw a
+    49.6 ms gap in a tight FIFO loop. That pause fell into the first steps of the trial after the
+    first refit. ``status`` is what :func:`enter_realtime` obtained: anything but SCHED_FIFO makes
+    this a no-op. ``setscheduler`` is ``os.sched_setscheduler`` (a stand-in in tests); a refusal
+    is counted in ``refused``, never raised."""
+
+    def __init__(self, status: RealtimeStatus | None, setscheduler=None) -> None:
+        self.status = status
+        self.enabled = status is not None and status.policy == "SCHED_FIFO"
+        self.active = self.enabled  # enter_realtime has just given the loop SCHED_FIFO
+        self._set = setscheduler if setscheduler is not None else os.sched_setscheduler
+        self.switches = 0
+        self.refused = 0
+
+    def _switch(self, policy: int, priority: int, active: bool) -> None:
+        try:
+            self._set(0, policy, os.sched_param(priority))
+        except (AttributeError, OSError):
+            self.refused += 1
+            return
+        self.active = active
+        self.switches += 1
+
+    def begin(self) -> None:
+        if self.enabled and not self.active:
+            self._switch(os.SCHED_FIFO, self.status.level, True)
+
+    def end(self) -> None:
+        if self.enabled and self.active:
+            self._switch(os.SCHED_OTHER, 0, False)
 
 
 class StealClock:

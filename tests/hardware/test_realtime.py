@@ -191,6 +191,97 @@ def test_trial_gc_disables_collection_during_a_trial_and_collects_at_the_next_st
     assert gc.isenabled() == was and not off.active
 
 
+# --- real-time priority during trials only -----------------------------------------------------
+
+def _fifo_status(level=20):
+    return R.RealtimeStatus(policy="SCHED_FIFO", level=level, cpus=(0,), message="test")
+
+
+def test_trial_priority_drops_sched_fifo_between_trials_and_restores_it_at_the_next_start():
+    calls = []
+    pr = R.TrialPriority(_fifo_status(23), setscheduler=lambda tid, pol, par: calls.append(
+        (tid, pol, par.sched_priority)))
+    assert pr.active                     # enter_realtime has just given the loop SCHED_FIFO
+    pr.begin()                           # the first trial: nothing to do
+    assert calls == []
+    pr.end()
+    pr.end()                             # twice (end_trial, then close): one switch
+    assert calls == [(0, os.SCHED_OTHER, 0)] and not pr.active
+    pr.begin()
+    assert calls[-1] == (0, os.SCHED_FIFO, 23) and pr.active and pr.switches == 2
+
+
+def test_trial_priority_is_a_no_op_without_sched_fifo_and_counts_refusals():
+    calls = []
+    for status in (None, R.RealtimeStatus(policy="nice", level=-10, cpus=(0,), message="")):
+        pr = R.TrialPriority(status, setscheduler=lambda *a: calls.append(a))
+        pr.end(); pr.begin()
+        assert not pr.enabled
+    assert calls == []
+    pr = R.TrialPriority(_fifo_status(), setscheduler=_refuse)
+    pr.end()                             # refused: counted, not raised, the state is unchanged
+    assert pr.refused == 1 and pr.active and pr.switches == 0
+
+
+def test_hardware_env_ends_real_time_with_the_trial_and_resumes_it_at_reset(tmp_path):
+    calls = []
+    env = HardwareEnv(SafeRobot(InProcessRobot(Emulator(StandInDynamics(), seed=0))),
+                      log=TrialLog(tmp_path / "p.eedlog"))
+    env.priority = R.TrialPriority(_fifo_status(), setscheduler=lambda tid, pol, par: calls.append(pol))
+    env.reset(seed=0)
+    env.step(np.zeros(4))
+    assert calls == []                   # the trial runs at SCHED_FIFO
+    env.end_trial("test")
+    assert calls == [os.SCHED_OTHER]
+    env.reset(seed=1)
+    assert calls == [os.SCHED_OTHER, os.SCHED_FIFO]
+    env.close()
+    assert calls[-1] == os.SCHED_OTHER
+
+
+def test_a_sched_fifo_thread_that_never_sleeps_is_paused_by_the_kernel_reserve_for_normal_tasks():
+    """The mechanism TrialPriority avoids, on this kernel: RT throttling (sched_rt_runtime_us <
+    sched_rt_period_us) or the fair server stops a FIFO thread that computes > 0.95 s while a normal
+    task waits on its CPU. In a child process pinned to one CPU, with a normal busy task beside it."""
+    import subprocess
+    import sys
+    import textwrap
+
+    try:
+        runtime = int(open("/proc/sys/kernel/sched_rt_runtime_us").read())
+        period = int(open("/proc/sys/kernel/sched_rt_period_us").read())
+    except (OSError, ValueError):
+        pytest.skip("no RT bandwidth settings in /proc")
+    if runtime < 0 or runtime >= period:
+        pytest.skip("RT throttling is off on this kernel")
+    code = textwrap.dedent("""
+        import os, sys, time
+        os.sched_setaffinity(0, {0})
+        pid = os.fork()
+        if pid == 0:                      # a normal task on the same CPU that always wants to run
+            t = time.monotonic()
+            while time.monotonic() - t < 4.0:
+                pass
+            os._exit(0)
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))
+        except OSError:
+            os.kill(pid, 9); print("refused"); sys.exit(0)
+        t0 = last = time.perf_counter(); gap = 0.0
+        while time.perf_counter() - t0 < 2.5:
+            now = time.perf_counter(); gap = max(gap, now - last); last = now
+        os.kill(pid, 9)
+        print(gap)
+    """)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    assert out.returncode == 0, out.stderr[-2000:]
+    if out.stdout.strip() == "refused":
+        pytest.skip("SCHED_FIFO not permitted here")
+    gap = float(out.stdout.strip())
+    reserve = (period - runtime) / 1e6
+    assert gap >= 0.5 * reserve, f"largest pause {gap * 1e3:.1f} ms, reserve {reserve * 1e3:.0f} ms"
+
+
 # --- hypervisor steal ----------------------------------------------------------------------------
 
 def test_steal_is_parsed_per_cpu_and_nan_when_unavailable(tmp_path):
@@ -421,10 +512,14 @@ def test_robot_env_enters_real_time_at_the_first_trial_and_logs_it(tmp_path):
         env = robot_env("127.0.0.1:{emu.port}", log_path={str(tmp_path / "rt.eedlog")!r}, keyboard=False)
         env.reset(seed=0)
         inside = (os.sched_getscheduler(0), sorted(os.sched_getaffinity(0)), gc.isenabled())
+        env.step(np.zeros(4)); env.end_trial("test")
+        between = os.sched_getscheduler(0)
+        env.reset(seed=1); second = os.sched_getscheduler(0)
         env.step(np.zeros(4)); env.end_trial("test"); env.close()
         watch = env.stallwatch.poll() if env.stallwatch is not None else "none"
         print(json.dumps({{"policy": inside[0], "cpus": inside[1], "gc_in_trial": inside[2],
-                          "gc_after": gc.isenabled(), "watch": watch}}))
+                          "gc_after": gc.isenabled(), "watch": watch, "between": between,
+                          "second": second, "after": os.sched_getscheduler(0)}}))
     """)
     try:
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
@@ -438,6 +533,9 @@ def test_robot_env_enters_real_time_at_the_first_trial_and_logs_it(tmp_path):
     assert "real-time: " + event[0]["policy"] in out.stderr
     if event[0]["policy"] == "SCHED_FIFO":
         assert child["policy"] == os.SCHED_FIFO and event[0]["level"] == R.RealtimeParams().controller_priority
+        # real-time during the trials only: the work between them (the refit) runs at the normal policy
+        assert child["between"] == os.SCHED_OTHER and child["second"] == os.SCHED_FIFO
+        assert child["after"] == os.SCHED_OTHER
         # the stall watch ran beside the loop and ended with it; its file sits beside the log
         assert child["watch"] not in ("none", None) and (tmp_path / "rt.eedlog.stalls.jsonl").exists()
         # memory is locked only when asked (EED_HW_MLOCK=1)

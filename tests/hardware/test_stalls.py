@@ -70,7 +70,9 @@ def test_the_watch_reports_a_late_wake_up_and_not_its_own_write(monkeypatch):
         real_sleep(0.030)  # a write that stalls must not be reported as the next gap
 
     S.watch(0.08, slow_emit)
-    assert len(found) == 1 and found[0][1] - found[0][0] >= 0.029
+    # the 30 ms sleep is reported once and the 30 ms write not at all (on a loaded machine a few
+    # shorter real wake-up delays may be reported beside it: this watch runs at the normal priority)
+    assert len([f for f in found if f[1] - f[0] >= 0.029]) == 1
     with pytest.raises(ValueError):
         S.watch(1.0, print, interval=0.01, threshold=0.005)
     monkeypatch.setattr(S.time, "sleep", lambda dt: None)
