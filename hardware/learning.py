@@ -157,6 +157,13 @@ class HardwareEnv:
         # where the first step's latency went before its compute started: in its timing record
         self._ready = {"arrival_to_started": t_started - arrival if arrival is not None else math.nan,
                        "started_to_ready": clock() - t_started}
+        starts = getattr(getattr(self.robot, "robot", None), "trial_start_times", None)
+        if isinstance(starts, dict) and "woken" in starts and arrival is not None:
+            # a UDP link: where the time from the RESET to the trial's start went
+            self._ready.update(reset_to_arrival=arrival - starts["reset_sent"],
+                               arrival_to_woken=starts["woken"] - arrival,
+                               woken_to_started=t_started - starts["woken"],
+                               resets_sent=starts["resets"], old_frames_after_reset=starts["old_frames"])
         return self._sensor(frame)
 
     def send_now(self, u_act) -> np.ndarray:
@@ -181,7 +188,9 @@ class HardwareEnv:
         queue over the same window (:class:`hardware.realtime.ThreadSchedClock`), ``majflt``,
         ``minflt`` the loop thread's major and minor page faults since the previous step (and, on a
         trial's first step, ``arrival_to_started`` and ``started_to_ready``: from its frame's arrival
-        to ``start_trial`` returning, then to the end of :meth:`reset`), ``t_sent`` the
+        to ``start_trial`` returning, then to the end of :meth:`reset`; on a UDP link also
+        ``reset_to_arrival``, ``arrival_to_woken``, ``woken_to_started``, ``resets_sent``,
+        ``old_frames_after_reset``), ``t_sent`` the
         command's time (``time.monotonic``; with the latency it places the step against the stall
         watch, :mod:`hardware.stalls`), ``misses``
         the safety layer's running deadline-miss count."""

@@ -8,6 +8,7 @@ raw link and does not make commands safe; controllers get it wrapped by
 
 from __future__ import annotations
 
+import math
 import random
 import socket
 import struct
@@ -80,6 +81,11 @@ class UdpRobot:
         """Frames dropped undecoded at a trial start: queued since the last read, of the old trial."""
         self.last_frame: HardwareFrame | None = None
         self.last_arrival: float | None = None
+        self._woken = math.nan
+        self.trial_start_times: dict = {}
+        """Of the last :meth:`start_trial` (this link's clock): ``reset_sent`` (the first RESET),
+        ``resets`` sent, ``old_frames`` (of the old trial, read after the RESET) and ``woken``
+        (when the read of the new trial's first frame returned)."""
         """When ``last_frame`` reached this host, on ``clock``: the kernel's receive stamp when the
         socket gives one (``kernel_stamps``), else when ``recvmsg`` returned. A frame that waited in
         the socket while the controller was busy is thus timed from its arrival, not from when it
@@ -146,7 +152,8 @@ class UdpRobot:
                     arrival = None
             except (socket.timeout, BlockingIOError):
                 return None
-            self._arrival = arrival if arrival is not None else self.clock()
+            self._woken = self.clock()
+            self._arrival = arrival if arrival is not None else self._woken
             try:
                 msg = P.decode(data)
             except P.ProtocolError as exc:
@@ -201,14 +208,18 @@ class UdpRobot:
         self.frames_discarded += self._discard_pending()
         previous = self.last_frame.trial
         deadline = self.clock() + self.reset_timeout
+        self.trial_start_times = {"reset_sent": self.clock(), "resets": 0, "old_frames": 0}
         while self.clock() < deadline:
             self._send(P.encode_reset(session=self.session, seq=self._next_seq(), stamp=self.clock(),
                                       seed=seed, terrain=terrain, initial_speed=initial_speed))
+            self.trial_start_times["resets"] += 1
             resend = min(deadline, self.clock() + 0.2)
             while (frame := self._recv_frame(resend, block=True)) is not None:
                 if frame.trial > previous:
                     self.last_frame, self.last_arrival = frame, self._arrival
+                    self.trial_start_times["woken"] = self._woken
                     return frame
+                self.trial_start_times["old_frames"] += 1
         raise RobotTimeout(f"robot at {self.address} did not start a new trial")
 
     def report(self) -> dict:

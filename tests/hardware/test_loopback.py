@@ -78,6 +78,12 @@ def test_commands_estop_and_socket_fuzz_through_a_real_emulator(emulator, tmp_pa
     second = robot.start_trial(seed=3)
     assert second.trial == first.trial + 1 and udp.frames_discarded >= 5
     assert udp.report()["frames_discarded_between_trials"] == udp.frames_discarded
+    # where the start's time went, in order on the link's clock: RESET sent <= first frame's
+    # kernel arrival <= the read returned
+    st = udp.trial_start_times
+    assert st["resets"] >= 1 and st["old_frames"] >= 0
+    assert st["reset_sent"] <= udp.last_arrival + 1e-3 and udp.last_arrival <= st["woken"] + 1e-3
+    assert st["woken"] - st["reset_sent"] < 5.0
     robot.read()
 
     # fuzz the emulator's socket: random bytes, bit flips and replays of commands already accepted

@@ -542,6 +542,10 @@ def test_robot_env_enters_real_time_at_the_first_trial_and_logs_it(tmp_path):
         assert event[0]["memory_locked"] is False
     timing = read_log(tmp_path / "rt.eedlog").of_kind("timing")
     assert timing and all(k in timing[0] for k in ("t_sent", "cpu", "runq", "latency", "majflt", "minflt"))
+    # each trial's first step (two trials here) says where its start's time went, over UDP in detail
+    first = [r for r in timing if "arrival_to_woken" in r]
+    assert len(first) == 2 and all(r["resets_sent"] >= 1 and r["arrival_to_woken"] > -1e-3 and
+                                   r["woken_to_started"] >= 0 and r["reset_to_arrival"] > 0 for r in first)
     if os.cpu_count() >= 2 and "affinity" not in event[0]["message"]:
         assert child["cpus"] == [0] == event[0]["cpus"]
     assert child["gc_in_trial"] is False and child["gc_after"] is True
