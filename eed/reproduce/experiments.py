@@ -141,6 +141,14 @@ VALUE_METHODS = (
      {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "look_risk": 1.0}),
     ("lookwidepess", "as lookpess, the kick searched in u* +- 2 delta (L8, L11, L14, L15)",
      {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "look_risk": 1.0, "look_width": 2.0}),
+    # added at 22:20 UTC on 2026-12-19 (session 7) before any closed-loop outcome, for fresh seeds
+    # 40-59 beside lookdither and No pMPC: the L14 model's kick choice on 0-15 mm ground loses 0.37 of
+    # the 16-step loss to the best of 9 kicks, not reduced by M = 200-400, ensembles, half the data or
+    # the feet's height difference as an input, while a replica that does not see the tiles ahead
+    # loses only 0.04-0.10 (model_quality.md section 10); with the TDE2 state (rates) as its input the
+    # model's regret was 0.21-0.40 on three pilot runs (seeds 20-22, against 0.22-0.78 with the 9-D state)
+    ("looktde2", "as lookdither, TDE2 state (with rates) as the kick model's input (L8, L11, L14)",
+     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "state": "tde2"}),
 )
 VALUE = Experiment("value", "Learning adds value? Ours vs No pMPC on the same seeds", tuple(
     Variant(f"{m}-{c}", f"{mlabel}; {clabel}", {**mo, **co})
