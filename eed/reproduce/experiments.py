@@ -149,6 +149,13 @@ VALUE_METHODS = (
     # model's regret was 0.21-0.40 on three pilot runs (seeds 20-22, against 0.22-0.78 with the 9-D state)
     ("looktde2", "as lookdither, TDE2 state (with rates) as the kick model's input (L8, L11, L14)",
      {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "state": "tde2"}),
+    # added at 22:48 UTC on 2026-12-19 (session 7) after looktde2's outcome (+2 over lookdither on
+    # seeds 40-59) and before any outcome of its own (no pilot): the replica-as-model kick, blind to
+    # the tiles, keeps nearly all of the clairvoyant oracle's gain, so a model of the loss from a
+    # fuller state should too; the standard state (rates, hip height and speeds, spring deflections)
+    # is the fullest of the three. Seeds 40-59, paired with lookdither and No pMPC there
+    ("lookstd", "as lookdither, the standard state (16-D) as the kick model's input (L8, L11, L14)",
+     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "state": "standard"}),
 )
 VALUE = Experiment("value", "Learning adds value? Ours vs No pMPC on the same seeds", tuple(
     Variant(f"{m}-{c}", f"{mlabel}; {clabel}", {**mo, **co})
