@@ -45,6 +45,9 @@ def add_arguments(parser) -> None:
                              "(default: the experiment's, clipped to --samples)")
     parser.add_argument("--late", type=float, default=240.0, help="fig8: 'late' from this many s of samples")
     parser.add_argument("--early", type=float, default=30.0, help="fig8: 'early' up to this many s of samples")
+    parser.add_argument("--first-seed", type=int, default=0,
+                        help="run only the attempts of seeds FIRST_SEED..attempts-1 (e.g. a confirmation on "
+                             "fresh seeds); the analysis still covers every finished attempt")
     parser.add_argument("--variants", default=None,
                         help="run only these variants' attempts (comma-separated run-directory names); "
                              "the analysis still covers every finished attempt of the experiment")

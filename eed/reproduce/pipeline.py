@@ -30,8 +30,11 @@ def run_target(args, command: str, executor=None, learn_fn=None, evaluate_fn=Non
         executor = make_executor(args.executor, args.address, args.workers)
     failed = []
     chosen = _chosen_variants(args, exp)
+    first = int(getattr(args, "first_seed", 0) or 0)
+    if not 0 <= first < n:
+        raise ValueError(f"--first-seed must lie in [0, {n - 1}] (--attempts {n}), got {first}")
     if not args.analyse_only:
-        todo = [a for a in atts if not ex.is_finished(a.run_dir) and a.variant in chosen]
+        todo = [a for a in atts if not ex.is_finished(a.run_dir) and a.variant in chosen and a.seed >= first]
         outcomes = executor.map(learn_fn or ex.learn_task, [(a.run_dir, a.config.to_json()) for a in todo])
         failed += [{"run_dir": a.run_dir, "error": o["error"]} for a, o in zip(todo, outcomes) if not o["ok"]]
     done = [a for a in atts if ex.is_finished(a.run_dir)]

@@ -329,6 +329,17 @@ def test_variants_option_runs_only_the_chosen_and_rejects_unknown(tmp_path):
         pipeline.run_target(bad, "test", learn_fn=fake_learn, evaluate_fn=fake_value_evaluate)
 
 
+def test_first_seed_runs_only_the_later_seeds_and_rejects_a_seed_beyond_the_attempts(tmp_path):
+    CALLS.clear()
+    args = parse("value", "--attempts", "3", "--samples", "120", "--out", str(tmp_path), "--workers", "1",
+                 "--variants", "nopmpc-rough15", "--first-seed", "2")
+    r = pipeline.run_target(args, "test", learn_fn=fake_learn, evaluate_fn=fake_value_evaluate)
+    assert [Path(c).name for c in CALLS] == ["seed_2"] and r["attempts"]["finished"] == 1
+    bad = parse("value", "--attempts", "3", "--out", str(tmp_path), "--first-seed", "3")
+    with pytest.raises(ValueError, match="first-seed"):
+        pipeline.run_target(bad, "test", learn_fn=fake_learn, evaluate_fn=fake_value_evaluate)
+
+
 def test_value_checkpoints_give_a_learning_curve_for_the_chosen_variants_only(tmp_path):
     CALLS.clear()
     EVALS.clear()
