@@ -76,10 +76,17 @@ def test_lock_memory_locks_the_pages_of_a_process():
 
 
 def test_thread_faults_count_the_calling_threads_faults():
+    import mmap
+
     major, minor = R.thread_faults()
-    block = np.ones(4_000_000 // 8)  # 4 MB of new pages: minor faults in this thread
-    block[::512] = 2.0
+    # 4 MB of fresh anonymous pages, each touched once: minor faults in this thread (a numpy array
+    # of that size may come from heap pages an earlier test already touched: malloc's mmap threshold
+    # grows after large frees, which made this test flaky)
+    block = mmap.mmap(-1, 4_000_000)
+    for i in range(0, 4_000_000, mmap.PAGESIZE):
+        block[i] = 1
     major2, minor2 = R.thread_faults()
+    block.close()
     assert major2 >= major and minor2 - minor >= 100
 
 

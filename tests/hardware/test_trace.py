@@ -40,7 +40,8 @@ def test_the_sampler_records_the_target_threads_stack_in_the_kept_window(tmp_pat
     assert len(rows) == 1 and rows[0]["seq"] == 7 and sampler.windows_written == 1
     samples = rows[0]["samples"]
     assert len(samples) >= 10  # ~1 kHz over 150 ms, even on a loaded machine
-    assert all(0.0 <= t <= result["window"][1] - result["window"][0] + 1e-6 for t, _ in samples)
+    # sample times are rounded to 0.1 ms (StackSampler._write): allow half a step at the window's end
+    assert all(0.0 <= t <= result["window"][1] - result["window"][0] + 5e-5 + 1e-9 for t, _ in samples)
     inside = sum(any("_busy_in_a_known_place" in f for f in stack) for _, stack in samples)
     assert inside >= 0.8 * len(samples)
     with pytest.raises(ValueError):
