@@ -283,8 +283,9 @@ class TrialPriority:
     "fair server" does it): a SCHED_FIFO thread that computes for more than 0.95 s without sleeping,
     as a refit on the loop's thread does, is stopped for ~50 ms while the normal tasks of its CPU
     (kernel workers, the softirq thread that delivers its packets) catch up -- a probe here saw a
-    49.6 ms gap in a tight FIFO loop. That pause fell into the first steps of the trial after the
-    first refit. ``status`` is what :func:`enter_realtime` obtained: anything but SCHED_FIFO makes
+    49.6 ms gap in a tight FIFO loop. (It was suspected behind the late first steps of the trial
+    after the first refit, but was not their cause: the stall watch, FIFO on the same CPU, never
+    paused then; hardware/README.md, session 7.) ``status`` is what :func:`enter_realtime` obtained: anything but SCHED_FIFO makes
     this a no-op. ``setscheduler`` is ``os.sched_setscheduler`` (a stand-in in tests); a refusal
     is counted in ``refused``, never raised."""
 
