@@ -81,15 +81,15 @@ class UdpRobot:
         """Frames dropped undecoded at a trial start: queued since the last read, of the old trial."""
         self.last_frame: HardwareFrame | None = None
         self.last_arrival: float | None = None
+        """When ``last_frame`` reached this host, on ``clock``: the kernel's receive stamp when the
+        socket gives one (``kernel_stamps``), else when ``recvmsg`` returned. A frame that waited in
+        the socket while the controller was busy is thus timed from its arrival, not from when it
+        was read (see :mod:`hardware.safety`: what a deadline miss is)."""
         self._woken = math.nan
         self.trial_start_times: dict = {}
         """Of the last :meth:`start_trial` (this link's clock): ``reset_sent`` (the first RESET),
         ``resets`` sent, ``old_frames`` (of the old trial, read after the RESET) and ``woken``
         (when the read of the new trial's first frame returned)."""
-        """When ``last_frame`` reached this host, on ``clock``: the kernel's receive stamp when the
-        socket gives one (``kernel_stamps``), else when ``recvmsg`` returned. A frame that waited in
-        the socket while the controller was busy is thus timed from its arrival, not from when it
-        was read (see :mod:`hardware.safety`: what a deadline miss is)."""
         self.kernel_stamps = False
         self._arrival = 0.0
         self.sock: socket.socket | None = None
