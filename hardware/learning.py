@@ -39,7 +39,7 @@ from eed.observation import SensorFrame
 from hardware.interface import BoomParams, HardwareFrame, YawAccumulator, distance_walked
 from hardware.log import TrialLog
 from hardware.realtime import (RealtimeParams, RealtimeStatus, StealClock, ThreadSchedClock, TrialGC,
-                               TrialPriority, controller_cpus, enter_realtime, thread_faults)
+                               TrialPriority, controller_cpus, enter_realtime, env_flag, thread_faults)
 from hardware.safety import KeyboardEStop, SafeRobot
 
 
@@ -157,8 +157,8 @@ class HardwareEnv:
         # where the first step's latency went before its compute started: in its timing record
         self._ready = {"arrival_to_started": t_started - arrival if arrival is not None else math.nan,
                        "started_to_ready": clock() - t_started}
-        starts = getattr(getattr(self.robot, "robot", None), "trial_start_times", None)
-        if isinstance(starts, dict) and "woken" in starts and arrival is not None:
+        starts = self.robot.link_start_times
+        if starts and "woken" in starts and arrival is not None:
             # a UDP link: where the time from the RESET to the trial's start went
             self._ready.update(reset_to_arrival=arrival - starts["reset_sent"],
                                arrival_to_woken=starts["woken"] - arrival,
@@ -308,12 +308,12 @@ def default_log_path() -> Path:
 
 def realtime_from_environment() -> bool:
     """``EED_HW_REALTIME=0`` turns the controller's real-time setup off (default on)."""
-    return os.environ.get("EED_HW_REALTIME", "1").strip().lower() not in ("0", "no", "off", "false")
+    return env_flag("EED_HW_REALTIME", True)
 
 
 def stallwatch_from_environment() -> bool:
     """``EED_HW_STALLWATCH=0`` turns the stall watch off (default on, with real-time scheduling)."""
-    return os.environ.get("EED_HW_STALLWATCH", "1").strip().lower() not in ("0", "no", "off", "false")
+    return env_flag("EED_HW_STALLWATCH", True)
 
 
 def robot_env(address: str, log_path: str | os.PathLike | None = None, timeout: float = 1.0,

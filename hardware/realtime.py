@@ -107,10 +107,18 @@ def lock_memory() -> str | None:
     return None
 
 
+def env_flag(name: str, default: bool) -> bool:
+    """An on/off environment variable of the hardware layer: unset or empty -> ``default``; ``0``,
+    ``no``, ``off``, ``false`` (any case) -> False; anything else -> True."""
+    value = (os.environ.get(name) or "").strip().lower()
+    if not value:
+        return default
+    return value not in ("0", "no", "off", "false")
+
+
 def memory_lock_from_environment(default: bool = RealtimeParams().lock_memory) -> bool:
     """``EED_HW_MLOCK`` (0 / 1) or the default."""
-    value = os.environ.get("EED_HW_MLOCK")
-    return default if value is None else value.strip() not in ("0", "false", "no", "")
+    return env_flag("EED_HW_MLOCK", default)
 
 
 def thread_faults() -> tuple[int, int]:

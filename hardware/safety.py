@@ -271,6 +271,13 @@ class SafeRobot:
                 **{f"commands_{k}": v for k, v in sorted(self.counts.items())}}
 
     @property
+    def link_start_times(self) -> dict:
+        """The link's account of its last trial start (:attr:`UdpRobot.trial_start_times`), or {}
+        for a link that keeps none."""
+        times = getattr(self.robot, "trial_start_times", None)
+        return times if isinstance(times, dict) else {}
+
+    @property
     def frame_arrival(self) -> float | None:
         """Arrival time (this layer's clock) of the last frame read, from which its command's
         latency counts; None before the first frame."""

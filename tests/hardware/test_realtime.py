@@ -75,6 +75,27 @@ def test_lock_memory_locks_the_pages_of_a_process():
         assert int(out[-1]) == 0 and len(out) > 2
 
 
+@pytest.mark.parametrize("value, default, expected", [
+    (None, True, True), (None, False, False), ("", True, True), (" ", False, False),
+    ("0", True, False), ("False", True, False), ("OFF", True, False), ("no", True, False),
+    ("1", False, True), ("yes", False, True), ("True", False, True)])
+def test_env_flags_of_the_hardware_layer_share_one_rule(monkeypatch, value, default, expected):
+    for name, read in (("EED_HW_MLOCK", lambda: R.memory_lock_from_environment(default)),
+                       ("EED_X_TEST", lambda: R.env_flag("EED_X_TEST", default))):
+        if value is None:
+            monkeypatch.delenv(name, raising=False)
+        else:
+            monkeypatch.setenv(name, value)
+        assert read() is expected
+    from hardware.learning import realtime_from_environment, stallwatch_from_environment
+    for name, read in (("EED_HW_REALTIME", realtime_from_environment), ("EED_HW_STALLWATCH", stallwatch_from_environment)):
+        if value is None:
+            monkeypatch.delenv(name, raising=False)
+        else:
+            monkeypatch.setenv(name, value)
+        assert read() is (expected if value not in (None, "", " ") else True)
+
+
 def test_thread_faults_count_the_calling_threads_faults():
     import mmap
 
