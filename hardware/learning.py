@@ -175,6 +175,8 @@ class HardwareEnv:
         self._t_sent, self._t_send_call = time.monotonic(), t0
         self._sent, self._u_requested = sent, np.array(u_act, dtype=float)
         self._latency = self.robot.last_latency
+        if self.log is not None:
+            self.log.encode_deferred()  # the last frame's records, now that its command has left
         return sent
 
     def step(self, u_act) -> SensorFrame:
@@ -217,11 +219,13 @@ class HardwareEnv:
         self._sent = None
         self.yaw.update(frame.imu_yaw)
         if self.log is not None:
-            self.log.command(frame.seq, u_act, sent, answered=self.frame.seq,
+            # deferred: encoded by the next send_now, after this frame's command has left
+            self.log.command(frame.seq, u_act, sent, answered=self.frame.seq, defer=True,
                              deadline_miss=self.robot.deadline_misses > misses, sent_early=early)
-            self.log.sensor(frame)
-            self.log.timing(frame.seq, compute=t0 - self._t_step, send=t1 - t0, after=t_call - t1 if early else 0.0,
-                            wait=t2 - t_read0, latency=latency if latency is not None else float("nan"),
+            self.log.sensor(frame, defer=True)
+            self.log.timing(frame.seq, defer=True, compute=t0 - self._t_step, send=t1 - t0,
+                            after=t_call - t1 if early else 0.0, wait=t2 - t_read0,
+                            latency=latency if latency is not None else float("nan"),
                             misses=self.robot.deadline_misses, steal=steal, cpu=cpu, runq=runq, t_sent=t1,
                             majflt=majflt, minflt=minflt, **self._ready)
             self._ready = {}
@@ -267,7 +271,7 @@ class HardwareEnv:
         of) ``run_trial``'s ``on_step``."""
         if self.log is not None and self.frame is not None:
             small = {k: v for k, v in record.items() if k not in ("qpos", "trial")}
-            self.log.planner(self.frame.seq, **small)
+            self.log.planner(self.frame.seq, defer=True, **small)  # encoded after the command
 
     def end_trial(self, reason: str) -> None:
         """Record the end of a trial and hold the robot (zero velocity) until the next reset."""

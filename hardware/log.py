@@ -138,6 +138,7 @@ class TrialLog:
         self._synced = 0
         self._error: BaseException | None = None
         self._pending: collections.deque[bytes] = collections.deque()
+        self._deferred: collections.deque[dict] = collections.deque()
         self._wake = threading.Event()
         self._stop = threading.Event()
         # write(2) itself stalls for 10-50 ms now and then on this VM's disk (and fsync takes ~12 ms,
@@ -174,31 +175,49 @@ class TrialLog:
         except BaseException as exc:  # noqa: BLE001  (disk full, closed file): reported by append/close
             self._error = exc
 
-    def append(self, record: dict) -> None:
+    def append(self, record: dict, defer: bool = False) -> None:
         """Encode the record now (a snapshot of its values) and queue it for the writer thread,
-        which hands it to the OS within milliseconds."""
+        which hands it to the OS within milliseconds.
+
+        ``defer=True``: keep the record (its top-level arrays copied) and encode it at the next
+        :meth:`encode_deferred`, :meth:`append` or :meth:`close`, in order. A 40 Hz loop defers the
+        records of the frame it has just read and encodes them once its command has left: the JSON
+        encoding (about a millisecond per step) is then not between a frame's arrival and its
+        command. Nested containers of a deferred record must not change before it is encoded."""
         if self._error is not None:
             raise OSError(f"trial log {self.path}: the writer failed: {self._error!r}") from self._error
+        if defer:
+            self._deferred.append({k: v.copy() if isinstance(v, np.ndarray) else v for k, v in record.items()})
+            return
+        self.encode_deferred()
         self._pending.append(encode_record(record))
         self.records += 1
+        self._wake.set()
+
+    def encode_deferred(self) -> None:
+        """Encode the deferred records (:meth:`append` with ``defer=True``) and queue them for the
+        writer thread."""
+        while self._deferred:
+            self._pending.append(encode_record(self._deferred.popleft()))
+            self.records += 1
         self._wake.set()
 
     # convenience writers for the record kinds of LOG_FORMAT.md
     def trial_start(self, trial: int, **info) -> None:
         self.append({"kind": "trial_start", "trial": trial, "wall": time.time(), **info})
 
-    def sensor(self, frame: HardwareFrame) -> None:
-        self.append({"kind": "sensor", **frame_record(frame)})
+    def sensor(self, frame: HardwareFrame, defer: bool = False) -> None:
+        self.append({"kind": "sensor", **frame_record(frame)}, defer)
 
-    def command(self, seq: int, u_requested, u_sent, **info) -> None:
+    def command(self, seq: int, u_requested, u_sent, defer: bool = False, **info) -> None:
         self.append({"kind": "command", "seq": seq, "u_requested": np.asarray(u_requested, dtype=float),
-                     "u_sent": np.asarray(u_sent, dtype=float), **info})
+                     "u_sent": np.asarray(u_sent, dtype=float), **info}, defer)
 
-    def planner(self, seq: int, **outputs) -> None:
-        self.append({"kind": "planner", "seq": seq, **outputs})
+    def planner(self, seq: int, defer: bool = False, **outputs) -> None:
+        self.append({"kind": "planner", "seq": seq, **outputs}, defer)
 
-    def timing(self, seq: int, **durations_s) -> None:
-        self.append({"kind": "timing", "seq": seq, **durations_s})
+    def timing(self, seq: int, defer: bool = False, **durations_s) -> None:
+        self.append({"kind": "timing", "seq": seq, **durations_s}, defer)
 
     def event(self, name: str, **info) -> None:
         self.append({"kind": "event", "name": name, **info})
@@ -207,6 +226,12 @@ class TrialLog:
         self.append({"kind": "trial_end", "trial": trial, "reason": reason, **info})
 
     def close(self) -> None:
+        try:
+            self.encode_deferred()
+        finally:
+            self._close()
+
+    def _close(self) -> None:
         self._stop.set()
         self._wake.set()
         self._writer.join(timeout=5.0)

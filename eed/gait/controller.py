@@ -205,9 +205,11 @@ def actuator_commands(cmd: TaskCommand, support: int, theta, robot: RobotParams 
 
 
 def control(frame: SensorFrame, gait_phase: GaitPhase, u, gains: HoldGains = HoldGains(),
-            robot: RobotParams = _R, gait: GaitParams = _G) -> np.ndarray:
+            robot: RobotParams = _R, gait: GaitParams = _G, measured: Measurements | None = None) -> np.ndarray:
     """One control step: measure (:func:`eed.states.measure`), add the holds to ``u``, map to the
-    actuators and clamp. Returns the four safe actuator velocity commands, rad/s."""
-    m = measure(frame, gait_phase.support, robot)
+    actuators and clamp. Returns the four safe actuator velocity commands, rad/s. ``measured``: the
+    caller's ``measure(frame, gait_phase.support, robot)`` if it has it already (saves computing it
+    again; it must be of this frame, support leg and robot)."""
+    m = measure(frame, gait_phase.support, robot) if measured is None else measured
     cmd = task_command(gait_phase, m, u, gains, robot, gait, phi_act=actuator_inner_angles(frame, robot))
     return actuator_commands(cmd, gait_phase.support, frame.theta, robot)

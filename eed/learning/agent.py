@@ -94,6 +94,7 @@ class WalkingAgent:
         self._rng = np.random.default_rng(config.seed)
         self._last: dict | None = None
         self._pending: _Pending | None = None
+        self._measured_last: tuple[SensorFrame, int, Measurements] | None = None
         self.distance = 0.0
 
     # --- model handling --------------------------------------------------------------------------
@@ -130,17 +131,30 @@ class WalkingAgent:
     def state_vector(self, m: Measurements) -> np.ndarray:
         return self.layout.from_measurements(m).to_vector()
 
+    def measure(self, frame: SensorFrame, support: int) -> Measurements:
+        """:func:`eed.states.measure` of ``frame`` with leg ``support`` as the support leg, remembered
+        for the last frame: a control step measures the same frame with the same support leg up to
+        four times (:meth:`observe`, :meth:`com_from_support`, :meth:`act`, the controller), and on a
+        robot that is a millisecond of the 25 ms period. The frame is recognised by identity (it is
+        frozen, and the reference held here keeps its identity from being reused)."""
+        last = self._measured_last
+        if last is not None and last[0] is frame and last[1] == support:
+            return last[2]
+        m = measure(frame, support, self.robot)
+        self._measured_last = (frame, support, m)
+        return m
+
     def com_from_support(self, frame: SensorFrame) -> tuple[float, float]:
         """``(P_z, P_x_dot)`` of the CoM from the current support leg (Table I), for Sec. III-D."""
         support = self.tracker.support if self.tracker else 0
-        m = measure(frame, support, self.robot)
+        m = self.measure(frame, support)
         return m.P_z, m.P_x_dot
 
     def measured(self, frame: SensorFrame, gp: GaitPhase) -> tuple[Measurements, np.ndarray, float, float]:
         """What a step's problem is built from: the measurements with this phase's support leg, the
         state vector, the support leg's world rotation rate (it forecasts the SS references,
         deviation G5) and the support leg's actuator-side phi (the DS knee guard)."""
-        m = measure(frame, gp.support, self.robot)
+        m = self.measure(frame, gp.support)
         rate = m.sup.psi_dot + frame.theta_T_dot
         phi_act = float(kinematics.task_from_local(*frame.theta_act[leg_slice(gp.support)],
                                                    self.robot.theta_knee)[0])
@@ -192,7 +206,7 @@ class WalkingAgent:
             # of x in the data (the model can then tell the control's effect from the state's)
             half = self.config.explore_noise * self.delta
             u = np.clip(u + self._rng.uniform(-half, half, size=u.shape), lo, hi)
-        command = controller.control(frame, gp, u, robot=self.robot, gait=self.gait)
+        command = controller.control(frame, gp, u, robot=self.robot, gait=self.gait, measured=m)
         if self.on_command is not None:
             # Sec. III-D's ahead scheme: this step's control was planned one step ago, so it can go
             # out before the next plan is computed
@@ -245,7 +259,7 @@ class WalkingAgent:
         record of step t."""
         last = self._last
         assert last is not None, "act() first"
-        m_next = measure(next_frame, last["support"], self.robot)
+        m_next = self.measure(next_frame, last["support"])
         x_next = self.state_vector(m_next)
         crossed = self.tracker is not None and (
             GaitPhase(last["phase"], last["support"]) != self._peek_phase(next_frame))

@@ -221,3 +221,12 @@ def test_gains_validate():
         ctl.HoldGains(K_torso=-1.0)
     with pytest.raises(ValueError):
         ctl.HoldGains(length_hold="spring")
+
+
+@given(frames, st.sampled_from(["DS", "SS"]), st.sampled_from([LEFT, RIGHT]),
+       st.lists(st.floats(-5, 5), min_size=2, max_size=2))
+def test_passing_the_measurements_in_changes_nothing(frame, phase, support, u):
+    u = u[:1] if phase == "DS" else u
+    gp = GaitPhase(phase, support)
+    assert np.array_equal(ctl.control(frame, gp, u, measured=measure(frame, support)),
+                          ctl.control(frame, gp, u))

@@ -200,3 +200,23 @@ def test_a_trial_can_start_moving_as_the_learning_loop_asks():
     for _ in range(4):
         rest.step(np.zeros(4))
     assert abs(rest.distance) < 0.01
+
+
+def test_a_steps_records_are_encoded_after_its_command_has_left(tmp_path):
+    log = TrialLog(tmp_path / "s.eedlog")
+    env = env_over(StandInDynamics(), log=log)
+    env.reset(seed=0)
+    env.step(np.zeros(4))  # reads the next frame: its command, sensor and timing records wait
+    env.log_step({"x": np.arange(3.0)})
+    encoded_at_send = []
+    send = env.robot.send
+    env.robot.send = lambda u: (encoded_at_send.append(log.records), send(u))[1]
+    before = log.records
+    env.send_now(np.zeros(4))  # this frame's command leaves, then its records are encoded
+    assert encoded_at_send == [before] and log.records == before + 4
+    env.step(np.zeros(4))  # already sent: not sent again; the new frame's records wait for close
+    assert encoded_at_send == [before]
+    env.close()
+    kinds = [r["kind"] for r in read_log(tmp_path / "s.eedlog").records]
+    assert kinds == ["trial_start", "sensor", "command", "sensor", "timing", "planner",
+                     "command", "sensor", "timing"]

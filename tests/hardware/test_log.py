@@ -211,3 +211,22 @@ def test_a_failing_writer_is_reported_not_silent(tmp_path):
         log.append({"kind": "tick", "i": 1})
     with pytest.raises(OSError):
         log.close()
+
+
+def test_deferred_records_are_snapshots_encoded_later_in_order(tmp_path):
+    log = TrialLog(tmp_path / "d.eedlog")
+    u = np.array([1.0, 2.0])
+    log.append({"kind": "tick", "i": 0})
+    log.append({"kind": "tick", "i": 1, "u": u}, defer=True)
+    log.timing(2, defer=True, compute=1e-3)
+    u[:] = -9.0  # changed after the deferral: the record keeps the values it was given
+    assert log.records == 1  # nothing encoded yet
+    log.encode_deferred()
+    assert log.records == 3
+    log.planner(3, defer=True, cost=1.0)
+    log.append({"kind": "tick", "i": 4})  # an immediate record encodes the deferred ones first
+    log.sensor(make_frame(seq=5), defer=True)
+    log.close()  # and close encodes what is still deferred
+    recs = read_log(tmp_path / "d.eedlog").records
+    assert [r["kind"] for r in recs] == ["tick", "tick", "timing", "planner", "tick", "sensor"]
+    assert recs[1]["u"].tolist() == [1.0, 2.0] and recs[5]["seq"] == 5

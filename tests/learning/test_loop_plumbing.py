@@ -225,3 +225,23 @@ def test_background_partial_write_skips_while_busy_and_never_outlives_the_trial(
     assert rd.save_partial_async(lambda: 1 / 0) is True
     rd.wait_writes()
     assert not (rd.trials / "partial.npz").exists()
+
+
+def test_the_agent_measures_a_frame_once_per_support_leg(monkeypatch):
+    import dataclasses
+
+    from eed.learning import agent as agent_module
+    from eed.sim.env import WalkerEnv
+    from eed.states import measure
+
+    calls = []
+    monkeypatch.setattr(agent_module, "measure", lambda f, s, r: (calls.append(s), measure(f, s, r))[1])
+    agent = agent_module.WalkingAgent(LearnConfig(seed=0))
+    frame = WalkerEnv().reset(seed=0)
+    m = agent.measure(frame, 0)
+    assert agent.measure(frame, 0) is m and calls == [0]  # the same frame and leg: remembered
+    assert agent.measure(frame, 1).P_z == measure(frame, 1).P_z and calls == [0, 1]  # the other leg
+    copy = dataclasses.replace(frame)  # an equal frame that is another object: measured again
+    assert agent.measure(copy, 1).P_z == measure(frame, 1).P_z and calls == [0, 1, 1]
+    m0 = agent.measure(frame, 0)  # only the last one is remembered
+    assert m0 is not m and calls == [0, 1, 1, 0] and np.array_equal(m0.E, m.E)
