@@ -37,6 +37,7 @@ removes them where the operating system permits:
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import math
 import os
@@ -291,9 +292,10 @@ class TrialPriority:
     "fair server" does it): a SCHED_FIFO thread that computes for more than 0.95 s without sleeping,
     as a refit on the loop's thread does, is stopped for ~50 ms while the normal tasks of its CPU
     (kernel workers, the softirq thread that delivers its packets) catch up -- a probe here saw a
-    49.6 ms gap in a tight FIFO loop. (It was suspected behind the late first steps of the trial
-    after the first refit, but was not their cause: the stall watch, FIFO on the same CPU, never
-    paused then; hardware/README.md, session 7.) ``status`` is what :func:`enter_realtime` obtained: anything but SCHED_FIFO makes
+    49.6 ms gap in a tight FIFO loop. (It was suspected behind the late first steps of the first
+    trial, but was not their cause: the stall watch, FIFO on the same CPU, never paused then;
+    hardware/README.md, session 7. The cause was the stall watch's own start-up at the loop's
+    priority, see :func:`normal_policy`.) ``status`` is what :func:`enter_realtime` obtained: anything but SCHED_FIFO makes
     this a no-op. ``setscheduler`` is ``os.sched_setscheduler`` (a stand-in in tests); a refusal
     is counted in ``refused``, never raised."""
 
@@ -321,6 +323,40 @@ class TrialPriority:
     def end(self) -> None:
         if self.enabled and self.active:
             self._switch(os.SCHED_OTHER, 0, False)
+
+
+@contextlib.contextmanager
+def normal_policy(getscheduler=None, getparam=None, setscheduler=None):
+    """Run the body with the calling thread on the normal policy (SCHED_OTHER), then give it back
+    its real-time policy and priority. For starting a process from the loop's thread: a child
+    inherits the policy and CPU affinity of the thread that forks it, and would otherwise run its
+    whole start-up (the interpreter and numpy: 0.3-0.45 s of CPU for the stall watch here) at the
+    loop's SCHED_FIFO priority on the loop's CPU, where a thread of equal priority waits until it
+    sleeps (measured before this: the first trial's first steps waited 12-70 ms on the run queue,
+    hardware/README.md, session 8). Not real-time, or refused: the body runs as it is. The three
+    arguments are ``os.sched_getscheduler``, ``os.sched_getparam``, ``os.sched_setscheduler``
+    (stand-ins in tests)."""
+    get = getscheduler if getscheduler is not None else os.sched_getscheduler
+    get_param = getparam if getparam is not None else os.sched_getparam
+    put = setscheduler if setscheduler is not None else os.sched_setscheduler
+    try:
+        policy, param = get(0), get_param(0)
+    except (AttributeError, OSError):
+        policy = param = None
+    realtime = policy in (getattr(os, "SCHED_FIFO", -1), getattr(os, "SCHED_RR", -1))
+    if realtime:
+        try:
+            put(0, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            realtime = False
+    try:
+        yield
+    finally:
+        if realtime:
+            try:
+                put(0, policy, param)
+            except OSError:
+                pass
 
 
 class StealClock:

@@ -166,7 +166,9 @@ def machine_check(seconds: float, cpus: tuple[int, ...] | None = None, priority:
 
 
 def spawn(out: str | os.PathLike, cpus: tuple[int, ...] | None, priority: int | None) -> subprocess.Popen:
-    """Start the watch process (``python -m hardware.stalls``) writing to ``out``, until killed."""
+    """Start the watch process (``python -m hardware.stalls``) writing to ``out``, until killed. It
+    starts at the normal policy (:func:`hardware.realtime.normal_policy`), not at its caller's
+    SCHED_FIFO, and raises itself to ``priority`` once its imports are done."""
     Path(out).touch()  # the file exists (empty: no stall seen) even if the watch is stopped at once
     cmd = [sys.executable, "-m", "hardware.stalls", "--out", os.fspath(out), "--seconds", "1e9"]
     if cpus:
@@ -176,7 +178,10 @@ def spawn(out: str | os.PathLike, cpus: tuple[int, ...] | None, priority: int | 
     env = dict(os.environ)
     root = str(Path(__file__).resolve().parent.parent)
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    return subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+    from hardware.realtime import normal_policy
+
+    with normal_policy():  # its start-up must not run at the loop's priority (it raises its own)
+        return subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
 
 
 def main(argv=None) -> int:

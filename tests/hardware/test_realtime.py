@@ -577,3 +577,54 @@ def test_robot_env_enters_real_time_at_the_first_trial_and_logs_it(tmp_path):
     if os.cpu_count() >= 2 and "affinity" not in event[0]["message"]:
         assert child["cpus"] == [0] == event[0]["cpus"]
     assert child["gc_in_trial"] is False and child["gc_after"] is True
+
+
+def test_normal_policy_drops_real_time_around_its_body_and_restores_it():
+    calls = []
+    put = lambda tid, pol, par: calls.append((tid, pol, par.sched_priority))  # noqa: E731
+    with R.normal_policy(lambda tid: os.SCHED_FIFO, lambda tid: os.sched_param(20), put):
+        calls.append("body")
+    assert calls == [(0, os.SCHED_OTHER, 0), "body", (0, os.SCHED_FIFO, 20)]
+    calls.clear()
+    with R.normal_policy(lambda tid: os.SCHED_OTHER, lambda tid: os.sched_param(0), put):
+        calls.append("body")
+    assert calls == ["body"]                  # not real-time: nothing to switch
+    with pytest.raises(KeyError):             # the policy comes back even when the body fails
+        with R.normal_policy(lambda tid: os.SCHED_FIFO, lambda tid: os.sched_param(7), put):
+            raise KeyError("x")
+    assert calls == ["body", (0, os.SCHED_OTHER, 0), (0, os.SCHED_FIFO, 7)]
+    with R.normal_policy(lambda tid: os.SCHED_FIFO, lambda tid: os.sched_param(7), _refuse):
+        calls.append("refused")               # refused: the body runs as it is
+    assert calls[-1] == "refused"
+
+
+def test_the_stall_watch_does_not_inherit_the_loops_real_time_priority(tmp_path):
+    """A child forked from a SCHED_FIFO thread inherits its policy: the stall watch would run its
+    0.3-0.45 s start-up at the loop's priority on the loop's CPU. spawn starts it at SCHED_OTHER."""
+    import threading
+
+    from hardware.stalls import spawn
+
+    seen = {}
+
+    def loop_thread():
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(20))
+        except (AttributeError, OSError):
+            seen["refused"] = True
+            return
+        child = spawn(tmp_path / "w.jsonl", None, None)  # no --priority: it keeps what it was given
+        try:
+            seen["child"] = os.sched_getscheduler(child.pid)
+            seen["me"] = os.sched_getscheduler(0)
+        finally:
+            child.terminate()
+            child.wait(timeout=10)
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+    t = threading.Thread(target=loop_thread)
+    t.start()
+    t.join(timeout=30)
+    if seen.get("refused"):
+        pytest.skip("SCHED_FIFO not permitted here")
+    assert seen == {"child": os.SCHED_OTHER, "me": os.SCHED_FIFO}
