@@ -124,12 +124,21 @@ def fit_models(dataset: Dataset, config: LearnConfig, out: RunDir | None = None,
     return models
 
 
+HARDWARE_PLAN_DEADLINE = 0.015
+"""s: how long the ahead plan may take on a robot. The plan runs after the step's command has left
+and must end before the next frame arrives, 25 ms after the last: the step before it (frame read ->
+command sent) took 2.4 ms (median) to 4.8 ms (p99), the log encoding after the send about 1 ms,
+and the bookkeeping after the plan under 1 ms (session 8, emulator, 180 s runs). With the 20 ms of
+``PMPCOptions`` the cycle passed 25 ms whenever a plan used its whole budget: 112 deadline misses
+in a run of 7 398 steps (hardware/README.md)."""
+
+
 def planner_options(hardware: bool) -> PMPCOptions:
     """pMPC settings of a run. Interpretation L9: on hardware the plan must be ready within the
-    control period (the 20 ms deadline); a simulation has no real-time clock, so there only the
+    control period (``HARDWARE_PLAN_DEADLINE``); a simulation has no real-time clock, so there only the
     evaluation cap ends a plan and a seed gives the same run however loaded the machine is."""
     if hardware:
-        return PMPCOptions()
+        return PMPCOptions(deadline=HARDWARE_PLAN_DEADLINE)
     return PMPCOptions(deadline=math.inf)
 
 

@@ -179,20 +179,25 @@ class PMPC:
             raise ValueError(f"loss targets must have shape ({H}, n) and C (n, {D}); got a {loss.a.shape}, "
                              f"C {loss.C.shape}")
         u0 = self.warm_start(lo, hi)
-        best = {"value": np.inf, "u": u0.copy(), "n": 0}
+        best = {"value": np.inf, "u": u0.copy(), "n": 0, "rollout": None, "eval_s": 0.0}
 
         def fun(x):
             if best["n"] >= opt.max_evaluations:
                 raise _Stop("max_evaluations")
-            if time.perf_counter() - t0 > opt.deadline and best["n"] > 0:
+            # stop before an evaluation that would end past the deadline (it costs about what the
+            # last one did), not after it: on a robot the plan's end is the end of the control cycle
+            if best["n"] > 0 and time.perf_counter() - t0 + best["eval_s"] > opt.deadline:
                 raise _Stop("deadline")
             u = np.clip(x.reshape(H, U), lo, hi)
             best["n"] += 1
-            value, grad = self.objective(mu, S, u, loss)[:2]
+            t_eval = time.perf_counter()
+            value, grad, means, covs = self.objective(mu, S, u, loss)
+            best["eval_s"] = time.perf_counter() - t_eval
             if not (np.isfinite(value) and np.all(np.isfinite(grad))):
                 return _BAD_VALUE, np.zeros(H * U)
             if value < best["value"]:
-                best["value"], best["u"] = float(value), u.copy()
+                # the rollout at the best u comes with its evaluation: no extra one at the end
+                best["value"], best["u"], best["rollout"] = float(value), u.copy(), (means, covs)
             return value, grad.ravel()
 
         status = "converged"
@@ -210,15 +215,18 @@ class PMPC:
             status = "non-finite"
         u = np.clip(np.where(np.isfinite(best["u"]), best["u"], 0.5 * (lo + hi)), lo, hi)
         self.previous = u.copy()
-        means, covs = self._rollout(mu, S, u, loss)
+        same_u = best["rollout"] is not None and np.array_equal(u, best["u"])
+        means, covs = self._rollout(mu, S, u, loss, best["rollout"] if same_u else None)
         span = np.maximum(hi - lo, 1.0)
         hit = (u - lo <= 1e-9 * span) | (hi - u <= 1e-9 * span)
         return PlanResult(u=u, value=best["value"], evaluations=best["n"], means=means, covs=covs,
                           hit_bound=hit, elapsed=time.perf_counter() - t0, status=status)
 
-    def _rollout(self, mu, S, u, loss):
+    def _rollout(self, mu, S, u, loss, computed=None):
+        """The predicted ``(means, covs)`` under ``u`` (``computed``: those of an evaluation at ``u``
+        already made), NaN beyond the start where they are not finite."""
         try:
-            _, _, means, covs = self.objective(mu, S, u, loss)
+            means, covs = computed if computed is not None else self.objective(mu, S, u, loss)[2:]
         except (FloatingPointError, ValueError, np.linalg.LinAlgError):
             means = covs = None
         H, D = u.shape[0], mu.shape[0]

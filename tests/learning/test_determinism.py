@@ -10,7 +10,7 @@ from eed.learning.rundir import RunDir
 
 def test_simulation_plans_have_no_wall_clock_deadline():
     assert planner_options(hardware=False).deadline == float("inf")
-    assert planner_options(hardware=True).deadline == 0.020
+    assert planner_options(hardware=True).deadline == 0.015  # HARDWARE_PLAN_DEADLINE
 
 
 @pytest.mark.smoke

@@ -123,3 +123,45 @@ def test_bad_planner_input(problem):
         planner.plan(np.zeros(3), np.eye(3), SaturatingLoss(np.ones(1), np.ones((1, 3)), np.zeros((2, 1))), lo, hi)
     with pytest.raises(ValueError, match="positive semi-definite"):
         planner.plan(np.zeros(3), -np.eye(3), loss, lo, hi)
+
+
+def _counting_clock(planner, monkeypatch, eval_s):
+    """A fake clock for the planner module that advances ``eval_s`` per objective evaluation, and the
+    list of the clock's readings at the start of each evaluation."""
+    import eed.planner.pmpc as pmpc_module
+
+    clock = {"t": 0.0}
+    starts = []
+    monkeypatch.setattr(pmpc_module.time, "perf_counter", lambda: clock["t"])
+    objective = planner.objective
+
+    def timed(*a, **k):
+        starts.append(clock["t"])
+        out = objective(*a, **k)
+        clock["t"] += eval_s
+        return out
+
+    planner.objective = timed
+    return starts
+
+
+def test_the_deadline_stops_before_an_evaluation_that_would_end_past_it(fast_kernels, problem, monkeypatch):
+    model, loss, lo, hi = problem
+    mu, S = np.zeros(3), 1e-3 * np.eye(3)
+    planner = PMPC(model, PMPCOptions(deadline=0.010, ftol=0.0, pgtol=0.0))
+    starts = _counting_clock(planner, monkeypatch, eval_s=0.004)
+    r = planner.plan(mu, S, loss, lo, hi)
+    # evaluations at t = 0 and 4 ms; a third, from 8 ms, would end at 12 ms: not started
+    assert r.status == "deadline" and r.evaluations == 2 and starts == [0.0, 0.004]
+    assert r.elapsed <= 0.010
+
+
+def test_the_plans_rollout_is_its_best_evaluations_with_no_extra_one(fast_kernels, problem, monkeypatch):
+    model, loss, lo, hi = problem
+    mu, S = np.zeros(3), 1e-3 * np.eye(3)
+    planner = PMPC(model, SLOW_OK)
+    starts = _counting_clock(planner, monkeypatch, eval_s=0.0)
+    r = planner.plan(mu, S, loss, lo, hi)
+    assert len(starts) == r.evaluations  # every objective call was an optimiser evaluation
+    value, _, means, covs = PMPC(model, SLOW_OK).objective(mu, S, r.u, loss)
+    assert np.array_equal(r.means, means) and np.array_equal(r.covs, covs) and value == r.value
