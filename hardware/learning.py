@@ -67,6 +67,7 @@ class HardwareEnv:
         self._t_step = time.monotonic()
         self._sent: np.ndarray | None = None
         self._t_sent = 0.0
+        self._arrival_answered: float | None = None
         self.keyboard: KeyboardEStop | None = None
         self.gc = trial_gc if trial_gc is not None else TrialGC(enabled=False)
         """With ``TrialGC()`` (as :func:`robot_env` passes): collection off while a trial runs
@@ -170,6 +171,7 @@ class HardwareEnv:
         """Send the command answering the current frame now (through the safety layer) and return
         what went to the wire; :meth:`step` with the same command then does not send it again."""
         self._misses_before = self.robot.deadline_misses
+        self._arrival_answered = self.robot.frame_arrival
         t0 = time.monotonic()
         sent = self.robot.send(u_act)
         self._t_sent, self._t_send_call = time.monotonic(), t0
@@ -178,6 +180,16 @@ class HardwareEnv:
         if self.log is not None:
             self.log.encode_deferred()  # the last frame's records, now that its command has left
         return sent
+
+    def plan_until(self) -> float | None:
+        """The ``time.monotonic()`` by which the work after this step's command (the ahead plan)
+        must end: the next frame is due one period after this one arrived, less
+        ``RealtimeParams.plan_reserve`` for the rest of the cycle. None before a command was sent
+        or where the link keeps no arrival time on ``time.monotonic``."""
+        arrival = self._arrival_answered
+        if arrival is None or getattr(self.robot, "clock", None) is not time.monotonic:
+            return None
+        return arrival + self.robot.safety.deadline - RealtimeParams().plan_reserve
 
     def step(self, u_act) -> SensorFrame:
         """Send ``u_act`` (unless :meth:`send_now` already sent it for this frame), then block for

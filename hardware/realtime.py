@@ -64,6 +64,10 @@ class RealtimeParams:
     switch_interval: float = param(
         0.0005, "s", "-", "chosen here: sys.setswitchinterval of a real-time process (Python's "
         "default 5 ms is a fifth of the 25 ms period)")
+    plan_reserve: float = param(
+        0.003, "-", "s", "chosen here (session 8): the ahead plan of a step must end this long before "
+        "the next frame is due (its arrival + 1/f), for the rest of the cycle (returning from the "
+        "agent, the step's bookkeeping); HardwareEnv.plan_until")
     lock_memory: bool = param(
         False, "-", "-", "chosen here (measured, hardware/README.md): a real-time process may lock "
         "its pages in RAM (mlockall, real-time Linux practice) so that no step waits for an evicted "

@@ -89,6 +89,10 @@ class WalkingAgent:
         self.on_command = None
         """Called with this step's command as soon as it is known, before the ahead plan: a robot
         sends it then (``HardwareEnv.send_now``), so the plan's time is not in the command's latency."""
+        self.plan_until = None
+        """Returns the ``time.monotonic()`` by which the ahead plan must end, or None: a robot's
+        (``HardwareEnv.plan_until``: before its next frame is due), so that a step slowed before
+        its plan gives the plan less time instead of delaying the next frame."""
         self.dataset = Dataset(self.layout.dim(), 3 if config.ss_torso_control else 2)
         self.tracker: PhaseTracker | None = None
         self._rng = np.random.default_rng(config.seed)
@@ -249,7 +253,8 @@ class WalkingAgent:
         except (ValueError, KeyError, np.linalg.LinAlgError, FloatingPointError):
             return None  # a prediction outside the state's valid range: no plan, u* next step
         loss = SaturatingLoss(problem.loss.weights, problem.loss.C, problem.loss.a)
-        plan = self.planners[gp.phase].plan(mu1, S1, loss, problem.box.lo, problem.box.hi)
+        until = self.plan_until() if self.plan_until is not None else None
+        plan = self.planners[gp.phase].plan(mu1, S1, loss, problem.box.lo, problem.box.hi, until=until)
         return _Pending(phase=gp.phase, support=gp.support, u=plan.u[0].copy(), means=plan.means,
                         covs=plan.covs, hit_bound=bool(np.any(plan.hit_bound[0])),
                         evaluations=plan.evaluations, elapsed=time.perf_counter() - t0)

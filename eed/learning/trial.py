@@ -93,6 +93,7 @@ def run_trial(robot: Robot, agent: Agent, *, trial: int, seed: int, target_dista
     if hasattr(agent, "on_command"):
         # a robot with a real-time link takes the command before the agent plans the next step
         agent.on_command = getattr(robot, "send_now", None)
+        agent.plan_until = getattr(robot, "plan_until", None)  # and tells when the plan must end
     log: dict[str, list] = {}
     steps = 0
     try:

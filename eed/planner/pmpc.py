@@ -168,8 +168,10 @@ class PMPC:
         u0 = np.where(np.isfinite(u0), u0, mid)
         return np.clip(u0, lo, hi)
 
-    def plan(self, mu, S, loss: SaturatingLoss, lo, hi) -> PlanResult:
-        """Solve Eq. (2) from ``p(x_1) = N(mu, S)`` in the boxes ``lo <= u_k <= hi`` (each (H, U))."""
+    def plan(self, mu, S, loss: SaturatingLoss, lo, hi, until: float | None = None) -> PlanResult:
+        """Solve Eq. (2) from ``p(x_1) = N(mu, S)`` in the boxes ``lo <= u_k <= hi`` (each (H, U)).
+        ``until``: a ``time.monotonic()`` by which the plan must end, besides ``options.deadline``
+        (a robot's: before its next frame is due, :meth:`hardware.learning.HardwareEnv.plan_until`)."""
         t0 = time.perf_counter()
         opt = self.options
         D, U, H = self.model.D, self.model.U, opt.H
@@ -187,6 +189,8 @@ class PMPC:
             # stop before an evaluation that would end past the deadline (it costs about what the
             # last one did), not after it: on a robot the plan's end is the end of the control cycle
             if best["n"] > 0 and time.perf_counter() - t0 + best["eval_s"] > opt.deadline:
+                raise _Stop("deadline")
+            if best["n"] > 0 and until is not None and time.monotonic() + best["eval_s"] > until:
                 raise _Stop("deadline")
             u = np.clip(x.reshape(H, U), lo, hi)
             best["n"] += 1

@@ -220,3 +220,19 @@ def test_a_steps_records_are_encoded_after_its_command_has_left(tmp_path):
     kinds = [r["kind"] for r in read_log(tmp_path / "s.eedlog").records]
     assert kinds == ["trial_start", "sensor", "command", "sensor", "timing", "planner",
                      "command", "sensor", "timing"]
+
+
+def test_plan_until_is_one_period_after_the_answered_frames_arrival_less_the_reserve():
+    from hardware.realtime import RealtimeParams
+
+    env = env_over(StandInDynamics())
+    env.reset(seed=0)
+    assert env.plan_until() is None          # no command sent yet in this run
+    arrival = env.robot.frame_arrival
+    env.send_now(np.zeros(4))
+    assert env.plan_until() == arrival + 0.025 - RealtimeParams().plan_reserve
+    env.step(np.zeros(4))
+    arrival = env.robot.frame_arrival
+    env.send_now(np.zeros(4))
+    assert env.plan_until() == arrival + 0.025 - RealtimeParams().plan_reserve
+    env.close()

@@ -2,6 +2,7 @@
 crash recovery, resume), termination, and a short end-to-end run."""
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -198,6 +199,43 @@ def test_a_robot_with_send_now_gets_the_command_before_the_ahead_plan():
         if e == "plan":
             assert events[i - 1] == "send" and events[i + 1] == "step"
     assert events.count("send") == events.count("step")
+
+
+class _DueNow(_SendsEarly):
+    """The same, and its next frame is already due: ``plan_until`` is in the past."""
+
+    def plan_until(self):
+        self.events.append("until")
+        return time.monotonic() - 1.0
+
+
+def test_a_robot_with_plan_until_bounds_the_ahead_plan():
+    from eed.learning.agent import WalkingAgent
+    from eed.learning.mbrl import fit_models, make_env, planner_options, reset_kwargs, trial_seed
+    from eed.learning.trial import run_trial
+
+    cfg = LearnConfig(samples_s=3.0, seed=1, max_trial_s=3.0)
+    env = make_env(cfg)
+    explorer = WalkingAgent(cfg)
+    run_trial(env, explorer, trial=0, seed=trial_seed(cfg, 0), target_distance=20.0, max_steps=120,
+              reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 0)))
+    agent = WalkingAgent(cfg, fit_models(explorer.dataset, cfg), explore=False,
+                         pmpc_options=planner_options(False))  # no deadline of its own
+    plans = []
+    for planner in agent.planners.values():
+        def wrapped(*a, _plan=planner.plan, **k):
+            r = _plan(*a, **k)
+            plans.append((k.get("until"), r.evaluations, r.status))
+            return r
+        planner.plan = wrapped
+    events = []
+    run_trial(_DueNow(env, events), agent, trial=1, seed=trial_seed(cfg, 1), target_distance=20.0,
+              max_steps=40, reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 1)))
+    assert len(plans) > 10 and events.count("until") == len(plans)
+    # due already: one evaluation (the plan always has a point), then the deadline stops it (unless
+    # L-BFGS-B ends by itself after the first one)
+    assert all(until is not None and n == 1 for until, n, _ in plans), plans[:5]
+    assert sum(status == "deadline" for _, _, status in plans) > 0
 
 
 def test_background_partial_write_skips_while_busy_and_never_outlives_the_trial(tmp_path):

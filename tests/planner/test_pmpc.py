@@ -133,6 +133,7 @@ def _counting_clock(planner, monkeypatch, eval_s):
     clock = {"t": 0.0}
     starts = []
     monkeypatch.setattr(pmpc_module.time, "perf_counter", lambda: clock["t"])
+    monkeypatch.setattr(pmpc_module.time, "monotonic", lambda: 100.0 + clock["t"])
     objective = planner.objective
 
     def timed(*a, **k):
@@ -165,3 +166,12 @@ def test_the_plans_rollout_is_its_best_evaluations_with_no_extra_one(fast_kernel
     assert len(starts) == r.evaluations  # every objective call was an optimiser evaluation
     value, _, means, covs = PMPC(model, SLOW_OK).objective(mu, S, r.u, loss)
     assert np.array_equal(r.means, means) and np.array_equal(r.covs, covs) and value == r.value
+
+
+def test_an_absolute_until_stops_the_plan_like_the_deadline(fast_kernels, problem, monkeypatch):
+    model, loss, lo, hi = problem
+    mu, S = np.zeros(3), 1e-3 * np.eye(3)
+    planner = PMPC(model, PMPCOptions(deadline=10.0, ftol=0.0, pgtol=0.0))
+    starts = _counting_clock(planner, monkeypatch, eval_s=0.004)
+    r = planner.plan(mu, S, loss, lo, hi, until=100.010)  # the fake monotonic clock starts at 100 s
+    assert r.status == "deadline" and starts == [0.0, 0.004]
