@@ -177,7 +177,8 @@ class _SendsEarly:
         return self.env.distance
 
 
-def test_a_robot_with_send_now_gets_the_command_before_the_ahead_plan():
+def _agent_after_one_trial(**agent_options):
+    """``(cfg, env, agent)``: an agent with models fitted on one 3 s exploration trial of the replica."""
     from eed.learning.agent import WalkingAgent
     from eed.learning.mbrl import fit_models, make_env, reset_kwargs, trial_seed
     from eed.learning.trial import run_trial
@@ -187,7 +188,14 @@ def test_a_robot_with_send_now_gets_the_command_before_the_ahead_plan():
     explorer = WalkingAgent(cfg)
     run_trial(env, explorer, trial=0, seed=trial_seed(cfg, 0), target_distance=20.0, max_steps=120,
               reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 0)))
-    agent = WalkingAgent(cfg, fit_models(explorer.dataset, cfg), explore=False)
+    return cfg, env, WalkingAgent(cfg, fit_models(explorer.dataset, cfg), explore=False, **agent_options)
+
+
+def test_a_robot_with_send_now_gets_the_command_before_the_ahead_plan():
+    from eed.learning.mbrl import reset_kwargs, trial_seed
+    from eed.learning.trial import run_trial
+
+    cfg, env, agent = _agent_after_one_trial()
     events = []
     plan = agent._plan_ahead
     agent._plan_ahead = lambda *a, **k: (events.append("plan"), plan(*a, **k))[1]
@@ -210,17 +218,10 @@ class _DueNow(_SendsEarly):
 
 
 def test_a_robot_with_plan_until_bounds_the_ahead_plan():
-    from eed.learning.agent import WalkingAgent
-    from eed.learning.mbrl import fit_models, make_env, planner_options, reset_kwargs, trial_seed
+    from eed.learning.mbrl import planner_options, reset_kwargs, trial_seed
     from eed.learning.trial import run_trial
 
-    cfg = LearnConfig(samples_s=3.0, seed=1, max_trial_s=3.0)
-    env = make_env(cfg)
-    explorer = WalkingAgent(cfg)
-    run_trial(env, explorer, trial=0, seed=trial_seed(cfg, 0), target_distance=20.0, max_steps=120,
-              reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 0)))
-    agent = WalkingAgent(cfg, fit_models(explorer.dataset, cfg), explore=False,
-                         pmpc_options=planner_options(False))  # no deadline of its own
+    cfg, env, agent = _agent_after_one_trial(pmpc_options=planner_options(False))  # no deadline of its own
     plans = []
     for planner in agent.planners.values():
         def wrapped(*a, _plan=planner.plan, **k):
