@@ -197,6 +197,8 @@ class TrialLog:
     def encode_deferred(self) -> None:
         """Encode the deferred records (:meth:`append` with ``defer=True``) and queue them for the
         writer thread."""
+        if not self._deferred:
+            return
         while self._deferred:
             self._pending.append(encode_record(self._deferred.popleft()))
             self.records += 1
