@@ -68,6 +68,7 @@ class HardwareEnv:
         self._sent: np.ndarray | None = None
         self._t_sent = 0.0
         self._arrival_answered: float | None = None
+        self._plan_reserve = RealtimeParams().plan_reserve
         self.keyboard: KeyboardEStop | None = None
         self.gc = trial_gc if trial_gc is not None else TrialGC(enabled=False)
         """With ``TrialGC()`` (as :func:`robot_env` passes): collection off while a trial runs
@@ -189,7 +190,7 @@ class HardwareEnv:
         arrival = self._arrival_answered
         if arrival is None or getattr(self.robot, "clock", None) is not time.monotonic:
             return None
-        return arrival + self.robot.safety.deadline - RealtimeParams().plan_reserve
+        return arrival + self.robot.safety.deadline - self._plan_reserve
 
     def step(self, u_act) -> SensorFrame:
         """Send ``u_act`` (unless :meth:`send_now` already sent it for this frame), then block for
