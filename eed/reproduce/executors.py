@@ -62,9 +62,12 @@ RAY_MISSING = ("eed reproduce --executor ray needs Ray, an optional extra that i
 
 
 class RayExecutor:
-    """One Ray task per call. ``ray_module`` replaces ``import ray`` (tests pass a fake with the same
-    small interface: ``init(address=..., ignore_reinit_error=True)``, ``remote(fn)`` returning an
-    object whose ``.options(num_cpus=..).remote(*args)`` returns a reference, ``get(refs)``)."""
+    """One Ray task per call, at most ``workers`` in flight (all at once when None). ``address`` None
+    starts a local Ray instance for the sweep. ``ray_module`` replaces ``import ray`` (tests pass a
+    fake with the same small interface: ``init(address=..., ignore_reinit_error=True)``, ``remote(fn)``
+    returning an object whose ``.options(num_cpus=..).remote(*args)`` returns a hashable reference,
+    ``wait(refs, num_returns=1) -> (done, rest)`` and ``get(ref)``); ``tests/reproduce`` also runs a
+    small sweep on a real local instance when Ray is installed."""
 
     def __init__(self, address: str | None = None, workers: int | None = None, ray_module: Any = None,
                  num_cpus_per_task: float = 1.0):
@@ -90,12 +93,30 @@ class RayExecutor:
             return []
         self._start()
         task = self.ray.remote(safe_call).options(num_cpus=self.num_cpus_per_task)
-        out: list[dict] = []
-        # at most ``workers`` tasks in flight when given (a polite share of a shared cluster)
-        chunk = len(args_list) if not self.workers else int(self.workers)
-        for i in range(0, len(args_list), chunk):
-            refs = [task.remote(fn, a) for a in args_list[i:i + chunk]]
-            out.extend(self.ray.get(refs))
+        # at most ``workers`` tasks in flight when given (a polite share of a shared cluster); a new
+        # one starts as soon as any finishes, so one long attempt does not hold back the others
+        limit = len(args_list) if not self.workers else int(self.workers)
+        out: list[dict | None] = [None] * len(args_list)
+        waiting = iter(enumerate(args_list))
+        pending: dict[Any, int] = {}
+
+        def top_up() -> None:
+            while len(pending) < limit:
+                item = next(waiting, None)
+                if item is None:
+                    return
+                pending[task.remote(fn, item[1])] = item[0]
+
+        top_up()
+        while pending:
+            done, _ = self.ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                i = pending.pop(ref)
+                try:
+                    out[i] = self.ray.get(ref)
+                except Exception:  # noqa: BLE001 - the task's worker died (e.g. killed, node lost)
+                    out[i] = {"ok": False, "error": traceback.format_exc()}
+            top_up()
         return out
 
 

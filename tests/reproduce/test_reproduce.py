@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -42,10 +43,20 @@ def test_executor_arguments_are_checked():
 
 
 class FakeRay:
-    """The small part of Ray's API the executor uses; runs the tasks at once, in order."""
+    """The small part of Ray's API the executor uses. A task runs when it is submitted; ``wait``
+    hands back the pending reference that finishes first by ``durations`` (the order of a real
+    cluster, where a short task overtakes a long one), and the fake counts the tasks in flight."""
 
-    def __init__(self):
+    class Ref:
+        def __init__(self, value, finish):
+            self.value, self.finish = value, finish
+
+    def __init__(self, durations=None):
         self.inits, self.submitted, self.options = [], 0, []
+        self.durations = list(durations or [])
+        self.in_flight = self.most_in_flight = 0
+        self.clock = 0.0
+        self.order = []
 
     def init(self, address=None, ignore_reinit_error=False):
         self.inits.append(address)
@@ -59,13 +70,23 @@ class FakeRay:
                 return self
 
             def remote(self, *args):
+                duration = fake.durations[fake.submitted] if fake.durations else 1.0
                 fake.submitted += 1
-                return ("ref", fn(*args))
+                fake.in_flight += 1
+                fake.most_in_flight = max(fake.most_in_flight, fake.in_flight)
+                return FakeRay.Ref(fn(*args), fake.clock + duration)
 
         return Task()
 
-    def get(self, refs):
-        return [r[1] for r in refs]
+    def wait(self, refs, num_returns=1):
+        first = min(refs, key=lambda r: r.finish)
+        self.clock = first.finish
+        self.in_flight -= 1
+        return [first], [r for r in refs if r is not first]
+
+    def get(self, ref):
+        self.order.append(ref.value.get("value"))
+        return ref.value
 
 
 def test_ray_executor_through_a_fake_cluster():
@@ -76,14 +97,33 @@ def test_ray_executor_through_a_fake_cluster():
     assert not out[1]["ok"] and "ValueError" in out[1]["error"]
     assert fake.inits == ["10.0.0.1:6379"] and fake.submitted == 3
     assert fake.options[0] == {"num_cpus": 1.0}
+    assert fake.most_in_flight == 2
 
 
-def test_ray_missing_is_a_clear_error(tmp_path, capsys):
-    try:
-        import ray  # noqa: F401
-        pytest.skip("ray is installed here")
-    except ImportError:
-        pass
+def test_ray_executor_starts_a_task_as_soon_as_one_finishes():
+    # task 0 is long: with 2 in flight, tasks 2 and 3 run beside it on the second slot, and the
+    # outcomes still come back in the order of the arguments
+    fake = FakeRay(durations=[10.0, 1.0, 1.0, 1.0])
+    out = RayExecutor(None, workers=2, ray_module=fake).map(math.sqrt, [(0.0,), (1.0,), (4.0,), (9.0,)])
+    assert [o["value"] for o in out] == [0.0, 1.0, 2.0, 3.0]
+    assert fake.order == [1.0, 2.0, 3.0, 0.0] and fake.most_in_flight == 2
+    assert fake.clock == 10.0   # not 10 + 1: no wait for the whole first pair
+
+
+def test_ray_executor_reports_a_lost_task_and_keeps_the_others():
+    class LostFirst(FakeRay):
+        def get(self, ref):
+            if ref.value.get("value") == 4.0:
+                raise RuntimeError("worker died")
+            return super().get(ref)
+
+    out = RayExecutor(None, workers=1, ray_module=LostFirst()).map(math.sqrt, [(16.0,), (9.0,)])
+    assert not out[0]["ok"] and "worker died" in out[0]["error"]
+    assert out[1] == {"ok": True, "value": 3.0}
+
+
+def test_ray_missing_is_a_clear_error(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError, installed or not
     from eed.reproduce import run
     rc = run(parse("fig9", "--executor", "ray", "--address", "x:1", "--out", str(tmp_path), "--attempts", "1"))
     assert rc == 2
