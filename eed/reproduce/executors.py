@@ -1,9 +1,11 @@
 """Where the attempts of a sweep run (issue 9: sweeps scale out on an existing engine).
 
-An executor has one method, ``map(fn, args_list) -> list`` that calls ``fn(*args)`` for every tuple
-in ``args_list`` and returns the outcomes *in the order of* ``args_list``. An outcome is
-``{"ok": True, "value": ...}`` or ``{"ok": False, "error": "<traceback>"}``: one failing attempt
-never loses the others (it is reported, and re-run next time since its run directory is unfinished).
+An executor has one method, ``map(fn, args_list, on_done=None) -> list`` that calls ``fn(*args)`` for
+every tuple in ``args_list`` and returns the outcomes *in the order of* ``args_list``; ``on_done(i,
+outcome)``, when given, is called in this process as each call finishes, in the order they finish
+(the sweep's progress lines). An outcome is ``{"ok": True, "value": ...}`` or ``{"ok": False,
+"error": "<traceback>"}``: one failing attempt never loses the others (it is reported, and re-run
+next time since its run directory is unfinished).
 
 * :class:`LocalExecutor` -- a ``concurrent.futures.ProcessPoolExecutor`` with ``workers`` processes
   (``workers == 1``: in this process, no pool; what the tests use).
@@ -21,8 +23,12 @@ import traceback
 from typing import Any, Callable, Protocol, Sequence
 
 
+OnDone = Callable[[int, dict], None]
+"""``on_done(index into args_list, outcome)``."""
+
+
 class Executor(Protocol):
-    def map(self, fn: Callable, args_list: Sequence[tuple]) -> list[dict]: ...
+    def map(self, fn: Callable, args_list: Sequence[tuple], on_done: OnDone | None = None) -> list[dict]: ...
 
 
 def safe_call(fn: Callable, args: tuple) -> dict:
@@ -41,19 +47,26 @@ class LocalExecutor:
             raise ValueError(f"--workers must be >= 1, got {workers}")
         self.workers = int(workers)
 
-    def map(self, fn: Callable, args_list: Sequence[tuple]) -> list[dict]:
+    def map(self, fn: Callable, args_list: Sequence[tuple], on_done: OnDone | None = None) -> list[dict]:
         args_list = list(args_list)
+        report = on_done or (lambda i, o: None)
         if self.workers == 1 or len(args_list) <= 1:
-            return [safe_call(fn, a) for a in args_list]
-        with concurrent.futures.ProcessPoolExecutor(max_workers=min(self.workers, len(args_list))) as pool:
-            futures = [pool.submit(safe_call, fn, a) for a in args_list]
             out = []
-            for f in futures:
-                try:
-                    out.append(f.result())
-                except Exception:  # noqa: BLE001 - a worker process died (e.g. killed)
-                    out.append({"ok": False, "error": traceback.format_exc()})
+            for i, a in enumerate(args_list):
+                out.append(safe_call(fn, a))
+                report(i, out[-1])
             return out
+        out: list[dict | None] = [None] * len(args_list)
+        with concurrent.futures.ProcessPoolExecutor(max_workers=min(self.workers, len(args_list))) as pool:
+            futures = {pool.submit(safe_call, fn, a): i for i, a in enumerate(args_list)}
+            for f in concurrent.futures.as_completed(futures):
+                i = futures[f]
+                try:
+                    out[i] = f.result()
+                except Exception:  # noqa: BLE001 - a worker process died (e.g. killed)
+                    out[i] = {"ok": False, "error": traceback.format_exc()}
+                report(i, out[i])
+        return out
 
 
 RAY_MISSING = ("eed reproduce --executor ray needs Ray, an optional extra that is not installed: "
@@ -87,7 +100,7 @@ class RayExecutor:
             self.ray.init(address=self.address, ignore_reinit_error=True)
             self._started = True
 
-    def map(self, fn: Callable, args_list: Sequence[tuple]) -> list[dict]:
+    def map(self, fn: Callable, args_list: Sequence[tuple], on_done: OnDone | None = None) -> list[dict]:
         args_list = list(args_list)
         if not args_list:
             return []
@@ -116,6 +129,8 @@ class RayExecutor:
                     out[i] = self.ray.get(ref)
                 except Exception:  # noqa: BLE001 - the task's worker died (e.g. killed, node lost)
                     out[i] = {"ok": False, "error": traceback.format_exc()}
+                if on_done is not None:
+                    on_done(i, out[i])
             top_up()
         return out
 

@@ -5,6 +5,8 @@ markdown table with the paper's values beside ours (Table II, Figs. 5-10 of Sec.
 from __future__ import annotations
 
 import json
+import sys
+import time
 from pathlib import Path
 
 from eed.reproduce import experiments as ex
@@ -35,7 +37,11 @@ def run_target(args, command: str, executor=None, learn_fn=None, evaluate_fn=Non
         raise ValueError(f"--first-seed must lie in [0, {n - 1}] (--attempts {n}), got {first}")
     if not args.analyse_only:
         todo = [a for a in atts if not ex.is_finished(a.run_dir) and a.variant in chosen and a.seed >= first]
-        outcomes = executor.map(learn_fn or ex.learn_task, [(a.run_dir, a.config.to_json()) for a in todo])
+        progress = SweepProgress(f"{exp.name}: attempts", [f"{a.variant}/seed_{a.seed}" for a in todo])
+        print(f"[eed reproduce] {exp.name}: {len(todo)} attempt(s) to run, "
+              f"{sum(ex.is_finished(a.run_dir) for a in atts)} of {len(atts)} finished before", file=sys.stderr)
+        outcomes = executor.map(learn_fn or ex.learn_task, [(a.run_dir, a.config.to_json()) for a in todo],
+                                on_done=progress)
         failed += [{"run_dir": a.run_dir, "error": o["error"]} for a, o in zip(todo, outcomes) if not o["ok"]]
     done = [a for a in atts if ex.is_finished(a.run_dir)]
     checkpoints = _checkpoints(args, exp, budget)
@@ -49,8 +55,52 @@ def run_target(args, command: str, executor=None, learn_fn=None, evaluate_fn=Non
     result["failed"] = failed
     result["attempts"] = {"planned": len(atts), "finished": len(done)}
     for f in failed:
-        print(f"eed reproduce: attempt {f['run_dir']} failed:\n{f['error']}", file=__import__("sys").stderr)
+        print(f"eed reproduce: attempt {f['run_dir']} failed:\n{f['error']}", file=sys.stderr)
     return result
+
+
+class SweepProgress:
+    """The ``on_done`` of a sweep: one line on stderr per finished task, with what it found, the
+    count, the time so far and a rough estimate of the time left (the mean so far per task)."""
+
+    def __init__(self, label: str, names: list[str], stream=None, clock=time.monotonic):
+        self.label, self.names, self.clock = label, names, clock
+        self.stream = stream if stream is not None else sys.stderr
+        self.t0, self.done = clock(), 0
+
+    def __call__(self, i: int, outcome: dict) -> None:
+        self.done += 1
+        elapsed = self.clock() - self.t0
+        left = elapsed / self.done * (len(self.names) - self.done)
+        print(f"[eed reproduce] {self.label} {self.done}/{len(self.names)}: {self.names[i]} "
+              f"{_outcome_text(outcome)}; {_duration(elapsed)} so far, about {_duration(left)} left",
+              file=self.stream, flush=True)
+
+
+def _outcome_text(outcome: dict) -> str:
+    """What a finished task found: an attempt's closing evaluation (its summary) or an evaluation's
+    walks."""
+    if not outcome.get("ok"):
+        return "FAILED (its traceback follows at the end)"
+    value = outcome.get("value")
+    ev = value.get("evaluation", value) if isinstance(value, dict) else None
+    if not isinstance(ev, dict) or "success" not in ev:
+        return "done"
+    n = int(ev.get("n", 1))
+    if n > 1:
+        text = f"walked {round(float(ev['success_rate']) * n)}/{n} trials"
+    elif ev["success"]:
+        text = f"walked {float(ev['distance_m']):.1f} m"
+    else:
+        text = f"ended ({ev.get('reason')}) at {float(ev['distance_m']):.1f} m"
+    return text + (f", {float(value['wall_s']):.0f} s of wall time" if "wall_s" in value else "")
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    h, rest = divmod(seconds, 3600)
+    return f"{h} h {rest // 60:02d} min" if h else (f"{rest // 60} min {rest % 60:02d} s" if rest >= 60
+                                                    else f"{rest} s")
 
 
 def _chosen_variants(args, exp: ex.Experiment) -> set[str]:
@@ -116,7 +166,9 @@ def _evaluations(args, exp, done, checkpoints, executor, evaluate_fn, chosen=Non
                     jobs.append((a.run_dir, None, ex.CROSS_TRIALS, json.dumps({"speed": speed}), name))
                     keys.append((a.run_dir, "cross"))
     failed = []
-    for key, job, o in zip(keys, jobs, executor.map(evaluate_fn, jobs) if jobs else []):
+    progress = SweepProgress(f"{exp.name}: evaluations", [f"{Path(j[0]).parent.name}/{Path(j[0]).name} {j[4]}"
+                                                           for j in jobs])
+    for key, job, o in zip(keys, jobs, executor.map(evaluate_fn, jobs, on_done=progress) if jobs else []):
         if o["ok"]:
             evals[key] = o["value"]
         else:

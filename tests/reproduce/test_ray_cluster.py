@@ -31,6 +31,7 @@ def test_a_small_sweep_runs_on_a_local_ray_instance_and_is_not_rerun(tmp_path):
     first = _reproduce(out)
     assert first.returncode == 0, first.stderr[-3000:]
     assert "Started a local Ray instance" in first.stderr  # the attempts went to Ray, not a local pool
+    assert "[eed reproduce] fig7: attempts 2/2: nopmpc/seed_" in first.stderr  # progress as they finish
     with open(out / "fig7.csv") as f:
         rows = list(csv.DictReader(f))
     assert sorted((r["variant"], r["seed"], r["finished"]) for r in rows) == [("nopmpc", "0", "True"),

@@ -107,6 +107,10 @@ def test_ray_executor_starts_a_task_as_soon_as_one_finishes():
     out = RayExecutor(None, workers=2, ray_module=fake).map(math.sqrt, [(0.0,), (1.0,), (4.0,), (9.0,)])
     assert [o["value"] for o in out] == [0.0, 1.0, 2.0, 3.0]
     assert fake.order == [1.0, 2.0, 3.0, 0.0] and fake.most_in_flight == 2
+    seen = []
+    RayExecutor(None, workers=2, ray_module=FakeRay(durations=[10.0, 1.0, 1.0, 1.0])).map(
+        math.sqrt, [(0.0,), (1.0,), (4.0,), (9.0,)], on_done=lambda i, o: seen.append(i))
+    assert seen == [1, 2, 3, 0]
     assert fake.clock == 10.0   # not 10 + 1: no wait for the whole first pair
 
 
@@ -226,6 +230,47 @@ def test_sweep_runs_each_attempt_once_and_counts_success(tmp_path):
     # second call: everything finished -> no learning at all
     r2 = pipeline.run_target(args, "test", learn_fn=fake_learn, evaluate_fn=fake_evaluate)
     assert len(CALLS) == 9 and r2["rates"] == r1["rates"]
+
+
+def test_a_sweep_says_what_each_finished_attempt_found(tmp_path, capsys):
+    args = parse("fig7", "--attempts", "2", "--samples", "120", "--out", str(tmp_path), "--workers", "1",
+                 "--checkpoints", "120", "--variants", "ours")
+    pipeline.run_target(args, "test", learn_fn=fake_learn, evaluate_fn=fake_evaluate)
+    err = capsys.readouterr().err.splitlines()
+    assert "[eed reproduce] fig7: 2 attempt(s) to run, 0 of 6 finished before" in err
+    lines = [e for e in err if e.startswith("[eed reproduce] fig7: attempts ")]
+    assert len(lines) == 2
+    assert lines[0].startswith("[eed reproduce] fig7: attempts 1/2: ours/seed_0 walked 20.0 m, 1 s of wall time; ")
+    assert lines[1].startswith("[eed reproduce] fig7: attempts 2/2: ours/seed_1 ended (fall) at 2.0 m, 1 s of wall")
+    assert lines[1].endswith("about 0 s left")
+
+
+def test_sweep_progress_counts_in_finishing_order_and_estimates_the_rest():
+    import io
+    now = [100.0]
+    out = io.StringIO()
+    progress = pipeline.SweepProgress("fig9: attempts", ["a/seed_0", "a/seed_1", "a/seed_2", "a/seed_3"],
+                                      stream=out, clock=lambda: now[0])
+    now[0] = 100.0 + 600.0
+    progress(2, {"ok": True, "value": {"evaluation": {"success": True, "distance_m": 10.04}, "wall_s": 598.6}})
+    now[0] = 100.0 + 4000.0
+    progress(0, {"ok": False, "error": "Traceback ..."})
+    progress(1, {"ok": True, "value": {"success": True, "success_rate": 0.4, "n": 5, "distance_m": 30.0}})
+    lines = out.getvalue().splitlines()
+    assert lines[0] == ("[eed reproduce] fig9: attempts 1/4: a/seed_2 walked 10.0 m, 599 s of wall time; "
+                        "10 min 00 s so far, about 30 min 00 s left")
+    assert lines[1] == ("[eed reproduce] fig9: attempts 2/4: a/seed_0 FAILED (its traceback follows at the end); "
+                        "1 h 06 min so far, about 1 h 06 min left")
+    assert lines[2].startswith("[eed reproduce] fig9: attempts 3/4: a/seed_1 walked 2/5 trials; ")
+
+
+def test_local_pool_reports_each_outcome_as_it_finishes():
+    seen = []
+    out = LocalExecutor(workers=2).map(math.sqrt, [(4.0,), (-1.0,), (9.0,)], on_done=lambda i, o: seen.append(i))
+    assert sorted(seen) == [0, 1, 2] and [o.get("value") for o in out] == [2.0, None, 3.0]
+    seen.clear()
+    LocalExecutor(workers=1).map(math.sqrt, [(4.0,), (9.0,)], on_done=lambda i, o: seen.append((i, o["value"])))
+    assert seen == [(0, 2.0), (1, 3.0)]
 
 
 def test_learn_task_skips_a_finished_run_and_refuses_another_config(tmp_path, monkeypatch):
