@@ -86,7 +86,8 @@ class StepProblem:
     """What the planner needs for one control step: the loss and the per-step control bounds."""
 
     phase: Phase
-    loss: gl.LossSpec
+    loss: gl.LossSpec | None
+    """None when built with ``with_loss=False`` (:func:`step_box`)."""
     box: cs.ControlBox
 
 
@@ -97,7 +98,7 @@ def step_problem(phase: Phase, x, layout, psi_sup_w_dot: float, H: int = _P.H,
                  shape: SwingReferenceParams = SwingReferenceParams(),
                  params: cs.ControlSpaceParams = cs.ControlSpaceParams(),
                  phi_sup_act: float | None = None, torso_weight: float = 0.0,
-                 torso_control: bool = False) -> StepProblem:
+                 torso_control: bool = False, with_loss: bool = True) -> StepProblem:
     """The DS or SS planning problem from the start state ``x``.
 
     ``psi_sup_w_dot`` is the support leg's world rotation rate used to forecast the SS references
@@ -107,14 +108,15 @@ def step_problem(phase: Phase, x, layout, psi_sup_w_dot: float, H: int = _P.H,
     it the guard uses ``phi_sup``. For the standard state, the DS loss is linearised about ``x``
     (deviation G4). ``torso_weight`` > 0 adds the SS torso term of deviation L12 (option);
     ``torso_control`` appends the support hip rate to the SS controls (deviation L13, option):
-    :func:`torso_control_box`."""
+    :func:`torso_control_box`. ``with_loss=False`` leaves the loss out (None): :func:`step_box`."""
     q = planning_quantities(x, layout, robot)
     if phase == DS:
         E_star = ds_reference(robot, gait).E_star
         hold = float(ds_holds(q.phi_swg, q.psi_swg, q.psi_sup, q.theta_T, gains, robot, gait)[2])
         box = cs.ds_control_space(q.E_g, q.E_T, q.phi_sup, hold, E_star, H, mode, delta, robot, params,
                                   phi_guard=phi_sup_act)
-        return StepProblem(DS, gl.ds_loss_spec(layout, H, E_star, x_lin=x, robot=robot), box)
+        return StepProblem(DS, gl.ds_loss_spec(layout, H, E_star, x_lin=x, robot=robot) if with_loss else None,
+                           box)
     if phase == SS:
         psi_seq = gl.extrapolate_support_orientation(q.psi_sup_w, psi_sup_w_dot, H, robot.dt, first_step=1)
         targets = gl.ss_targets(psi_seq, robot, gait, shape)
@@ -122,9 +124,16 @@ def step_problem(phase: Phase, x, layout, psi_sup_w_dot: float, H: int = _P.H,
                                   planner.alpha, robot, params)
         if torso_control:
             box = torso_control_box(box, q, mode, delta, robot, gait, gains)
-        return StepProblem(SS, gl.ss_loss_spec(layout, psi_seq, robot, gait, shape, targets,
-                                                   torso_weight=torso_weight), box)
+        loss = gl.ss_loss_spec(layout, psi_seq, robot, gait, shape, targets,
+                               torso_weight=torso_weight) if with_loss else None
+        return StepProblem(SS, loss, box)
     raise ValueError(f"phase must be 'DS' or 'SS', got {phase!r}")
+
+
+def step_box(phase: Phase, x, layout, psi_sup_w_dot: float, **kwargs) -> cs.ControlBox:
+    """Only the control space of :func:`step_problem` (its arguments, the same numbers), without
+    building the loss: what a control step needs before its command goes out."""
+    return step_problem(phase, x, layout, psi_sup_w_dot, with_loss=False, **kwargs).box
 
 
 def torso_control_box(box: cs.ControlBox, q: PlanningQuantities, mode: cs.Mode, delta: float,

@@ -29,7 +29,7 @@ import numpy as np
 from eed import energy, kinematics
 from eed.gait import controller
 from eed.gait.phases import DS, SS, GaitPhase, PhaseTracker
-from eed.gait.problem import step_problem
+from eed.gait.problem import step_box, step_problem
 from eed.learning.config import LearnConfig
 from eed.learning.dataset import Dataset
 from eed.model.lookahead import LookaheadModel
@@ -80,6 +80,7 @@ class WalkingAgent:
                  delta: float | None = None, explore: bool = True):
         self.config, self.robot, self.planner_params = config, robot, planner
         self.gait_base = gait
+        self._gait: tuple | None = None
         self.layout = STATE_FORMULATIONS[config.state]
         self.delta = planner.delta_sim if delta is None else delta
         self.explore = explore
@@ -111,7 +112,13 @@ class WalkingAgent:
 
     @property
     def gait(self) -> GaitParams:
-        return self.gait_base.with_speed(self.config.speed_at(self.distance))
+        """The gait at the speed for the distance walked (Fig. 10's alternating v_p); the same object
+        while the speed stays (a control step asks for it several times)."""
+        v_p = self.config.speed_at(self.distance)
+        cached = self._gait
+        if cached is None or cached[0] != v_p or cached[1] is not self.gait_base:
+            cached = self._gait = (v_p, self.gait_base, self.gait_base.with_speed(v_p))
+        return cached[2]
 
     # --- the trial ---------------------------------------------------------------------------------
 
@@ -172,6 +179,13 @@ class WalkingAgent:
                             phi_sup_act=phi_sup_act, torso_weight=self.config.ss_torso_weight,
                             torso_control=self.config.ss_torso_control)
 
+    def _box(self, phase: str, x, rate: float, mode: str, phi_sup_act=None, width: float = 1.0):
+        """The control space of :meth:`_problem` for this step only (H = 1), without its loss: what
+        the command needs before it goes out."""
+        return step_box(phase, x, self.layout, rate, H=1, mode=mode, delta=self.delta * width,
+                        robot=self.robot, gait=self.gait, planner=self.planner_params,
+                        phi_sup_act=phi_sup_act, torso_control=self.config.ss_torso_control)
+
     def act(self, frame: SensorFrame) -> np.ndarray:
         assert self.tracker is not None, "begin_trial() first"
         self.tracker.update(frame.F_foot)
@@ -179,8 +193,7 @@ class WalkingAgent:
         m, x, rate, phi_act = self.measured(frame, gp)
         mode = self.config.control_space
         # this step's box, from the measured state (its first row bounds this step's control)
-        box_now = self._problem(gp.phase, x, rate, "state-aware" if mode == "none" else mode, 1,
-                                phi_act).box
+        box_now = self._box(gp.phase, x, rate, "state-aware" if mode == "none" else mode, phi_act)
         lo, hi = box_now.lo[0], box_now.hi[0]
         u_star = np.clip(box_now.u_star[0], lo, hi)
         pending = self._pending
@@ -192,7 +205,7 @@ class WalkingAgent:
             model = self.models.get(LOOK)
             if self.config.look_width != 1.0 and mode == "state-aware":
                 # Deviation: L15 (option): the kick is searched, and dithered, in u* +- w_L delta
-                wide = self._problem(gp.phase, x, rate, mode, 1, phi_act, self.config.look_width).box
+                wide = self._box(gp.phase, x, rate, mode, phi_act, self.config.look_width)
                 lo, hi = wide.lo[0], wide.hi[0]
         if mode == "none":
             u, source = u_star, "u*"

@@ -106,6 +106,24 @@ def test_torso_control_box_appends_a_feasible_support_hip_control(phi_sup, psi_s
     assert u.shape == (3,)
 
 
+@given(st.sampled_from(["DS", "SS"]), st.floats(5 * DEG, 40 * DEG), st.floats(-0.5, 0.5), st.floats(-0.3, 0.3),
+       st.floats(40.0, 60.0), st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.integers(1, 4),
+       st.sampled_from(["state-aware", "full", "none"]), st.floats(0.0, 3.0), st.booleans(),
+       st.one_of(st.none(), st.floats(5 * DEG, 40 * DEG)))
+def test_step_box_is_step_problems_box(phase, phi_sup, psi_sup, theta_T, E_g, E_T, rate, H, mode, delta,
+                                       torso_control, phi_act):
+    # the command's box is computed without the loss (step_box); it must be the problem's box, exactly
+    x = vec(EnergyState, phi_swg=16 * DEG, psi_swg=0.1, phi_sup=phi_sup, psi_sup=psi_sup, theta_T=theta_T,
+            E_g=E_g, E_T=E_T)
+    kw = dict(H=H, mode=mode, delta=delta, phi_sup_act=phi_act, torso_control=torso_control)
+    box = pb.step_box(phase, x, EnergyState, rate, **kw)
+    full = pb.step_problem(phase, x, EnergyState, rate, **kw).box
+    for a, b in ((box.lo, full.lo), (box.hi, full.hi), (box.u_star, full.u_star)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError):
+        pb.step_box("flight", x, EnergyState, 0.0)
+
+
 @pytest.mark.smoke
 def test_scripted_trial_runs_on_the_replica():
     from eed.gait.scripted import run_trial

@@ -28,6 +28,21 @@ def test_config_validation_and_speed_schedule():
         LearnConfig.from_json(json.dumps({"warp": 9}))
 
 
+def test_the_agents_gait_follows_the_speed_schedule_and_is_reused_while_it_holds():
+    from eed.learning.agent import WalkingAgent
+    from eed.params import GaitParams
+
+    agent = WalkingAgent(LearnConfig(speed="alternating"))
+    first = agent.gait
+    assert first.v_p == 0.3 and agent.gait is first  # asked for several times per step: one object
+    agent.distance = 5.5
+    assert agent.gait.v_p == 0.7 and agent.gait == GaitParams().with_speed(0.7)
+    agent.distance = 10.2
+    assert agent.gait.v_p == 0.3 and agent.gait == first
+    agent.gait_base = GaitParams(theta_stride=0.4)  # a new base gait is seen at once
+    assert agent.gait.theta_stride == 0.4 and agent.gait.v_p == 0.3
+
+
 def test_phase_buffer_shapes_and_crossing_filter():
     b = PhaseBuffer(D=3, U=1)
     b.add(np.zeros(3), [0.5], np.ones(3), crossed=False, trial=0)
