@@ -69,6 +69,9 @@ class HardwareEnv:
         self._t_sent = 0.0
         self._arrival_answered: float | None = None
         self._plan_reserve = RealtimeParams().plan_reserve
+        self.plan_thread_wanted = plan_thread_from_environment()
+        """With a link on the wall clock: the agent plans ahead on a helper thread and does not wait
+        for a late plan (:attr:`plan_in_background`)."""
         self.keyboard: KeyboardEStop | None = None
         self.gc = trial_gc if trial_gc is not None else TrialGC(enabled=False)
         """With ``TrialGC()`` (as :func:`robot_env` passes): collection off while a trial runs
@@ -181,6 +184,15 @@ class HardwareEnv:
         if self.log is not None:
             self.log.encode_deferred()  # the last frame's records, now that its command has left
         return sent
+
+    @property
+    def plan_in_background(self) -> bool:
+        """Whether the learning loop should plan ahead on a helper thread (``WalkingAgent``; read by
+        ``run_trial``): on a link whose frames arrive on the wall clock (``time.monotonic``: a
+        robot, the UDP emulator), unless ``EED_HW_PLAN_THREAD=0``. A plan still running when the
+        next frame arrives then never delays that frame's command (the step takes u*). Not on an
+        in-process link, whose next frame is there at once."""
+        return self.plan_thread_wanted and getattr(self.robot.robot, "clock", None) is time.monotonic
 
     def plan_until(self) -> float | None:
         """The ``time.monotonic()`` by which the work after this step's command (the ahead plan)
@@ -326,6 +338,12 @@ def default_log_path() -> Path:
 def realtime_from_environment() -> bool:
     """``EED_HW_REALTIME=0`` turns the controller's real-time setup off (default on)."""
     return env_flag("EED_HW_REALTIME", True)
+
+
+def plan_thread_from_environment() -> bool:
+    """``EED_HW_PLAN_THREAD=0`` makes the loop plan ahead in its own thread, waiting for each plan
+    (default: on a helper thread, :attr:`HardwareEnv.plan_in_background`)."""
+    return env_flag("EED_HW_PLAN_THREAD", True)
 
 
 def stallwatch_from_environment() -> bool:

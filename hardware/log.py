@@ -282,6 +282,7 @@ def summary(contents: LogContents, deadline: float = 0.025, stalls=None) -> dict
     ``stalls`` (the (K, 2) gaps of :func:`hardware.stalls.read_stalls`), also how many of the misses
     a machine stall explains (:func:`hardware.stalls.attribute`)."""
     compute, latency, steal, majflt, skipped = [], [], [], [], 0
+    late_plans = []  # per planner record, where the loop planned on a helper thread
     placed = []  # steps with t_sent, for the stall attribution
     last_seq = None
     for r in contents.records:
@@ -290,6 +291,8 @@ def summary(contents: LogContents, deadline: float = 0.025, stalls=None) -> dict
             last_seq = None
         elif kind == "sensor" and last_seq is None:
             last_seq = r.get("seq")             # the trial's first frame
+        elif kind == "planner" and "plan_late" in r:
+            late_plans.append(bool(r["plan_late"]))
         elif kind == "timing":
             if "compute" in r:
                 compute.append(r["compute"])
@@ -311,6 +314,8 @@ def summary(contents: LogContents, deadline: float = 0.025, stalls=None) -> dict
            "trial_ends": ends, "events": {}, "truncated": contents.truncated}
     for r in contents.of_kind("event"):
         out["events"][r["name"]] = out["events"].get(r["name"], 0) + 1
+    if late_plans:  # the background plan was not done when its step's frame was read: u* then
+        out.update(plans_late=int(sum(late_plans)))
     if compute_ms.size:
         out.update(compute_ms_median=float(np.median(compute_ms)),
                    compute_ms_p99=float(np.percentile(compute_ms, 99)), compute_ms_max=float(compute_ms.max()))

@@ -17,10 +17,17 @@ Per step t the agent
 
 After the robot has moved, :meth:`observe` stores the transition ``(x_t, u_t, x_{t+1})`` with x_{t+1}
 measured with the *same* support leg as x_t, and returns the step's log record.
+
+On a robot (``plan_in_background``, set by :func:`eed.learning.trial.run_trial` from the robot's
+attribute of that name) step 4 runs on a helper thread while the loop waits for the next frame, so
+that a plan slowed past the next frame never delays that frame's command: the loop does not wait
+for it, and that step takes u* (``plans_late`` counts them; the plan stops at its deadline,
+``plan_until``). The simulator plans in the loop's thread, so its runs stay deterministic.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import time
 from dataclasses import dataclass
 
@@ -85,6 +92,13 @@ class WalkingAgent:
         self.delta = planner.delta_sim if delta is None else delta
         self.explore = explore
         self.options = pmpc_options or PMPCOptions(H=planner.H)
+        self.plan_in_background = False
+        """Plan ahead on a helper thread, not waited for (a robot's choice; module docstring)."""
+        self.plans_late = 0
+        """Steps whose background plan was not done when their frame was read (they took u*)."""
+        self._plan_job: concurrent.futures.Future | None = None
+        self._plan_pool: concurrent.futures.ThreadPoolExecutor | None = None
+        self._plan_failure: BaseException | None = None
         self.models: dict[str, TransitionModel | LookaheadModel] = {}
         self.set_models(models or {})
         self.on_command = None
@@ -106,6 +120,7 @@ class WalkingAgent:
 
     def set_models(self, models: dict) -> None:
         """``{"DS": TransitionModel, "SS": TransitionModel, "LOOK": LookaheadModel}`` (any may be absent)."""
+        self.wait_for_plans()
         self.models = dict(models)
         self.planners = {ph: PMPC(mdl, self.options).prepare() for ph, mdl in self.models.items()
                          if ph in (DS, SS)}
@@ -132,6 +147,7 @@ class WalkingAgent:
             loaded = int(np.argmax(np.abs(frame.F_foot)))
             self.tracker = PhaseTracker(GaitPhase(SS, loaded), self.gait)
         self._rng = np.random.default_rng([self.config.seed, trial])
+        self.wait_for_plans()
         self._pending = None
         self._last = None
         self._trial = trial
@@ -196,7 +212,7 @@ class WalkingAgent:
         box_now = self._box(gp.phase, x, rate, "state-aware" if mode == "none" else mode, phi_act)
         lo, hi = box_now.lo[0], box_now.hi[0]
         u_star = np.clip(box_now.u_star[0], lo, hi)
-        pending = self._pending
+        pending, late = self._take_pending()
         model = self.models.get(gp.phase)
         plans_here = gp.phase in self.config.planned_phases()  # Deviation: L8 (option)
         # Deviation: L14 (option): the DS kick comes from the learned lookahead model, chosen now
@@ -230,11 +246,65 @@ class WalkingAgent:
             self.on_command(command)
         # the control actually commanded, after the clamp, in task space (what the model learns from)
         u_real = self._realised(command, gp)
-        self._pending = (self._plan_ahead(gp, x, u_real, mode, rate)
-                         if model is not None and mode != "none" and plans_here and not look else None)
+        plans = model is not None and mode != "none" and plans_here and not look
+        if plans and self.plan_in_background:
+            # Deviation: H8 -- on a robot the plan runs on a helper thread and is never waited for
+            self._pending = None
+            self._plan_job = self._pool().submit(self._plan_ahead, gp, x, u_real, mode, rate)
+            self._plan_job.add_done_callback(self._note_failure)
+        else:
+            self._pending = self._plan_ahead(gp, x, u_real, mode, rate) if plans else None
         self._last = {"x": x, "u": u_real, "phase": gp.phase, "support": gp.support, "E": m.E.copy(),
-                      "source": source, "pending": pending, "frame": frame_vector(frame)}
+                      "source": source, "pending": pending, "frame": frame_vector(frame), "late": late}
         return command
+
+    # --- the plan on a helper thread (a robot's) ------------------------------------------------
+
+    def _pool(self) -> concurrent.futures.ThreadPoolExecutor:
+        """One helper thread, started at the first plan (on a robot, after the loop went real-time:
+        :func:`hardware.realtime.enter_realtime` puts threads started then below the loop)."""
+        if self._plan_pool is None:
+            self._plan_pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="eed-plan")
+        return self._plan_pool
+
+    def _note_failure(self, job: concurrent.futures.Future) -> None:
+        if not job.cancelled() and job.exception() is not None and self._plan_failure is None:
+            self._plan_failure = job.exception()
+
+    def _raise_failure(self) -> None:
+        failure, self._plan_failure = self._plan_failure, None
+        if failure is not None:
+            raise RuntimeError("the background ahead plan failed") from failure
+
+    def _take_pending(self) -> tuple[_Pending | None, bool]:
+        """``(plan, late)``: the ahead plan for this step -- the background plan if it is done, or
+        the one made in this thread -- and whether a background plan was not done yet (then the
+        plan is None: it is not waited for)."""
+        self._raise_failure()
+        job, self._plan_job = self._plan_job, None
+        if job is None:
+            return self._pending, False
+        if job.done():
+            self._raise_failure()
+            return job.result(), False
+        job.cancel()  # not started yet (behind a slow one): it never will be; a running one ends at its deadline
+        self.plans_late += 1
+        return None, True
+
+    def wait_for_plans(self) -> None:
+        """Wait until the helper thread has finished every plan given to it (before the models or
+        the planners change), and raise if one failed."""
+        if self._plan_pool is not None:
+            self._plan_pool.submit(lambda: None).result()
+        self._plan_job = None
+        self._raise_failure()
+
+    def close(self) -> None:
+        """Stop the helper thread (if one was started)."""
+        if self._plan_pool is not None:
+            self._plan_pool.shutdown(wait=True)
+            self._plan_pool = None
+        self._raise_failure()
 
     def _lookahead_kick(self, model: LookaheadModel, x, lo, hi, u_star) -> tuple[np.ndarray, str]:
         """Deviation L14: the best of the model's candidate kicks in this step's box [lo, hi], planned
@@ -289,6 +359,8 @@ class WalkingAgent:
         nan4, nanD = np.full(4, np.nan), np.full(self.layout.dim(), np.nan)
         rec.update(plan_ms=np.nan, plan_evals=0, plan_hit_bound=False, pred_E_mean=nan4,
                    pred_E_std=nan4, pred_x_mean=nanD, pred_x_var=nanD, frame=last["frame"])
+        if self.plan_in_background:
+            rec["plan_late"] = last["late"]
         pend = last["pending"]
         if pend is not None and last["source"] == "plan":
             rec.update(plan_ms=pend.elapsed * 1e3, plan_evals=pend.evaluations,

@@ -270,6 +270,7 @@ class Learner:
                 self.progress.update(self.samples_s, len(self.trials), last)
         finally:
             self.progress.close()
+            self.agent.close()  # its plan thread, if a robot asked for one
         evaluation = self.evaluate()
         summary = {"samples_s": self.samples_s, "wall_s": round(time.perf_counter() - t0, 2),
                    "trials": [{k: t.get(k) for k in ("samples_s", "distance_m", "success", "reason")}
@@ -290,12 +291,15 @@ def evaluate_models(config: LearnConfig, models: dict, env, n: int = 1, seed_off
     agent = WalkingAgent(config, models, explore=False,
                          pmpc_options=planner_options(bool(getattr(env, "is_hardware", False))))
     results = []
-    for i in range(n):
-        r = run_trial(env, agent, trial=seed_offset + i, seed=trial_seed(config, seed_offset + i),
-                      target_distance=config.target_distance, max_steps=int(config.max_trial_s * 40),
-                      on_step=on_step,
-                      reset_kwargs=reset_kwargs(config, trial_seed(config, seed_offset + i)))
-        results.append(r)
+    try:
+        for i in range(n):
+            r = run_trial(env, agent, trial=seed_offset + i, seed=trial_seed(config, seed_offset + i),
+                          target_distance=config.target_distance, max_steps=int(config.max_trial_s * 40),
+                          on_step=on_step,
+                          reset_kwargs=reset_kwargs(config, trial_seed(config, seed_offset + i)))
+            results.append(r)
+    finally:
+        agent.close()
     first = results[0]
     out = {"success": first.success, "distance_m": round(first.distance_m, 4), "reason": first.reason}
     if n > 1:

@@ -94,6 +94,8 @@ def run_trial(robot: Robot, agent: Agent, *, trial: int, seed: int, target_dista
         # a robot with a real-time link takes the command before the agent plans the next step
         agent.on_command = getattr(robot, "send_now", None)
         agent.plan_until = getattr(robot, "plan_until", None)  # and tells when the plan must end
+        # ... and may have it made on a helper thread, not waited for (a late plan: u* that step)
+        agent.plan_in_background = bool(getattr(robot, "plan_in_background", False))
     log: dict[str, list] = {}
     steps = 0
     try:

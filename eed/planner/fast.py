@@ -377,7 +377,7 @@ def _slots(Wmm, Wdm, Wm, H):
             Wm[5 * H], Wm[5 * H + 1], Wm[5 * H + 2], Wm[5 * H + 3], Wm[5 * H + 4], Wm[5 * H + 5], Wm[5 * H + 6])
 
 
-@numba.njit(cache=True, fastmath=_FLAGS)
+@numba.njit(cache=True, fastmath=_FLAGS, nogil=True)  # nogil: a robot's plan thread leaves the loop the GIL
 def _value_and_grad(Ox, OxT, OuT, b, WcT, WsT, y_mean, noise_var, Bcc, Bss, Bsc, BscT, delta,
                     mu0, S0, U_seq, weights, C, A_targets, Wmm, Wdm, Wm):
     M, D = Ox.shape

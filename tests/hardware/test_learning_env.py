@@ -1,6 +1,7 @@
 """HardwareEnv: the learning loop's reset/step/distance over a Robot behind the safety layer."""
 
 import math
+import sys
 import time
 
 import numpy as np
@@ -236,3 +237,105 @@ def test_plan_until_is_one_period_after_the_answered_frames_arrival_less_the_res
     env.send_now(np.zeros(4))
     assert env.plan_until() == arrival + 0.025 - RealtimeParams().plan_reserve
     env.close()
+
+
+class PacedLink(InProcessRobot):
+    """The in-process emulator on the wall clock, as a UDP link's frames come: frame k of a trial
+    arrives at its start + k/f; ``read`` sleeps until the next one is due, and a reader more than a
+    period late gets the newest frame due, stamped with its arrival (``last_arrival``), the older
+    ones superseded (``frames_superseded``, deadline misses for the safety layer)."""
+
+    def __init__(self, emulator):
+        super().__init__(emulator)
+        self.clock = time.monotonic
+        self.last_arrival = None
+        self.frames_superseded = 0
+        self._t0, self._k = None, 0
+
+    def start_trial(self, seed=None, terrain="flat", initial_speed=0.0):
+        self._t0, self._k = None, 0
+        return super().start_trial(seed=seed, terrain=terrain, initial_speed=initial_speed)
+
+    def read(self):
+        now, dt = time.monotonic(), self.emulator.robot.dt
+        if self._t0 is None:
+            self._t0 = now
+        newest = int((now - self._t0) / dt)
+        while self._k < newest:           # the robot went on: frames the loop was too late for
+            super().read()
+            self._k += 1
+            self.frames_superseded += 1
+        due = self._t0 + self._k * dt
+        if now < due:
+            time.sleep(due - now)
+        self._k += 1
+        self.last_arrival = due
+        return super().read()
+
+
+def test_the_loop_does_not_wait_for_a_plan_slowed_past_the_next_frame(monkeypatch):
+    """On a link with the wall clock the ahead plan runs on a helper thread: a plan slowed by 60 ms
+    (2.4 periods) delays the next command in the loop's thread, and does not when planned in the
+    background, where that step takes u* and counts as a late plan."""
+    from eed.learning.agent import WalkingAgent
+    from eed.learning.config import LearnConfig
+    from eed.learning.mbrl import fit_models, make_env, reset_kwargs, trial_seed
+    from eed.learning.trial import run_trial
+
+    from eed.planner import fast
+    from hardware.emulator import SimReplica
+
+    fast.warm_up()  # as eed learn does before its first trial: no compiling inside the timed trials
+    cfg = LearnConfig(samples_s=3.0, seed=1, max_trial_s=3.0, target_distance=8.23)
+    explorer = WalkingAgent(cfg)
+    run_trial(make_env(cfg), explorer, trial=0, seed=trial_seed(cfg, 0), target_distance=8.23, max_steps=120,
+              reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 0)))
+    models = fit_models(explorer.dataset, cfg)
+
+    def run(background):
+        monkeypatch.setenv("EED_HW_PLAN_THREAD", "1" if background else "0")
+        env = HardwareEnv(SafeRobot(PacedLink(Emulator(SimReplica(), seed=1))))
+        assert env.plan_in_background is background
+        agent = WalkingAgent(cfg, models, explore=False)
+        slowed = []
+        for planner in agent.planners.values():
+            def plan(*a, _plan=planner.plan, **k):
+                if len(slowed) < 4 and sum(p[1] for p in slowed) < 4 and len(agent.dataset) % 7 == 3:
+                    time.sleep(0.060)  # like a slowed evaluation in the kernel, which leaves the GIL
+                    slowed.append((len(agent.dataset), 1))
+                return _plan(*a, **k)
+            planner.plan = plan
+        latencies = []
+        send = env.send_now
+
+        def send_now(u):
+            out = send(u)
+            latencies.append(env.robot.last_latency)
+            return out
+        env.send_now = send_now
+        result = run_trial(env, agent, trial=1, seed=trial_seed(cfg, 1), target_distance=8.23, max_steps=60,
+                           reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 1)))
+        agent.close()
+        env.close()
+        assert None not in latencies and len(latencies) == result.steps  # one command per step
+        return latencies, len(slowed), agent.plans_late, env.robot.deadline_misses, result.log
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(0.0005)  # as hardware.realtime.enter_realtime sets it
+    try:
+        lat_fg, slowed_fg, late_fg, misses_fg, log_fg = run(background=False)
+        lat_bg, slowed_bg, late_bg, misses_bg, log_bg = run(background=True)
+    finally:
+        sys.setswitchinterval(interval)
+    print(f"misses: in the loop's thread {misses_fg}, in the background {misses_bg}; late plans {late_bg}")
+    assert slowed_fg >= 2 and slowed_bg >= 2
+    # in the loop's thread each slowed plan passes the next frame: its command is late or the frame
+    # is superseded by the next one, each a deadline miss (hardware.safety)
+    assert misses_fg >= slowed_fg and late_fg == 0 and "plan_late" not in log_fg
+    # on the helper thread no command waits for it (this process is not real-time, and the machine
+    # may be busy, so a step may still be late now and then, but not for the plan); the steps it
+    # would have planned took u*
+    late_steps = [v for v, late in zip(lat_bg, log_bg["plan_late"]) if late]  # step by step
+    assert late_steps and max(late_steps) < 0.035 and misses_bg < max(1, misses_fg // 2), sorted(lat_bg)[-5:]
+    assert late_bg >= slowed_bg and sum(log_bg["plan_late"]) == late_bg
+    assert sum(1 for s in log_bg["source"] if s == 0) > 10  # most steps still use their plan

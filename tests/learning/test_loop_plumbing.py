@@ -299,3 +299,50 @@ def test_the_agent_measures_a_frame_once_per_support_leg(monkeypatch):
     assert agent.measure(copy, 1).P_z == measure(frame, 1).P_z and calls == [0, 1, 1]
     m0 = agent.measure(frame, 0)  # only the last one is remembered
     assert m0 is not m and calls == [0, 1, 1, 0] and np.array_equal(m0.E, m.E)
+
+
+def test_a_background_plan_that_fails_stops_the_loop_and_is_not_lost():
+    from eed.learning.mbrl import reset_kwargs, trial_seed
+    from eed.learning.trial import run_trial
+
+    cfg, env, agent = _agent_after_one_trial()
+
+    class RealTime(_SendsEarly):
+        plan_in_background = True
+
+    for planner in agent.planners.values():
+        def broken(*a, **k):
+            raise ZeroDivisionError("a bug in the planner")
+        planner.plan = broken
+    with pytest.raises(RuntimeError, match="background ahead plan failed") as info:
+        run_trial(RealTime(env, []), agent, trial=1, seed=trial_seed(cfg, 1), target_distance=20.0,
+                  max_steps=40, reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 1)))
+    assert isinstance(info.value.__cause__, ZeroDivisionError)
+    agent.close()
+
+
+def test_background_plans_are_finished_before_the_next_trial_and_used_when_ready():
+    from eed.learning.mbrl import reset_kwargs, trial_seed
+    from eed.learning.trial import run_trial
+
+    cfg, env, agent = _agent_after_one_trial()
+
+    class RealTime(_SendsEarly):
+        """The next frame one period later, as on a robot (the plan has that long)."""
+        plan_in_background = True
+
+        def step(self, u):
+            time.sleep(0.025)
+            return super().step(u)
+
+    r = run_trial(RealTime(env, []), agent, trial=1, seed=trial_seed(cfg, 1), target_distance=20.0,
+                  max_steps=40, reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 1)))
+    assert agent.plan_in_background and len(r.log["plan_late"]) == r.steps
+    # the steps whose plan was done used it, and a late one never
+    used = [s == 0 for s in r.log["source"]]
+    assert sum(used) > 10 and not any(u and late for u, late in zip(used, r.log["plan_late"]))
+    assert sum(r.log["plan_late"]) == agent.plans_late
+    agent.begin_trial(env.reset(seed=5), trial=2)  # waits for the last plan of trial 1
+    assert agent._plan_job is None and agent._plan_pool._work_queue.empty()
+    agent.close()
+    assert agent._plan_pool is None
