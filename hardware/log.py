@@ -282,7 +282,7 @@ def summary(contents: LogContents, deadline: float = 0.025, stalls=None) -> dict
     ``stalls`` (the (K, 2) gaps of :func:`hardware.stalls.read_stalls`), also how many of the misses
     a machine stall explains (:func:`hardware.stalls.attribute`)."""
     compute, latency, steal, majflt, skipped = [], [], [], [], 0
-    late_plans = []  # per planner record, where the loop planned on a helper thread
+    late_plans, late_plan_ms = [], []  # per planner record, where the loop planned on a helper thread
     placed = []  # steps with t_sent, for the stall attribution
     last_seq = None
     for r in contents.records:
@@ -293,6 +293,8 @@ def summary(contents: LogContents, deadline: float = 0.025, stalls=None) -> dict
             last_seq = r.get("seq")             # the trial's first frame
         elif kind == "planner" and "plan_late" in r:
             late_plans.append(bool(r["plan_late"]))
+            if r["plan_late"]:
+                late_plan_ms.append((r.get("late_plan_wait_ms", np.nan), r.get("late_plan_ms", np.nan)))
         elif kind == "timing":
             if "compute" in r:
                 compute.append(r["compute"])
@@ -316,6 +318,10 @@ def summary(contents: LogContents, deadline: float = 0.025, stalls=None) -> dict
         out["events"][r["name"]] = out["events"].get(r["name"], 0) + 1
     if late_plans:  # the background plan was not done when its step's frame was read: u* then
         out.update(plans_late=int(sum(late_plans)))
+        waits, runs = (np.array([t[k] for t in late_plan_ms], dtype=float) for k in (0, 1))
+        if np.isfinite(runs).any():  # how long the late plans waited to start and ran, ms
+            out.update(late_plan_wait_ms_median=float(np.nanmedian(waits)),
+                       late_plan_ms_median=float(np.nanmedian(runs)), late_plan_ms_max=float(np.nanmax(runs)))
     if compute_ms.size:
         out.update(compute_ms_median=float(np.median(compute_ms)),
                    compute_ms_p99=float(np.percentile(compute_ms, 99)), compute_ms_max=float(compute_ms.max()))

@@ -64,6 +64,22 @@ class _Pending:
     hit_bound: bool
     evaluations: int
     elapsed: float
+    waited: float = 0.0
+    """A background plan's time between being handed over and starting (s)."""
+
+
+def _late_plan_fields(job: concurrent.futures.Future | None) -> dict:
+    """The log fields of a step whose background plan was late (``job``, or None: it was not):
+    ``plan_late``, and -- if the late plan has ended by the time the step is logged -- how long it
+    waited to start and ran (ms) and its evaluations (NaN / -1 while it runs or if it never ran)."""
+    fields = {"plan_late": job is not None, "late_plan_wait_ms": np.nan, "late_plan_ms": np.nan,
+              "late_plan_evals": -1}
+    if job is not None and job.done() and not job.cancelled() and job.exception() is None:
+        p = job.result()
+        if p is not None:
+            fields.update(late_plan_wait_ms=1e3 * p.waited, late_plan_ms=1e3 * p.elapsed,
+                          late_plan_evals=p.evaluations)
+    return fields
 
 
 FRAME_FIELDS = ("theta_act (4)", "theta_spr (4)", "theta_act_dot (4)", "theta_spr_dot (4)",
@@ -247,13 +263,16 @@ class WalkingAgent:
         # the control actually commanded, after the clamp, in task space (what the model learns from)
         u_real = self._realised(command, gp)
         plans = model is not None and mode != "none" and plans_here and not look
+        # when the plan must end, read now that this step's command has left (a robot's next frame)
+        until = self.plan_until() if plans and self.plan_until is not None else None
         if plans and self.plan_in_background:
             # Deviation: H8 -- on a robot the plan runs on a helper thread and is never waited for
             self._pending = None
-            self._plan_job = self._pool().submit(self._plan_ahead, gp, x, u_real, mode, rate)
+            self._plan_job = self._pool().submit(self._plan_ahead, gp, x, u_real, mode, rate, until,
+                                                 time.perf_counter())
             self._plan_job.add_done_callback(self._note_failure)
         else:
-            self._pending = self._plan_ahead(gp, x, u_real, mode, rate) if plans else None
+            self._pending = self._plan_ahead(gp, x, u_real, mode, rate, until) if plans else None
         self._last = {"x": x, "u": u_real, "phase": gp.phase, "support": gp.support, "E": m.E.copy(),
                       "source": source, "pending": pending, "frame": frame_vector(frame), "late": late}
         return command
@@ -276,20 +295,20 @@ class WalkingAgent:
         if failure is not None:
             raise RuntimeError("the background ahead plan failed") from failure
 
-    def _take_pending(self) -> tuple[_Pending | None, bool]:
+    def _take_pending(self) -> tuple[_Pending | None, concurrent.futures.Future | None]:
         """``(plan, late)``: the ahead plan for this step -- the background plan if it is done, or
-        the one made in this thread -- and whether a background plan was not done yet (then the
-        plan is None: it is not waited for)."""
+        the one made in this thread -- and the background plan's job if it was not done yet (then
+        the plan is None: it is not waited for; :meth:`observe` reports how long it took)."""
         self._raise_failure()
         job, self._plan_job = self._plan_job, None
         if job is None:
-            return self._pending, False
+            return self._pending, None
         if job.done():
             self._raise_failure()
-            return job.result(), False
+            return job.result(), None
         job.cancel()  # not started yet (behind a slow one): it never will be; a running one ends at its deadline
         self.plans_late += 1
-        return None, True
+        return None, job
 
     def wait_for_plans(self) -> None:
         """Wait until the helper thread has finished every plan given to it (before the models or
@@ -326,8 +345,11 @@ class WalkingAgent:
             return np.array([phi_swg_dot, psi_swg_dot, kinematics.task_rates_from_local(*command[sl_sup])[1]])
         return np.array([phi_swg_dot, psi_swg_dot])
 
-    def _plan_ahead(self, gp: GaitPhase, x, u, mode: str, rate: float) -> _Pending | None:
-        """Sec. III-D: predict p(x_{t+1}) under u_t (Eq. 1) and solve Eq. (2) from it."""
+    def _plan_ahead(self, gp: GaitPhase, x, u, mode: str, rate: float,
+                    until: float | None = None, submitted: float | None = None) -> _Pending | None:
+        """Sec. III-D: predict p(x_{t+1}) under u_t (Eq. 1) and solve Eq. (2) from it, ending by
+        ``until`` (``time.monotonic()``; None: only the planner's own limits). ``submitted``: the
+        ``time.perf_counter()`` at which a background plan was handed over (its wait is kept)."""
         t0 = time.perf_counter()
         model = self.models[gp.phase]
         try:
@@ -336,11 +358,11 @@ class WalkingAgent:
         except (ValueError, KeyError, np.linalg.LinAlgError, FloatingPointError):
             return None  # a prediction outside the state's valid range: no plan, u* next step
         loss = SaturatingLoss(problem.loss.weights, problem.loss.C, problem.loss.a)
-        until = self.plan_until() if self.plan_until is not None else None
         plan = self.planners[gp.phase].plan(mu1, S1, loss, problem.box.lo, problem.box.hi, until=until)
         return _Pending(phase=gp.phase, support=gp.support, u=plan.u[0].copy(), means=plan.means,
                         covs=plan.covs, hit_bound=bool(np.any(plan.hit_bound[0])),
-                        evaluations=plan.evaluations, elapsed=time.perf_counter() - t0)
+                        evaluations=plan.evaluations, elapsed=time.perf_counter() - t0,
+                        waited=t0 - submitted if submitted is not None else 0.0)
 
     def observe(self, next_frame: SensorFrame) -> dict:
         """Store ``(x_t, u_t, x_{t+1})`` (x_{t+1} with the support leg of step t) and return the log
@@ -360,7 +382,7 @@ class WalkingAgent:
         rec.update(plan_ms=np.nan, plan_evals=0, plan_hit_bound=False, pred_E_mean=nan4,
                    pred_E_std=nan4, pred_x_mean=nanD, pred_x_var=nanD, frame=last["frame"])
         if self.plan_in_background:
-            rec["plan_late"] = last["late"]
+            rec.update(_late_plan_fields(last["late"]))
         pend = last["pending"]
         if pend is not None and last["source"] == "plan":
             rec.update(plan_ms=pend.elapsed * 1e3, plan_evals=pend.evaluations,

@@ -301,24 +301,31 @@ def test_the_agent_measures_a_frame_once_per_support_leg(monkeypatch):
     assert m0 is not m and calls == [0, 1, 1, 0] and np.array_equal(m0.E, m.E)
 
 
+class _RealTime(_SendsEarly):
+    """The same, asking for the plan on a helper thread, and its next frame one period later, as on a
+    robot (the plan has that long)."""
+
+    plan_in_background = True
+
+    def step(self, u):
+        time.sleep(0.025)
+        return super().step(u)
+
+
 def test_a_background_plan_that_fails_stops_the_loop_and_is_not_lost():
     from eed.learning.mbrl import reset_kwargs, trial_seed
     from eed.learning.trial import run_trial
 
     cfg, env, agent = _agent_after_one_trial()
-
-    class RealTime(_SendsEarly):
-        plan_in_background = True
-
     for planner in agent.planners.values():
         def broken(*a, **k):
             raise ZeroDivisionError("a bug in the planner")
         planner.plan = broken
     with pytest.raises(RuntimeError, match="background ahead plan failed") as info:
-        run_trial(RealTime(env, []), agent, trial=1, seed=trial_seed(cfg, 1), target_distance=20.0,
+        run_trial(_RealTime(env, []), agent, trial=1, seed=trial_seed(cfg, 1), target_distance=20.0,
                   max_steps=40, reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 1)))
     assert isinstance(info.value.__cause__, ZeroDivisionError)
-    agent.close()
+    agent.close()  # the failure was raised once, in the loop, not again here
 
 
 def test_background_plans_are_finished_before_the_next_trial_and_used_when_ready():
@@ -326,16 +333,7 @@ def test_background_plans_are_finished_before_the_next_trial_and_used_when_ready
     from eed.learning.trial import run_trial
 
     cfg, env, agent = _agent_after_one_trial()
-
-    class RealTime(_SendsEarly):
-        """The next frame one period later, as on a robot (the plan has that long)."""
-        plan_in_background = True
-
-        def step(self, u):
-            time.sleep(0.025)
-            return super().step(u)
-
-    r = run_trial(RealTime(env, []), agent, trial=1, seed=trial_seed(cfg, 1), target_distance=20.0,
+    r = run_trial(_RealTime(env, []), agent, trial=1, seed=trial_seed(cfg, 1), target_distance=20.0,
                   max_steps=40, reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 1)))
     assert agent.plan_in_background and len(r.log["plan_late"]) == r.steps
     # the steps whose plan was done used it, and a late one never
@@ -346,3 +344,24 @@ def test_background_plans_are_finished_before_the_next_trial_and_used_when_ready
     assert agent._plan_job is None and agent._plan_pool._work_queue.empty()
     agent.close()
     assert agent._plan_pool is None
+
+
+def test_a_late_background_plan_is_logged_with_its_wait_and_run_time_once_it_has_ended():
+    import concurrent.futures
+
+    from eed.learning.agent import _late_plan_fields, _Pending
+
+    assert _late_plan_fields(None) == {"plan_late": False, "late_plan_wait_ms": pytest.approx(np.nan, nan_ok=True),
+                                       "late_plan_ms": pytest.approx(np.nan, nan_ok=True), "late_plan_evals": -1}
+    running = concurrent.futures.Future()
+    f = _late_plan_fields(running)
+    assert f["plan_late"] and np.isnan(f["late_plan_ms"]) and f["late_plan_evals"] == -1
+    done = concurrent.futures.Future()
+    done.set_result(_Pending(phase="SS", support=0, u=np.zeros(2), means=np.zeros((4, 9)), covs=np.zeros((4, 9, 9)),
+                             hit_bound=False, evaluations=7, elapsed=0.031, waited=0.004))
+    f = _late_plan_fields(done)
+    assert f == {"plan_late": True, "late_plan_wait_ms": pytest.approx(4.0), "late_plan_ms": pytest.approx(31.0),
+                 "late_plan_evals": 7}
+    cancelled = concurrent.futures.Future()
+    cancelled.cancel()
+    assert np.isnan(_late_plan_fields(cancelled)["late_plan_ms"])
