@@ -59,6 +59,15 @@ def is_loopback(host: str) -> bool:
             return False
 
 
+def _viser_prints_to_stderr() -> None:
+    """viser prints its address panel and "Server stopped" with rich's global console, on stdout
+    whatever ``verbose`` says; send them to stderr, so that a command's stdout stays its own (the JSON
+    of ``--json``). We print the URL ourselves."""
+    import rich
+
+    rich.reconfigure(stderr=True)
+
+
 def host_warning(host: str) -> str | None:
     """The warning printed when the viewer binds a non-loopback address (None for loopback)."""
     if is_loopback(host):
@@ -143,6 +152,7 @@ class ViewerApp:
         warning = host_warning(self.host)
         if warning:
             print(warning, file=sys.stderr)
+        _viser_prints_to_stderr()
         self.server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=False)
         # Software WebGL: no HDRI and no shadows cut the first frame from 5-7 s to ~1 s.
         self.server.scene.configure_environment_map(hdri=None)

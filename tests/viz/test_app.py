@@ -93,6 +93,15 @@ def test_busy_port_moves_and_is_reported():
             app.stop()
 
 
+def test_the_viewer_leaves_stdout_to_the_command(capsys):
+    # viser prints an address panel and "Server stopped" on stdout; `--json` commands need it clean
+    app = ViewerApp(toy_model(), QueueSource(), port=0, verbose=False).start()
+    app.stop()
+    time.sleep(0.2)  # "Server stopped" comes from the server's thread
+    out, err = capsys.readouterr()
+    assert out == "" and "viser" in err
+
+
 def write_toy_run(run_dir, steps=40):
     walker = ToyWalker()
     writer = ReplayWriter(run_dir, dt=walker.dt, model_xml=TOY_WALKER_XML, prediction="persistence")
