@@ -114,7 +114,7 @@ class WalkingAgent:
         """Steps whose background plan was not done when their frame was read (they took u*)."""
         self._plan_job: concurrent.futures.Future | None = None
         self._plan_pool: concurrent.futures.ThreadPoolExecutor | None = None
-        self._plan_failure: BaseException | None = None
+        self._late_jobs: list[concurrent.futures.Future] = []
         self.models: dict[str, TransitionModel | LookaheadModel] = {}
         self.set_models(models or {})
         self.on_command = None
@@ -270,7 +270,6 @@ class WalkingAgent:
             self._pending = None
             self._plan_job = self._pool().submit(self._plan_ahead, gp, x, u_real, mode, rate, until,
                                                  time.perf_counter())
-            self._plan_job.add_done_callback(self._note_failure)
         else:
             self._pending = self._plan_ahead(gp, x, u_real, mode, rate, until) if plans else None
         self._last = {"x": x, "u": u_real, "phase": gp.phase, "support": gp.support, "E": m.E.copy(),
@@ -286,27 +285,32 @@ class WalkingAgent:
             self._plan_pool = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="eed-plan")
         return self._plan_pool
 
-    def _note_failure(self, job: concurrent.futures.Future) -> None:
-        if not job.cancelled() and job.exception() is not None and self._plan_failure is None:
-            self._plan_failure = job.exception()
-
-    def _raise_failure(self) -> None:
-        failure, self._plan_failure = self._plan_failure, None
-        if failure is not None:
-            raise RuntimeError("the background ahead plan failed") from failure
+    def _check_late_jobs(self) -> None:
+        """Raise if a late plan (left running, not waited for) has failed; forget those that ended.
+        Only the loop's thread looks at the jobs, so nothing is shared with the helper thread."""
+        running = []
+        for job in self._late_jobs:
+            if not job.done():
+                running.append(job)
+            elif not job.cancelled() and job.exception() is not None:
+                self._late_jobs = [j for j in self._late_jobs if not j.done()]
+                raise RuntimeError("the background ahead plan failed") from job.exception()
+        self._late_jobs = running
 
     def _take_pending(self) -> tuple[_Pending | None, concurrent.futures.Future | None]:
         """``(plan, late)``: the ahead plan for this step -- the background plan if it is done, or
         the one made in this thread -- and the background plan's job if it was not done yet (then
         the plan is None: it is not waited for; :meth:`observe` reports how long it took)."""
-        self._raise_failure()
+        self._check_late_jobs()
         job, self._plan_job = self._plan_job, None
         if job is None:
             return self._pending, None
         if job.done():
-            self._raise_failure()
+            if job.exception() is not None:
+                raise RuntimeError("the background ahead plan failed") from job.exception()
             return job.result(), None
-        job.cancel()  # not started yet (behind a slow one): it never will be; a running one ends at its deadline
+        if not job.cancel():  # not started yet (behind a slow one): it never will be
+            self._late_jobs.append(job)  # running: it ends at its deadline, and is checked later
         self.plans_late += 1
         return None, job
 
@@ -315,15 +319,20 @@ class WalkingAgent:
         the planners change), and raise if one failed."""
         if self._plan_pool is not None:
             self._plan_pool.submit(lambda: None).result()
-        self._plan_job = None
-        self._raise_failure()
+        job, self._plan_job = self._plan_job, None
+        if job is not None:
+            self._late_jobs.append(job)
+        self._check_late_jobs()
 
     def close(self) -> None:
         """Stop the helper thread (if one was started)."""
         if self._plan_pool is not None:
             self._plan_pool.shutdown(wait=True)
             self._plan_pool = None
-        self._raise_failure()
+        job, self._plan_job = self._plan_job, None
+        if job is not None:
+            self._late_jobs.append(job)
+        self._check_late_jobs()
 
     def _lookahead_kick(self, model: LookaheadModel, x, lo, hi, u_star) -> tuple[np.ndarray, str]:
         """Deviation L14: the best of the model's candidate kicks in this step's box [lo, hi], planned

@@ -365,3 +365,24 @@ def test_a_late_background_plan_is_logged_with_its_wait_and_run_time_once_it_has
     cancelled = concurrent.futures.Future()
     cancelled.cancel()
     assert np.isnan(_late_plan_fields(cancelled)["late_plan_ms"])
+
+
+def test_a_late_background_plan_that_fails_is_raised_at_a_later_step():
+    from eed.learning.mbrl import reset_kwargs, trial_seed
+    from eed.learning.trial import run_trial
+
+    cfg, env, agent = _agent_after_one_trial()
+    calls = []
+    for planner in agent.planners.values():
+        def late_then_broken(*a, _plan=planner.plan, **k):
+            calls.append(1)
+            if len(calls) == 1:
+                time.sleep(0.060)  # not done by the next step (25 ms): left running, not waited for
+                raise ZeroDivisionError("a bug in the planner, found late")
+            return _plan(*a, **k)
+        planner.plan = late_then_broken
+    with pytest.raises(RuntimeError, match="background ahead plan failed") as info:
+        run_trial(_RealTime(env, []), agent, trial=1, seed=trial_seed(cfg, 1), target_distance=20.0,
+                  max_steps=40, reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 1)))
+    assert isinstance(info.value.__cause__, ZeroDivisionError) and agent.plans_late >= 1
+    agent.close()  # raised once, in the loop; not again
