@@ -23,7 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("eed.learning.cli_evaluate", "run evaluation trials on a saved run's models"),
     "diagnose": ("eed.learning.cli_diagnose", "out-of-sample model error per state dimension"),
     "view": ("viz.cli", "live browser view (viser) of a run or a replay"),
-    "bench": ("eed.bench", "benchmarks that print JSON (sim, pmpc, loop, view, stalls)"),
+    "bench": ("eed.bench", "benchmarks that print JSON (sim, pmpc, loop, view, stalls, work)"),
     "reproduce": ("eed.reproduce", "reproduce the paper's Table II and Figs. 5-10"),
     "hardware": ("hardware.cli", "hardware emulator and robot tools"),
     "info": ("eed.cli_info", "print the parameters with their symbols, units and sources"),

@@ -13,6 +13,7 @@ BENCHMARKS = {
     "loop": "eed.bench.loop",    # real-time control-step timing (issue: hardware)
     "view": "viz.bench",         # learning-loop step timing with and without the viewer (viser)
     "stalls": "eed.bench.stalls",  # how often the machine itself stops (issue: hardware)
+    "work": "eed.bench.work",      # how often the same fixed work runs many times slower (hardware)
 }
 
 
