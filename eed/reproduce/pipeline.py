@@ -261,7 +261,8 @@ def _fig8(args, exp, atts, done, checkpoints, evals, out, command) -> dict:
                      paper, e["steps"]] + ([f"{e['rms_phi_deg']:.2f}", f"{e['rms_psi_deg']:.2f}",
                                             f"{e['std_phi_deg']:.2f}", f"{e['std_psi_deg']:.2f}"]
                                            if e["steps"] else ["-"] * 4))
-    text = (f"### {exp.title}\n\n" + tables.markdown_table(
+    text = (f"### {exp.title}\n\nRead from the {len(done)} finished attempts of {len(atts)} (every SS step of "
+            "their learning trials, failed trials included).\n\n" + tables.markdown_table(
         ["stage", "paper", "SS steps", "RMS phi_swg - phi* (deg)", "RMS psi^w_swg - S_psi (deg)",
          "sd phi error (deg)", "sd psi error (deg)"], body) + f"\n{tables.provenance(command)}.\n")
     md.write_text(text)

@@ -346,6 +346,7 @@ def test_real_quick_attempt_feeds_figs_6_and_8(tmp_path):
     # every SS step is early (<= 1.5 s) or late (>= 1.5 s); a step exactly at 1.5 s counts in both
     assert n_ss <= errs["early"].get("steps", 0) + errs["late"].get("steps", 0) <= n_ss + 1
     assert (tmp_path / "f8" / "fig8.png").stat().st_size > 10_000
+    assert "from the 1 finished attempts of 1" in (tmp_path / "f8" / "fig8.md").read_text()
 
 
 @pytest.mark.slow
