@@ -203,11 +203,14 @@ class WalkingAgent:
                                                    self.robot.theta_knee)[0])
         return m, self.state_vector(m), rate, phi_act
 
-    def _problem(self, phase: str, x, rate: float, mode: str, H: int, phi_sup_act=None, width: float = 1.0):
+    def _problem(self, phase: str, x, rate: float, mode: str, H: int, phi_sup_act=None, width: float = 1.0,
+                 gait: GaitParams | None = None):
         """Loss (Eq. 21 / 23) and control space (Eq. 24-30) of a plan starting from state x; ``width``
-        scales the box's half-width delta (deviation L15)."""
+        scales the box's half-width delta (deviation L15); ``gait``: the gait of the step the plan
+        follows (a plan on the helper thread gets it from the loop's thread), :attr:`gait` if None."""
         return step_problem(phase, x, self.layout, rate, H=H, mode=mode, delta=self.delta * width,
-                            robot=self.robot, gait=self.gait, planner=self.planner_params,
+                            robot=self.robot, gait=self.gait if gait is None else gait,
+                            planner=self.planner_params,
                             phi_sup_act=phi_sup_act, torso_weight=self.config.ss_torso_weight,
                             torso_control=self.config.ss_torso_control)
 
@@ -268,8 +271,9 @@ class WalkingAgent:
         if plans and self.plan_in_background:
             # Deviation: H8 -- on a robot the plan runs on a helper thread and is never waited for
             self._pending = None
+            # the gait is read here: the loop changes the distance (alternating v_p) while it plans
             self._plan_job = self._pool().submit(self._plan_ahead, gp, x, u_real, mode, rate, until,
-                                                 time.perf_counter())
+                                                 time.perf_counter(), self.gait)
         else:
             self._pending = self._plan_ahead(gp, x, u_real, mode, rate, until) if plans else None
         self._last = {"x": x, "u": u_real, "phase": gp.phase, "support": gp.support, "E": m.E.copy(),
@@ -355,15 +359,17 @@ class WalkingAgent:
         return np.array([phi_swg_dot, psi_swg_dot])
 
     def _plan_ahead(self, gp: GaitPhase, x, u, mode: str, rate: float,
-                    until: float | None = None, submitted: float | None = None) -> _Pending | None:
+                    until: float | None = None, submitted: float | None = None,
+                    gait: GaitParams | None = None) -> _Pending | None:
         """Sec. III-D: predict p(x_{t+1}) under u_t (Eq. 1) and solve Eq. (2) from it, ending by
         ``until`` (``time.monotonic()``; None: only the planner's own limits). ``submitted``: the
-        ``time.perf_counter()`` at which a background plan was handed over (its wait is kept)."""
+        ``time.perf_counter()`` at which a background plan was handed over (its wait is kept);
+        ``gait``: the step's gait, read in the loop's thread (None: :attr:`gait`)."""
         t0 = time.perf_counter()
         model = self.models[gp.phase]
         try:
             mu1, S1 = model.step(x, np.zeros((x.size, x.size)), u)
-            problem = self._problem(gp.phase, mu1, rate, mode, self.options.H)
+            problem = self._problem(gp.phase, mu1, rate, mode, self.options.H, gait=gait)
         except (ValueError, KeyError, np.linalg.LinAlgError, FloatingPointError):
             return None  # a prediction outside the state's valid range: no plan, u* next step
         loss = SaturatingLoss(problem.loss.weights, problem.loss.C, problem.loss.a)

@@ -386,3 +386,44 @@ def test_a_late_background_plan_that_fails_is_raised_at_a_later_step():
                   max_steps=40, reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 1)))
     assert isinstance(info.value.__cause__, ZeroDivisionError) and agent.plans_late >= 1
     agent.close()  # raised once, in the loop; not again
+
+
+class _Deferred:
+    """An executor that only records what it is given (the test runs it later, by hand)."""
+
+    def __init__(self):
+        self.calls = []
+
+    def submit(self, fn, *args):
+        import concurrent.futures
+
+        self.calls.append((fn, args))
+        return concurrent.futures.Future()
+
+
+def test_a_background_plan_uses_the_gait_of_its_step_even_if_the_distance_changes_before_it_runs():
+    import dataclasses
+
+    from eed.learning.mbrl import reset_kwargs, trial_seed
+
+    cfg, env, agent = _agent_after_one_trial()
+    agent.config = dataclasses.replace(cfg, speed="alternating")  # 0.3 m/s below 5 m, 0.7 from 5 m
+    frame = env.reset(seed=trial_seed(cfg, 1), **reset_kwargs(cfg, trial_seed(cfg, 1)))
+    agent.begin_trial(frame, 1)
+    agent.plan_in_background = True
+    pool = _Deferred()
+    agent._pool = lambda: pool
+    gaits = []
+    problem = agent._problem
+    agent._problem = lambda *a, **k: (gaits.append(k.get("gait") or agent.gait), problem(*a, **k))[1]
+    for _ in range(200):  # until a step plans (the first DS step has no plan: u* until one exists)
+        command = agent.act(frame)
+        if pool.calls:
+            break
+        frame = env.step(command)
+        agent.observe(frame)
+    assert pool.calls, "no step planned"
+    agent.distance = 7.0  # the loop moves on (alternating v_p: 0.7 m/s now) before the plan runs
+    fn, args = pool.calls[0]
+    fn(*args)
+    assert gaits and gaits[-1].v_p == 0.3
