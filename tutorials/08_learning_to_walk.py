@@ -33,7 +33,7 @@
 # numbers to look at, not the paper's success rates.
 
 # %%
-import tempfile
+import shutil
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -84,12 +84,19 @@ print(f"nominal entry speed {nominal_entry_speed(config):.3f} m/s, spread s = {S
 # `Learner(config, RunDir(path)).run()` repeats trials until the sample budget is spent, then runs one
 # evaluation trial with the final models and no learning. From the shell the same run is
 # `eed learn --samples 120 --target-distance 20 --out runs/demo` (add `--view` to watch it, section 5).
-# Under `EED_FAST` this is a 10 s budget with a 3 m target and M = 50 features. The planner stops at a wall-clock deadline
-# (20 ms), so runs on a busy machine differ slightly from run to run.
+# Under `EED_FAST` this is a 10 s budget with a 3 m target and M = 50 features. In a simulation the
+# planner has no wall-clock deadline (interpretation L9: only its evaluation cap ends a plan), so a
+# seed gives the same run on one machine however busy it is; on another CPU the last bits of the
+# floating point differ, and the walks, which are chaotic, can then part ways. The run goes to
+# `runs/tutorial-08` under the working directory (replaced each time this tutorial runs), so that you
+# can look at it afterwards, e.g. with `eed diagnose runs/tutorial-08` or `eed view --replay runs/tutorial-08`.
 
 # %%
 fast.warm_up()     # compile the planner's numba path now (seconds, once per code version), not in trial 1
-run_dir = Path(tempfile.mkdtemp(prefix="eed-tutorial-08-")) / "run"
+run_dir = Path("runs") / "tutorial-08"
+if run_dir.exists():
+    shutil.rmtree(run_dir)  # this tutorial's own run of last time
+print(f"run directory: {run_dir.resolve()}")
 learner = Learner(config, RunDir(run_dir), progress=False)
 summary = learner.run()
 print(f"{summary['samples_s']:.1f} s of samples in {summary['wall_s']:.1f} s wall")
@@ -160,8 +167,8 @@ print(f"1^T E along the trial: median {np.median(E_sum):.2f} J against E* = {E_s
 #   7.5-19.2 m, and the evaluation trial fell at 1.4 m. One-step error of $\mathbf 1^\top\mathbf E$: median 0.18 J;
 #   plans: median 8.5 ms, 95th percentile 19 ms.
 #
-# Same seed, different outcomes between A and B: the planner stops at a wall-clock deadline, so how
-# much it optimises depends on the machine's load. A run of a quarter of the paper's budget says
+# Same seed, different outcomes between A and B: in those versions the planner stopped at a wall-clock
+# deadline (20 ms), so how much it optimised depended on the machine's load (no longer: see section 2). A run of a quarter of the paper's budget says
 # nothing about success rates — those need the paper's 480 s and many seeds (Fig. 5, 7) — but it shows
 # where to look: the curve, the energy against $E^*$, the prediction error, the planning time.
 
