@@ -244,6 +244,9 @@ class WalkingAgent:
                 lo, hi = wide.lo[0], wide.hi[0]
         if mode == "none":
             u, source = u_star, "u*"
+            if gp.phase == DS and self.config.ustar_kick_offset:
+                # Deviation: L16 (ablation): a fixed offset from u*, in the state-aware box, no learning
+                u = np.clip(u_star + self.config.ustar_kick_offset * self.delta, lo, hi)
         elif look and model is not None:
             u, source = self._lookahead_kick(model, x, lo, hi, u_star)
         elif not look and pending is not None and pending.phase == gp.phase and pending.support == gp.support:

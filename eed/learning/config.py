@@ -88,6 +88,12 @@ class LearnConfig:
         "1 = L14 searches the state-aware box u* +- delta (Eq. 29); > 1 (option, deviation L15): "
         "u* +- w_L delta, intersected with the actuator range, and the learning trials' dither is "
         "clipped into that box (needs ds_lookahead)")
+    ustar_kick_offset: float = param(
+        0.0, "c_k", "delta",
+        "0 = 'No pMPC' applies u* (Sec. V-A2); != 0 (ablation, deviation L16): with control_space 'none' "
+        "the DS kick is u* + c_k delta, clipped into the state-aware box (no learning): the fixed rule "
+        "that the learned L14 kick model's choices amount to on 0-15 mm ground (it picks the box's soft "
+        "edge u* + delta in 91 % of DS states; results.md 'Session 11')")
     spring_damping: float | None = param(
         None, "c", "N m s/rad", "replica default when None (eed.sim.robot.ReplicaParams); set for the harder condition")
 
@@ -119,6 +125,10 @@ class LearnConfig:
             raise ValueError(f"look_width must lie in [1, 5] (a multiple of delta), got {self.look_width}")
         if (self.look_risk or self.look_width != 1.0) and not self.ds_lookahead:
             raise ValueError("look_risk and look_width shape the lookahead kick: they need ds_lookahead > 0")
+        if not -1.0 <= self.ustar_kick_offset <= 1.0:
+            raise ValueError(f"ustar_kick_offset must lie in [-1, 1] (a multiple of delta), got {self.ustar_kick_offset}")
+        if self.ustar_kick_offset and self.control_space != "none":
+            raise ValueError("ustar_kick_offset shifts the applied u*: it needs control_space 'none'")
         if self.n_frequencies < 1:
             raise ValueError(f"n_frequencies must be >= 1, got {self.n_frequencies}")
 

@@ -156,6 +156,13 @@ VALUE_METHODS = (
     # is the fullest of the three. Seeds 40-59, paired with lookdither and No pMPC there
     ("lookstd", "as lookdither, the standard state (16-D) as the kick model's input (L8, L11, L14)",
      {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "state": "standard"}),
+    # added at 08:15 UTC on 2026-12-20 (session 11) before any of its outcomes (no pilot): at the DS
+    # states of the evaluation walks of lookdither seeds 40-43 (0-15 mm), the learned kick model picks
+    # the box's soft edge u* + delta in 91 % of the states and its choice's regret on the replica
+    # (0.61) is no smaller than that of always kicking u* + delta (0.58). So: does the learned model do
+    # more than a fixed softer kick? The same seeds as nopmpc and lookdither, no learning (ablation L16)
+    ("softkick", "u* + delta as the DS kick, u* in SS, no learning (ablation L16)",
+     {"control_space": "none", "ustar_kick_offset": 1.0}),
 )
 VALUE = Experiment("value", "Learning adds value? Ours vs No pMPC on the same seeds", tuple(
     Variant(f"{m}-{c}", f"{mlabel}; {clabel}", {**mo, **co})

@@ -206,3 +206,55 @@ def test_lookahead_run_learns_saves_and_uses_its_kick_model(tmp_path):
     paper = agent._problem(DS, x, rate, "state-aware", 1, phi_act).box
     assert risk == 1.0 and lo <= paper.lo[0, 0] and paper.hi[0, 0] <= hi
     assert hi - lo > 1.5 * (paper.hi[0, 0] - paper.lo[0, 0]) and lo <= chosen <= hi
+
+
+def test_ustar_kick_offset_shifts_only_the_no_pmpc_ds_kick(monkeypatch):
+    """Ablation L16: with control_space 'none' the DS kick is u* + c_k delta clipped into the state-aware
+    box; SS controls stay u*; offset 0 is the paper's No pMPC; other control spaces refuse it."""
+    from eed.gait import controller
+    from eed.gait.phases import DS
+    from eed.learning.agent import WalkingAgent
+    from eed.learning.mbrl import make_env, reset_kwargs, trial_seed
+
+    assert LearnConfig().ustar_kick_offset == 0.0
+    for bad in (dict(ustar_kick_offset=0.5), dict(control_space="none", ustar_kick_offset=1.5),
+                dict(control_space="none", ustar_kick_offset=float("nan"))):
+        with pytest.raises(ValueError):
+            LearnConfig(**bad)
+    base = LearnConfig(control_space="none", seed=4, max_trial_s=3.0)
+    soft = dataclasses.replace(base, ustar_kick_offset=1.0)
+    assert LearnConfig.from_json(soft.to_json()) == soft
+    seen = []
+    real = controller.control
+    monkeypatch.setattr(controller, "control", lambda frame, gp, u, **kw: (seen.append(np.array(u)),
+                                                                           real(frame, gp, u, **kw))[1])
+    env = make_env(soft)
+    seed = trial_seed(soft, 1)
+    frame = env.reset(seed=seed, **reset_kwargs(soft, seed))
+    shifted, paper = WalkingAgent(soft), WalkingAgent(base)
+    shifted.begin_trial(frame, 1)
+    paper.begin_trial(frame, 1)
+    phases, moved = set(), 0
+    for _ in range(60):      # both agents read the same frames; the shifted one drives the replica
+        command = shifted.act(frame)
+        u_soft = seen[-1]
+        paper.act(frame)
+        u_paper = seen[-1]
+        gp = shifted.tracker.state
+        assert paper.tracker.state == gp
+        phases.add(gp.phase)
+        if gp.phase == DS:
+            _, x, rate, phi_act = shifted.measured(frame, gp)
+            box = shifted._box(DS, x, rate, "state-aware", phi_act)
+            expect = np.clip(u_paper + shifted.delta, box.lo[0], box.hi[0])
+            np.testing.assert_allclose(u_soft, expect, atol=1e-12)
+            assert u_soft[0] >= u_paper[0]
+            moved += u_soft[0] > u_paper[0] + 0.5 * shifted.delta
+        else:
+            np.testing.assert_array_equal(u_soft, u_paper)
+        frame = env.step(command)
+        shifted.observe(frame)
+        paper.observe(frame)
+        if env.termination(frame) is not None:
+            break
+    assert DS in phases and moved > 0
