@@ -248,7 +248,11 @@ class WalkingAgent:
                 # Deviation: L16 (ablation): a fixed offset from u*, in the state-aware box, no learning
                 u = np.clip(u_star + self.config.ustar_kick_offset * self.delta, lo, hi)
         elif look and model is not None:
-            u, source = self._lookahead_kick(model, x, lo, hi, u_star)
+            if self.explore and self.config.look_explore > 0.0 and self._rng.random() < self.config.look_explore:
+                # Deviation: L17 (option): a uniform kick in the box, so the data cover all of it
+                u, source = self._rng.uniform(lo, hi), "explore"
+            else:
+                u, source = self._lookahead_kick(model, x, lo, hi, u_star)
         elif not look and pending is not None and pending.phase == gp.phase and pending.support == gp.support:
             u, source = np.clip(pending.u, lo, hi), "plan"
         elif model is None and self.explore and plans_here:

@@ -41,6 +41,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--explore-noise", type=float, default=0.0, metavar="SIGMA",
                         help="option L11: add U(-SIGMA*delta, SIGMA*delta) to every learning trial's "
                              "controls (default 0: the paper)")
+    parser.add_argument("--look-explore", type=float, default=0.0, metavar="EPS",
+                        help="option L17: in learning trials draw each lookahead DS kick uniformly from "
+                             "the box with probability EPS (default 0)")
     parser.add_argument("--ustar-kick-offset", type=float, default=0.0, metavar="C",
                         help="ablation L16, with --control-space none: the DS kick is u* + C delta in the "
                              "state-aware box (default 0: the paper's No pMPC)")
@@ -78,7 +81,7 @@ def config_from_args(args) -> LearnConfig:
                        explore_noise=args.explore_noise, ss_torso_weight=args.ss_torso_weight,
                        ss_torso_control=args.ss_torso_control, ds_lookahead=args.ds_lookahead,
                        look_risk=args.look_risk, look_width=args.look_width,
-                       ustar_kick_offset=args.ustar_kick_offset)
+                       look_explore=args.look_explore, ustar_kick_offset=args.ustar_kick_offset)
 
 
 def run(args) -> int:

@@ -88,6 +88,14 @@ class LearnConfig:
         "1 = L14 searches the state-aware box u* +- delta (Eq. 29); > 1 (option, deviation L15): "
         "u* +- w_L delta, intersected with the actuator range, and the learning trials' dither is "
         "clipped into that box (needs ds_lookahead)")
+    look_explore: float = param(
+        0.0, "epsilon", "-",
+        "0 = L14's learning trials kick as chosen (plus L11's dither); > 0 (option, deviation L17): in a "
+        "learning trial each DS kick is drawn uniformly from the state-aware box with probability "
+        "epsilon, else chosen by the model (needs ds_lookahead; evaluation trials never explore). Tried "
+        "because L14 with a +-0.5 delta dither leaves ~94 % of its planned DS kicks in the top quarter of "
+        "the box, where its choices sit, so it cannot learn where a harder kick is better (results.md "
+        "'Session 11')")
     ustar_kick_offset: float = param(
         0.0, "c_k", "delta",
         "0 = 'No pMPC' applies u* (Sec. V-A2); != 0 (ablation, deviation L16): with control_space 'none' "
@@ -125,6 +133,10 @@ class LearnConfig:
             raise ValueError(f"look_width must lie in [1, 5] (a multiple of delta), got {self.look_width}")
         if (self.look_risk or self.look_width != 1.0) and not self.ds_lookahead:
             raise ValueError("look_risk and look_width shape the lookahead kick: they need ds_lookahead > 0")
+        if not 0.0 <= self.look_explore <= 1.0:
+            raise ValueError(f"look_explore must lie in [0, 1] (a probability), got {self.look_explore}")
+        if self.look_explore and not self.ds_lookahead:
+            raise ValueError("look_explore explores the lookahead kick: it needs ds_lookahead > 0")
         if not -1.0 <= self.ustar_kick_offset <= 1.0:
             raise ValueError(f"ustar_kick_offset must lie in [-1, 1] (a multiple of delta), got {self.ustar_kick_offset}")
         if self.ustar_kick_offset and self.control_space != "none":

@@ -163,6 +163,14 @@ VALUE_METHODS = (
     # more than a fixed softer kick? The same seeds as nopmpc and lookdither, no learning (ablation L16)
     ("softkick", "u* + delta as the DS kick, u* in SS, no learning (ablation L16)",
      {"control_space": "none", "ustar_kick_offset": 1.0}),
+    # added at 08:17 UTC on 2026-12-20 (session 11) before any of its outcomes and before softkick's
+    # (no pilot): the same look at lookdither seeds 40-43 found ~94 % of its planned DS kicks in the
+    # top quarter of the box (the model's choices sit at u* + delta, the dither is +-0.5 delta), while
+    # the replica's best kick lies below that in half of the states; a per-state linear trend of the
+    # replica's loss over the kicks would pick with regret 0.34 against the model's 0.61. So the
+    # learning trials also draw a quarter of the DS kicks uniformly from the box (L17, epsilon = 0.25)
+    ("lookexplore", "as lookdither, a quarter of the learning trials' DS kicks uniform in the box (L8, L11, L14, L17)",
+     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "look_explore": 0.25}),
 )
 VALUE = Experiment("value", "Learning adds value? Ours vs No pMPC on the same seeds", tuple(
     Variant(f"{m}-{c}", f"{mlabel}; {clabel}", {**mo, **co})

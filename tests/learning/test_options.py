@@ -258,3 +258,52 @@ def test_ustar_kick_offset_shifts_only_the_no_pmpc_ds_kick(monkeypatch):
         if env.termination(frame) is not None:
             break
     assert DS in phases and moved > 0
+
+
+def test_look_explore_draws_uniform_kicks_in_learning_trials_only(tmp_path):
+    """Option L17: with probability epsilon a learning trial's DS kick is uniform in the state-aware
+    box instead of the lookahead model's choice; evaluation trials never explore; it needs L14."""
+    from eed.gait.phases import DS, SS
+    from eed.learning.agent import WalkingAgent
+    from eed.learning.cli_evaluate import load_models
+    from eed.learning.mbrl import Learner, make_env, reset_kwargs, trial_seed
+
+    for bad in (dict(look_explore=0.3), dict(ds_lookahead=16, plan_phases="ds", look_explore=1.5)):
+        with pytest.raises(ValueError):
+            LearnConfig(**bad)
+    cfg = LearnConfig(samples_s=6.0, seed=5, max_trial_s=4.0, ds_lookahead=6, plan_phases="ds")
+    rd = RunDir(tmp_path / "run")
+    Learner(cfg, rd, progress=False).run_one()
+    models = load_models(rd)
+    env = make_env(cfg)
+
+    def walk(config, explore):
+        seed = trial_seed(config, 3)
+        frame = env.reset(seed=seed, **reset_kwargs(config, seed))
+        agent = WalkingAgent(config, models, explore=explore)
+        agent.begin_trial(frame, 3)
+        sources, kicks = {DS: [], SS: []}, []
+        for _ in range(80):
+            command = agent.act(frame)
+            last = agent._last
+            sources[last["phase"]].append(last["source"])
+            if last["phase"] == DS:
+                _, x, rate, phi_act = agent.measured(frame, agent.tracker.state)
+                box = agent._box(DS, x, rate, "state-aware", phi_act)
+                kicks.append((box.lo[0][0], agent._last["u"][0], box.hi[0][0]))
+            frame = env.step(command)
+            agent.observe(frame)
+            if env.termination(frame) is not None:
+                break
+        return sources, kicks
+
+    always = dataclasses.replace(cfg, look_explore=1.0)
+    sources, kicks = walk(always, explore=True)
+    assert sources[DS] and set(sources[DS]) == {"explore"} and set(sources[SS]) == {"u*"}
+    assert len({round(u, 9) for _, u, _ in kicks}) > 1           # drawn, not one fixed kick
+    for lo, u, hi in kicks:
+        assert lo - 1e-6 <= u <= hi + 1e-6
+    sources, _ = walk(always, explore=False)
+    assert sources[DS] and set(sources[DS]) == {"plan"}
+    sources, _ = walk(cfg, explore=True)
+    assert "explore" not in sources[DS]
