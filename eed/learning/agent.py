@@ -94,6 +94,16 @@ def frame_vector(frame: SensorFrame) -> np.ndarray:
                            [frame.theta_T, frame.theta_T_dot], frame.F_foot])
 
 
+def frame_from_vector(v, t: float = 0.0) -> SensorFrame:
+    """The inverse of :func:`frame_vector` (the time is not logged in it: ``t``)."""
+    v = np.asarray(v, dtype=float)
+    if v.shape != (20,):
+        raise ValueError(f"a frame vector has 20 values ({', '.join(FRAME_FIELDS)}), got shape {v.shape}")
+    return SensorFrame(t=float(t), theta_act=v[0:4].copy(), theta_spr=v[4:8].copy(), theta_act_dot=v[8:12].copy(),
+                       theta_spr_dot=v[12:16].copy(), theta_T=float(v[16]), theta_T_dot=float(v[17]),
+                       F_foot=v[18:20].copy())
+
+
 class WalkingAgent:
     """Phase tracking, energy state, ahead pMPC and controller for one robot (see module docstring)."""
 

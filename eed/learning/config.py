@@ -93,7 +93,7 @@ class LearnConfig:
         "0 = L14's learning trials kick as chosen (plus L11's dither); > 0 (option, deviation L17): in a "
         "learning trial each DS kick is drawn uniformly from the state-aware box with probability "
         "epsilon, else chosen by the model (needs ds_lookahead; evaluation trials never explore). Tried "
-        "because L14 with a +-0.5 delta dither leaves ~94 % of its planned DS kicks in the top quarter of "
+        "because L14 with a +-0.5 delta dither leaves ~90 % of its planned DS kicks in the top quarter of "
         "the box, where its choices sit, so it cannot learn where a harder kick is better (results.md "
         "'Session 11')")
     ustar_kick_offset: float = param(

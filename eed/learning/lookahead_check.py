@@ -15,8 +15,11 @@ directly against the replica:
 * per state: the rank correlation of the two scores over the K kicks, and the replica's loss of the
   model's choice, of u* and of the best kick (the *regret* of a choice = its loss minus the best's).
 
-Summary: the median rank correlation, the mean regret of the model's choice against u*'s, and the
-share of states where the model's choice scored better / worse than u* on the replica.
+Summary: the median rank correlation, the mean regret of the model's choice against u*'s and against
+two fixed rules (always the box's upper edge u* + delta, the softest kick, or its lower edge), where
+in the box the model's and the replica's best kicks lie, and the share of states where the model's
+choice scored better / worse than u* on the replica.
+
 """
 
 from __future__ import annotations
@@ -77,8 +80,47 @@ class _CheckingAgent(AgentWrapper):
         best = float(true[:-1].min())
         self.rows.append({"rank_corr": rank_correlation(pred, true[:-1]),
                           "loss_model_choice": float(true[chosen]), "loss_u_star": float(true[-1]),
-                          "loss_best": best, "kick_model": float(kicks[chosen]), "u_star": u_star})
+                          "loss_best": best, "kick_model": float(kicks[chosen]), "u_star": u_star,
+                          "loss_kicks": true[:-1].tolist(), "index_model": chosen,
+                          "index_best": int(np.argmin(true[:-1]))})
         return command
+
+
+POSITION_EDGES = (0.0, 0.25, 0.5, 0.75, 1.0)
+"""Quarters of the box for :func:`logged_kick_positions` (0 = its lower edge, 1 = its upper edge)."""
+
+
+def relative_kicks(rd, agent) -> np.ndarray:
+    """``(u - lo) / (hi - lo)``, the place in its state-aware box [lo, hi] of every *planned* DS kick of
+    the run's learning trials (source 'plan'; boxes of zero width, e.g. at the knee guard G9, left
+    out), each box rebuilt from the step's logged sensor frame with ``agent``'s parameters."""
+    from eed.learning.agent import frame_from_vector
+    from eed.gait.phases import GaitPhase
+
+    rel = []
+    for path in rd.trial_files():
+        with np.load(path) as z:
+            if "log_frame" not in z.files:
+                continue
+            phase, support, u, source, frames = (z[k] for k in ("log_phase", "log_support", "log_u",
+                                                               "log_source", "log_frame"))
+        for t in np.flatnonzero((phase == 0) & (source == 0)):
+            gp = GaitPhase(DS, int(support[t]))
+            _, x, rate, phi_act = agent.measured(frame_from_vector(frames[t]), gp)
+            box = agent._box(DS, x, rate, "state-aware", phi_act)
+            lo, hi = float(box.lo[0][0]), float(box.hi[0][0])
+            if hi - lo > 1e-9:
+                rel.append((u[t, 0] - lo) / (hi - lo))
+    return np.asarray(rel, dtype=float)
+
+
+def logged_kick_positions(rd, agent) -> dict:
+    """Where the run's planned DS kicks sat in their box (:func:`relative_kicks`): counts in its
+    quarters (a value past an edge, from the actuator clamp, in the end bin). A kick model can only
+    learn where its data are."""
+    rel = np.clip(relative_kicks(rd, agent), POSITION_EDGES[0], POSITION_EDGES[-1])
+    counts = np.histogram(rel, bins=POSITION_EDGES)[0] if rel.size else np.zeros(len(POSITION_EDGES) - 1, int)
+    return {"planned_kicks": int(rel.size), "bins": list(POSITION_EDGES), "counts": counts.tolist()}
 
 
 def check(run_dir, candidates: int = 9, max_states: int = 150) -> dict:
@@ -105,7 +147,7 @@ def check(run_dir, candidates: int = 9, max_states: int = 150) -> dict:
     return {"run": str(run_dir), "walk": {"success": result.success, "distance_m": round(result.distance_m, 3),
                                           "reason": result.reason},
             "candidates": candidates, "horizon": config.ds_lookahead, "states": agent.rows,
-            "summary": summarise(agent.rows)}
+            "summary": summarise(agent.rows), "data_kicks": logged_kick_positions(rd, agent.inner)}
 
 
 def summarise(rows: list[dict]) -> dict:
@@ -115,10 +157,20 @@ def summarise(rows: list[dict]) -> dict:
     model = np.array([r["loss_model_choice"] for r in rows])
     ustar = np.array([r["loss_u_star"] for r in rows])
     best = np.array([r["loss_best"] for r in rows])
-    return {"states": len(rows), "rank_corr_median": float(np.nanmedian(rc)) if np.isfinite(rc).any() else None,
-            "regret_model": float(np.mean(model - best)), "regret_u_star": float(np.mean(ustar - best)),
-            "model_better_than_u_star": float(np.mean(model < ustar - 1e-9)),
-            "model_worse_than_u_star": float(np.mean(model > ustar + 1e-9))}
+    out = {"states": len(rows), "rank_corr_median": float(np.nanmedian(rc)) if np.isfinite(rc).any() else None,
+           "regret_model": float(np.mean(model - best)), "regret_u_star": float(np.mean(ustar - best)),
+           "model_better_than_u_star": float(np.mean(model < ustar - 1e-9)),
+           "model_worse_than_u_star": float(np.mean(model > ustar + 1e-9))}
+    if all("loss_kicks" in r for r in rows):
+        # fixed rules over the same simulated kicks: always the box's upper (soft) or lower (hard) edge;
+        # and where in the box (0 = lower edge .. K - 1 = upper) the model's and the replica's best kicks lie
+        kicks = np.array([r["loss_kicks"] for r in rows])
+        K = kicks.shape[1]
+        out.update(regret_upper_edge=float(np.mean(kicks[:, -1] - best)),
+                   regret_lower_edge=float(np.mean(kicks[:, 0] - best)),
+                   index_model_counts=np.bincount([r["index_model"] for r in rows], minlength=K).tolist(),
+                   index_best_counts=np.bincount([r["index_best"] for r in rows], minlength=K).tolist())
+    return out
 
 
 def format_check(report: dict) -> str:
@@ -133,7 +185,15 @@ def format_check(report: dict) -> str:
         f"u* {s['regret_u_star']:.3f}",
         f"  model's choice better than u* on the replica in {100 * s['model_better_than_u_star']:.0f} % "
         f"of states, worse in {100 * s['model_worse_than_u_star']:.0f} %",
-    ])
+    ] + ([
+        f"  fixed rules: always the box's upper edge {s['regret_upper_edge']:.3f}, lower edge "
+        f"{s['regret_lower_edge']:.3f}",
+        f"  kick index (lower edge .. upper edge) chosen by the model {s['index_model_counts']}, best on the "
+        f"replica {s['index_best_counts']}",
+    ] if "regret_upper_edge" in s else []) + ([
+        f"  the learning trials' planned DS kicks by quarter of their box (lower .. upper edge): "
+        f"{report['data_kicks']['counts']} of {report['data_kicks']['planned_kicks']}",
+    ] if "data_kicks" in report else []))
 
 
 def compare_targets(train_dirs, test_dirs, H: int = 16, n_frequencies: int = 100) -> dict:

@@ -164,7 +164,7 @@ VALUE_METHODS = (
     ("softkick", "u* + delta as the DS kick, u* in SS, no learning (ablation L16)",
      {"control_space": "none", "ustar_kick_offset": 1.0}),
     # added at 08:17 UTC on 2026-12-20 (session 11) before any of its outcomes and before softkick's
-    # (no pilot): the same look at lookdither seeds 40-43 found ~94 % of its planned DS kicks in the
+    # (no pilot): the same look at lookdither seeds 40-43 found ~90 % of its planned DS kicks in the
     # top quarter of the box (the model's choices sit at u* + delta, the dither is +-0.5 delta), while
     # the replica's best kick lies below that in half of the states; a per-state linear trend of the
     # replica's loss over the kicks would pick with regret 0.34 against the model's 0.61. So the

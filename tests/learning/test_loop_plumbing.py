@@ -6,6 +6,8 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from eed.learning.config import LearnConfig
 from eed.learning.dataset import Dataset, PhaseBuffer
@@ -427,3 +429,16 @@ def test_a_background_plan_uses_the_gait_of_its_step_even_if_the_distance_change
     fn, args = pool.calls[0]
     fn(*args)
     assert gaits and gaits[-1].v_p == 0.3
+
+
+@settings(max_examples=30)
+@given(st.lists(st.floats(-50.0, 50.0, allow_nan=False), min_size=20, max_size=20))
+def test_frame_vector_round_trips(values):
+    from eed.learning.agent import frame_from_vector, frame_vector
+
+    v = np.array(values)
+    frame = frame_from_vector(v, t=1.25)
+    np.testing.assert_array_equal(frame_vector(frame), v)
+    assert frame.t == 1.25
+    with pytest.raises(ValueError):
+        frame_from_vector(v[:19])
