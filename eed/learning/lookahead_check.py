@@ -16,7 +16,8 @@ directly against the replica:
   model's choice, of u* and of the best kick (the *regret* of a choice = its loss minus the best's).
 
 Summary: the median rank correlation, the mean regret of the model's choice against u*'s and against
-two fixed rules (always the box's upper edge u* + delta, the softest kick, or its lower edge), where
+two fixed rules (always the box's upper edge u* + delta, the softest kick, or its lower edge) and
+against a choice that knew each state's linear or quadratic trend of the replica's losses, where
 in the box the model's and the replica's best kicks lie, and the share of states where the model's
 choice scored better / worse than u* on the replica.
 
@@ -150,6 +151,18 @@ def check(run_dir, candidates: int = 9, max_states: int = 150) -> dict:
             "summary": summarise(agent.rows), "data_kicks": logged_kick_positions(rd, agent.inner)}
 
 
+def smooth_choice_regret(kicks: np.ndarray, degree: int) -> float:
+    """Mean regret of picking, in each state (a row of ``kicks``: the replica's loss of K evenly spread
+    kicks), the kick where a least-squares polynomial of ``degree`` through that row is smallest: what
+    a model that knew each state's *smooth* trend over the kick exactly, and nothing finer, would lose."""
+    kicks = np.asarray(kicks, dtype=float)
+    s = np.linspace(-1.0, 1.0, kicks.shape[1])
+    coef = np.polynomial.polynomial.polyfit(s, kicks.T, degree)          # (degree + 1, states)
+    fitted = np.polynomial.polynomial.polyval(s, coef)                    # (states, K)
+    pick = np.argmin(fitted, axis=1)
+    return float(np.mean(kicks[np.arange(len(kicks)), pick] - kicks.min(axis=1)))
+
+
 def summarise(rows: list[dict]) -> dict:
     if not rows:
         return {"states": 0}
@@ -168,6 +181,7 @@ def summarise(rows: list[dict]) -> dict:
         K = kicks.shape[1]
         out.update(regret_upper_edge=float(np.mean(kicks[:, -1] - best)),
                    regret_lower_edge=float(np.mean(kicks[:, 0] - best)),
+                   regret_smooth={deg: smooth_choice_regret(kicks, deg) for deg in (1, 2)},
                    index_model_counts=np.bincount([r["index_model"] for r in rows], minlength=K).tolist(),
                    index_best_counts=np.bincount([r["index_best"] for r in rows], minlength=K).tolist())
     return out
@@ -187,7 +201,8 @@ def format_check(report: dict) -> str:
         f"of states, worse in {100 * s['model_worse_than_u_star']:.0f} %",
     ] + ([
         f"  fixed rules: always the box's upper edge {s['regret_upper_edge']:.3f}, lower edge "
-        f"{s['regret_lower_edge']:.3f}",
+        f"{s['regret_lower_edge']:.3f}; a choice from each state's own linear / quadratic trend of the "
+        f"replica's losses {s['regret_smooth'][1]:.3f} / {s['regret_smooth'][2]:.3f}",
         f"  kick index (lower edge .. upper edge) chosen by the model {s['index_model_counts']}, best on the "
         f"replica {s['index_best_counts']}",
     ] if "regret_upper_edge" in s else []) + ([

@@ -35,6 +35,23 @@ def test_summary_counts_regrets_and_wins():
     assert s["regret_upper_edge"] == pytest.approx((2.0 + 1.5) / 2)
     assert s["regret_lower_edge"] == pytest.approx((1.0 + 0.0) / 2)
     assert s["index_model_counts"] == [0, 1, 1] and s["index_best_counts"] == [1, 1, 0]
+    # smooth trends: row 1's line falls to the left (picks kick 0, the best); row 0's line is
+    # flat-ish rising (slope +0.5) so it picks kick 0 (regret 1.0); its parabola (exact through 3
+    # points) picks the best kick
+    assert s["regret_smooth"][1] == pytest.approx((1.0 + 0.0) / 2)
+    assert s["regret_smooth"][2] == pytest.approx(0.0)
+
+
+def test_smooth_choice_regret_against_a_direct_fit():
+    rng = np.random.default_rng(1)
+    kicks = rng.normal(size=(30, 9))
+    for deg in (1, 2, 3):
+        direct = []
+        for row in kicks:
+            fit = np.polyval(np.polyfit(np.linspace(-1, 1, 9), row, deg), np.linspace(-1, 1, 9))
+            direct.append(row[np.argmin(fit)] - row.min())
+        assert lc.smooth_choice_regret(kicks, deg) == pytest.approx(np.mean(direct))
+    assert lc.smooth_choice_regret(kicks, 8) == pytest.approx(0.0)   # interpolates every kick
 
 
 def test_check_scores_real_states_and_refuses_other_runs(tmp_path):
