@@ -190,26 +190,44 @@ def _curve_rows(rows: list[dict], checkpoints: list[float], budget: float) -> li
 
 
 def _plot(path: Path, summary: dict, title: str) -> None:
-    """Per condition, every seed's success rate of each method (dots) and their mean (bars)."""
+    """One panel per condition with data: each method's mean success over its seeds (bar) with a 95 %
+    bootstrap interval over the seeds, every seed's rate (dots), No pMPC's mean (dashed) and issue
+    5's target, No pMPC + 30 points (dotted)."""
     plt = figures._plt()
-    fig, ax = plt.subplots(figsize=(12, 4.4))
-    methods = ex.VALUE_METHODS
-    width = 0.8 / len(methods)
-    labelled = set()
-    for c, (cond, clabel, _) in enumerate(ex.VALUE_CONDITIONS):
-        for i, (m, mlabel, _) in enumerate(methods):
-            rs = summary[cond]["rates"][m]
-            x = c + (i - (len(methods) - 1) / 2) * width
-            if rs:
-                v = 100 * np.array(list(rs.values()))
-                ax.bar(x, v.mean(), width, color=f"C{i}", alpha=0.5, label=None if m in labelled else mlabel)
-                labelled.add(m)
-                jitter = np.linspace(-0.25, 0.25, len(v)) * width
-                ax.plot(x + jitter, v, "o", ms=3, color=f"C{i}")
-                ax.text(x, -4, f"n={len(v)}", ha="center", va="top", fontsize=6)
-    ax.set_xticks(range(len(ex.VALUE_CONDITIONS)),
-                  [textwrap.fill(cl, 22) for _, cl, _ in ex.VALUE_CONDITIONS], fontsize=8)
-    ax.set_ylabel("success rate of the evaluation walks (%)")
-    ax.set_ylim(-10, 110)
-    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    panels = []
+    for cond, clabel, _ in ex.VALUE_CONDITIONS:
+        rates = summary[cond]["rates"]
+        shown = [(i, m) for i, (m, _, _) in enumerate(ex.VALUE_METHODS) if rates[m]]
+        if shown:
+            panels.append((cond, clabel, shown))
+    if not panels:
+        return
+    palette = [plt.cm.tab20(k) for k in range(20) if k not in (14, 15)]   # tab20 without its greys
+    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 1.1 + 0.32 * sum(len(p[2]) + 2 for p in panels)),
+                             sharex=True, squeeze=False,
+                             gridspec_kw={"height_ratios": [len(p[2]) + 1 for p in panels]})
+    for ax, (cond, clabel, shown) in zip(axes[:, 0], panels):
+        rates = summary[cond]["rates"]
+        for y, (i, m) in enumerate(shown):
+            v = rates[m]
+            mean, lo, hi, n = paired_difference(v, dict.fromkeys(v, 0.0))
+            color = "0.45" if m == "nopmpc" else palette[i % len(palette)]   # a method's colour in every panel
+            ax.barh(y, 100 * mean, 0.6, color=color, alpha=0.7)
+            ax.errorbar(100 * mean, y, xerr=[[100 * (mean - lo)], [100 * (hi - mean)]], fmt="none",
+                        ecolor="k", capsize=2, lw=0.8)
+            jitter = np.linspace(-0.2, 0.2, len(v)) if len(v) > 1 else np.zeros(1)
+            ax.plot(100 * np.array(list(v.values())), y + jitter, "o", ms=2, color=color, alpha=0.7)
+        base = rates["nopmpc"]
+        if base:
+            b = 100 * float(np.mean(list(base.values())))
+            ax.axvline(b, color="0.3", ls="--", lw=0.8)
+            if b + 30 <= 100:
+                ax.axvline(b + 30, color="C3", ls=":", lw=1.0)
+        ax.set_yticks(range(len(shown)), [f"{m} (n = {len(rates[m])})" for _, m in shown], fontsize=7)
+        ax.invert_yaxis()
+        ax.set_title(clabel, fontsize=8, loc="left")
+        ax.set_xlim(-3, 103)
+    axes[-1, 0].set_xlabel("success rate of the evaluation walks (%): mean over seeds, 95 % interval, "
+                           "seeds as dots\ndashed: No pMPC's mean; dotted: No pMPC + 30 points "
+                           "(issue 5's target)", fontsize=8)
     figures._save(fig, path, title)
