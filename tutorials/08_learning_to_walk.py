@@ -288,7 +288,10 @@ assert summary_f["failures"] == len(failures) and summary_f["torso_over"] <= len
 # kicks of a few DS states. `eed diagnose DIR --lookahead` checks such a model against the replica,
 # kick by kick; on 0-15 mm ground its ranking of the kicks agreed with the replica's (median rank
 # correlation 0.91-0.97), and the option walked 18/30 starts where u* walked 11/30 (results.md,
-# "Session 4").
+# "Session 4"). Before crediting the model, compare it with the simplest rule that does what it
+# does: its choice sits on the box's upper edge u* + delta in most states, and the fixed rule
+# "kick u* + delta", with nothing learned (`--control-space none --ustar-kick-offset 1`), gives +12
+# of its +17 points over u* on 60 seeds (results.md, "Session 11").
 
 # %%
 from eed.learning.mbrl import lookahead_data
