@@ -101,7 +101,7 @@ class LearnConfig:
         "0 = 'No pMPC' applies u* (Sec. V-A2); != 0 (ablation, deviation L16): with control_space 'none' "
         "the DS kick is u* + c_k delta, clipped into the state-aware box (no learning): the fixed rule "
         "that the learned L14 kick model's choices amount to on 0-15 mm ground (it picks the box's soft "
-        "edge u* + delta in 91 % of DS states; results.md 'Session 11')")
+        "edge u* + delta in 87 % of DS states; results.md 'Session 11')")
     spring_damping: float | None = param(
         None, "c", "N m s/rad", "replica default when None (eed.sim.robot.ReplicaParams); set for the harder condition")
 
