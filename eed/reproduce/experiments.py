@@ -160,8 +160,8 @@ VALUE_METHODS = (
     # states of the evaluation walks of lookdither seeds 40-43 (0-15 mm), the learned kick model picks
     # the box's soft edge u* + delta in 87 % of the states (first written as 91 %, a miscount) and its
     # choice's regret on the replica (0.61) is no smaller than that of always kicking u* + delta (0.58).
-    # So: does the learned model do
-    # more than a fixed softer kick? The same seeds as nopmpc and lookdither, no learning (ablation L16)
+    # So: does the learned model do more than a fixed softer kick? The same seeds as nopmpc and
+    # lookdither, no learning (ablation L16)
     ("softkick", "u* + delta as the DS kick, u* in SS, no learning (ablation L16)",
      {"control_space": "none", "ustar_kick_offset": 1.0}),
     # added at 08:17 UTC on 2026-12-20 (session 11) before any of its outcomes and before softkick's
