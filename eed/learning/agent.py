@@ -255,8 +255,13 @@ class WalkingAgent:
         if mode == "none":
             u, source = u_star, "u*"
             if gp.phase == DS and self.config.ustar_kick_offset:
-                # Deviation: L16 (ablation): a fixed offset from u*, in the state-aware box, no learning
-                u = np.clip(u_star + self.config.ustar_kick_offset * self.delta, lo, hi)
+                # Deviation: L16 (ablation): a fixed offset from u*, in the state-aware box (widened to
+                # u* +- |c_k| delta when |c_k| > 1), no learning
+                c = self.config.ustar_kick_offset
+                if abs(c) > 1.0:
+                    wide = self._box(gp.phase, x, rate, "state-aware", phi_act, abs(c))
+                    lo, hi = wide.lo[0], wide.hi[0]
+                u = np.clip(u_star + c * self.delta, lo, hi)
         elif look and model is not None:
             if self.explore and self.config.look_explore > 0.0 and self._rng.random() < self.config.look_explore:
                 # Deviation: L17 (option): a uniform kick in the box, so the data cover all of it

@@ -101,7 +101,9 @@ class LearnConfig:
         "0 = 'No pMPC' applies u* (Sec. V-A2); != 0 (ablation, deviation L16): with control_space 'none' "
         "the DS kick is u* + c_k delta, clipped into the state-aware box (no learning): the fixed rule "
         "that the learned L14 kick model's choices amount to on 0-15 mm ground (it picks the box's soft "
-        "edge u* + delta in 87 % of DS states; results.md 'Session 11')")
+        "edge u* + delta in 87 % of DS states; results.md 'Session 11'). |c_k| > 1 clips into the box "
+        "widened to u* +- |c_k| delta (intersected with the actuator range): how success depends on a "
+        "fixed kick bias beyond the box (results.md 'Session 12')")
     spring_damping: float | None = param(
         None, "c", "N m s/rad", "replica default when None (eed.sim.robot.ReplicaParams); set for the harder condition")
 
@@ -137,8 +139,8 @@ class LearnConfig:
             raise ValueError(f"look_explore must lie in [0, 1] (a probability), got {self.look_explore}")
         if self.look_explore and not self.ds_lookahead:
             raise ValueError("look_explore explores the lookahead kick: it needs ds_lookahead > 0")
-        if not -1.0 <= self.ustar_kick_offset <= 1.0:
-            raise ValueError(f"ustar_kick_offset must lie in [-1, 1] (a multiple of delta), got {self.ustar_kick_offset}")
+        if not -5.0 <= self.ustar_kick_offset <= 5.0:
+            raise ValueError(f"ustar_kick_offset must lie in [-5, 5] (a multiple of delta), got {self.ustar_kick_offset}")
         if self.ustar_kick_offset and self.control_space != "none":
             raise ValueError("ustar_kick_offset shifts the applied u*: it needs control_space 'none'")
         if self.n_frequencies < 1:

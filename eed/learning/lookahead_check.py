@@ -29,7 +29,7 @@ import numpy as np
 
 from eed.gait.phases import DS
 from eed.gait.reference import ds_reference
-from eed.learning.agent import LOOK
+from eed.learning.agent import LOOK, frame_vector
 from eed.learning.oracle import AgentWrapper, ds_rollout_loss
 
 EVAL_TRIAL = 20_000
@@ -83,7 +83,10 @@ class _CheckingAgent(AgentWrapper):
                           "loss_model_choice": float(true[chosen]), "loss_u_star": float(true[-1]),
                           "loss_best": best, "kick_model": float(kicks[chosen]), "u_star": u_star,
                           "loss_kicks": true[:-1].tolist(), "index_model": chosen,
-                          "index_best": int(np.argmin(true[:-1]))})
+                          "index_best": int(np.argmin(true[:-1])),
+                          "x": np.asarray(x, float).reshape(-1).tolist(), "box": [lo, hi],
+                          "frame": frame_vector(frame).tolist(),
+                          "qpos": self.env.data.qpos.tolist(), "qvel": self.env.data.qvel.tolist()})
         return command
 
 

@@ -172,6 +172,20 @@ VALUE_METHODS = (
     # learning trials also draw a quarter of the DS kicks uniformly from the box (L17, epsilon = 0.25)
     ("lookexplore", "as lookdither, a quarter of the learning trials' DS kicks uniform in the box (L8, L11, L14, L17)",
      {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "look_explore": 0.25}),
+    # added at 03:37 UTC on 2026-12-23 (session 12) before any of their outcomes (no pilot): a best-kick
+    # ceiling (eed.learning.kick_ceiling) finds that, given the replica's clean 9-kick loss curves at
+    # 1 498 DS states of 20 lookdither walks (seeds 40-59, 0-15 mm), no predictor of the curve from the
+    # energy state, the sensor frame or the full simulator state picks the kick at a held-out walk's
+    # states much better than always kicking u* + delta (regret 0.39-0.46 against 0.43; each state's own
+    # quadratic trend: 0.13). So what a kick model can learn there is little more than a bias; is a
+    # bias beyond the box (u* + c delta, c > 1) worth more than c = 1? Seeds 0-19 of 0-15 mm ground,
+    # paired with No pMPC and softkick there; a measurement of the replica, not a method (L16)
+    ("softkick15", "u* + 1.5 delta as the DS kick, u* in SS, no learning (ablation L16)",
+     {"control_space": "none", "ustar_kick_offset": 1.5}),
+    ("softkick2", "u* + 2 delta as the DS kick, u* in SS, no learning (ablation L16)",
+     {"control_space": "none", "ustar_kick_offset": 2.0}),
+    ("softkick3", "u* + 3 delta as the DS kick, u* in SS, no learning (ablation L16)",
+     {"control_space": "none", "ustar_kick_offset": 3.0}),
 )
 VALUE = Experiment("value", "Learning adds value? Ours vs No pMPC on the same seeds", tuple(
     Variant(f"{m}-{c}", f"{mlabel}; {clabel}", {**mo, **co})

@@ -68,6 +68,11 @@ def test_check_scores_real_states_and_refuses_other_runs(tmp_path):
         assert -4.0 - 1e-9 <= row["loss_best"] <= 0.0  # H = 4 step losses, each in [-1, 0]
         assert len(row["loss_kicks"]) == 5 and row["loss_best"] == min(row["loss_kicks"])
         assert row["loss_kicks"][row["index_model"]] == row["loss_model_choice"]
+        # what a ceiling analysis needs (eed.learning.kick_ceiling): the state, box and full sim state
+        lo, hi = row["box"]
+        assert lo <= row["kick_model"] <= hi and lo <= row["u_star"] <= hi
+        assert len(row["x"]) == 9 and all(np.isfinite(row["x"]))
+        assert len(row["qpos"]) == len(row["qvel"]) > 3 and len(row["frame"]) > 9   # planar: no free joint
     s = report["summary"]
     assert s["regret_upper_edge"] >= 0.0 and s["regret_lower_edge"] >= 0.0
     assert sum(s["index_model_counts"]) == sum(s["index_best_counts"]) == 3

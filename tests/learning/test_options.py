@@ -210,14 +210,15 @@ def test_lookahead_run_learns_saves_and_uses_its_kick_model(tmp_path):
 
 def test_ustar_kick_offset_shifts_only_the_no_pmpc_ds_kick(monkeypatch):
     """Ablation L16: with control_space 'none' the DS kick is u* + c_k delta clipped into the state-aware
-    box; SS controls stay u*; offset 0 is the paper's No pMPC; other control spaces refuse it."""
+    box (widened to u* +- |c_k| delta when |c_k| > 1); SS controls stay u*; offset 0 is the paper's No
+    pMPC; other control spaces refuse it."""
     from eed.gait import controller
     from eed.gait.phases import DS
     from eed.learning.agent import WalkingAgent
     from eed.learning.mbrl import make_env, reset_kwargs, trial_seed
 
     assert LearnConfig().ustar_kick_offset == 0.0
-    for bad in (dict(ustar_kick_offset=0.5), dict(control_space="none", ustar_kick_offset=1.5),
+    for bad in (dict(ustar_kick_offset=0.5), dict(control_space="none", ustar_kick_offset=5.5),
                 dict(control_space="none", ustar_kick_offset=float("nan"))):
         with pytest.raises(ValueError):
             LearnConfig(**bad)
@@ -231,15 +232,18 @@ def test_ustar_kick_offset_shifts_only_the_no_pmpc_ds_kick(monkeypatch):
     env = make_env(soft)
     seed = trial_seed(soft, 1)
     frame = env.reset(seed=seed, **reset_kwargs(soft, seed))
-    shifted, paper = WalkingAgent(soft), WalkingAgent(base)
-    shifted.begin_trial(frame, 1)
-    paper.begin_trial(frame, 1)
-    phases, moved = set(), 0
+    wider = dataclasses.replace(base, ustar_kick_offset=2.0)
+    shifted, paper, beyond = WalkingAgent(soft), WalkingAgent(base), WalkingAgent(wider)
+    for ag in (shifted, paper, beyond):
+        ag.begin_trial(frame, 1)
+    phases, moved, past = set(), 0, 0
     for _ in range(60):      # both agents read the same frames; the shifted one drives the replica
         command = shifted.act(frame)
         u_soft = seen[-1]
         paper.act(frame)
         u_paper = seen[-1]
+        beyond.act(frame)
+        u_beyond = seen[-1]
         gp = shifted.tracker.state
         assert paper.tracker.state == gp
         phases.add(gp.phase)
@@ -250,14 +254,20 @@ def test_ustar_kick_offset_shifts_only_the_no_pmpc_ds_kick(monkeypatch):
             np.testing.assert_allclose(u_soft, expect, atol=1e-12)
             assert u_soft[0] >= u_paper[0]
             moved += u_soft[0] > u_paper[0] + 0.5 * shifted.delta
+            wide = beyond._box(DS, x, rate, "state-aware", phi_act, 2.0)
+            np.testing.assert_allclose(u_beyond, np.clip(u_paper + 2 * shifted.delta, wide.lo[0], wide.hi[0]),
+                                       atol=1e-12)
+            assert u_beyond[0] >= u_soft[0]
+            past += u_beyond[0] > box.hi[0, 0] + 0.5 * shifted.delta
         else:
             np.testing.assert_array_equal(u_soft, u_paper)
+            np.testing.assert_array_equal(u_beyond, u_paper)
         frame = env.step(command)
-        shifted.observe(frame)
-        paper.observe(frame)
+        for ag in (shifted, paper, beyond):
+            ag.observe(frame)
         if env.termination(frame) is not None:
             break
-    assert DS in phases and moved > 0
+    assert DS in phases and moved > 0 and past > 0
 
 
 def test_look_explore_draws_uniform_kicks_in_learning_trials_only(tmp_path):
