@@ -144,7 +144,8 @@ def value_figure(args, exp, atts, done, checkpoints, evals, out: Path, command: 
                 obj_rows.append([clabel, mlabel, len(dirs), o["ss_steps"], f"{o['rms_phi_deg']:.2f}",
                                  f"{o['rms_psi_deg']:.2f}", o["ds_steps"], f"{o['mean_abs_dE_J']:.3f}"])
     curve_rows = _curve_rows(rows, checkpoints, atts[0].config.samples_s)
-    _plot(out / "value.png", summary, f"{exp.title} ({len(done)} finished attempts, "
+    walked = sum(1 for r in rows if r.get("value_walks"))  # every attempt in the table, kept rows too
+    _plot(out / "value.png", summary, f"{exp.title} ({walked} attempts, "
           f"{atts[0].config.samples_s:g} s of samples, {ex.VALUE_TRIALS} evaluation walks each)")
     text = (f"### {exp.title}\n\nSuccess of the evaluation walks (final models, {ex.VALUE_TRIALS} walks per "
             "attempt from starts drawn from its seed), and the mean over seeds of the per-seed difference "
