@@ -27,6 +27,14 @@ Implements the same mathematics as :func:`eed.planner.pmpc.objective_numpy` (for
 
 Tests hold it equal to the reference to 1e-10 (values and gradients). Compiled with ``cache=True``;
 the first call in a fresh environment compiles (a few seconds), :func:`warm_up` does that explicitly.
+
+Same numbers in every process. With the ``reassoc`` flag, kernels JIT-compiled in a process round
+differently (in the last bits) from the same kernels loaded from numba's cache by a later process
+(measured: the value and gradient of one objective differ in their last 2-3 bits, and a learning run
+then diverges from its second trial on). So the first run on a cold cache would not repeat. Every
+process therefore runs the *cached* kernels: :func:`warm_up` (called before the first evaluation)
+has a child process compile them into the cache when this process has not loaded them yet, then
+loads them. Without ``reassoc`` the two agree, but an evaluation is 1.3-1.8x slower.
 """
 
 from __future__ import annotations
@@ -533,6 +541,8 @@ def _workspace(M: int, D: int, H: int):
 
 def value_and_grad(p: Packed, delta: bool, mu0, S0, U_seq, loss):
     """``(L, dL/du (H, U), means (H+1, D), covs (H+1, D, D))``: the compiled objective of Eq. (2)."""
+    if not _READY:
+        warm_up()
     # One array type for every argument (C-contiguous, writeable float64): numba compiles one
     # specialisation per type, and a read-only loss matrix once compiled a second one inside the 40 Hz
     # loop (a 4-5 s stall on the first plan, measured on the emulator).
@@ -544,8 +554,39 @@ def value_and_grad(p: Packed, delta: bool, mu0, S0, U_seq, loss):
                            arr(loss.a), *_workspace(p.Ox.shape[0], p.Ox.shape[1], U_seq.shape[0]))
 
 
+_READY = False
+"""Whether this process has loaded the kernels (:func:`warm_up`)."""
+_WARM_LOCK = threading.Lock()
+
+
 def warm_up() -> None:
-    """Compile (or load from the cache) the kernels once, on a tiny random model."""
+    """Load the kernels from numba's cache, once per process, having a child process compile them
+    into it first (module docstring: JIT-compiled and cached kernels round differently)."""
+    global _READY
+    with _WARM_LOCK:
+        if _READY:
+            return
+        import subprocess
+        import sys
+
+        # the child compiles what the cache lacks (or just loads it: ~1-2 s); its failure is not fatal,
+        # this process then compiles in-process (its numbers may then differ from a cached run's)
+        subprocess.run([sys.executable, "-c", "from eed.planner import fast; fast._run_kernels()"],
+                       check=False, stdout=subprocess.DEVNULL)
+        _run_kernels()
+        _READY = True
+
+
+def kernels_from_cache() -> bool:
+    """Whether every kernel this process has loaded came from numba's cache (no JIT compile here)."""
+    dispatchers = [v for v in globals().values() if isinstance(v, numba.core.registry.CPUDispatcher)]
+    return all(not d.stats.cache_misses for d in dispatchers) and any(d.stats.cache_hits for d in dispatchers)
+
+
+def _run_kernels() -> None:
+    """Evaluate the objective once per specialisation the loop uses, on a tiny random model."""
+    global _READY
+    _READY = True  # value_and_grad below must not re-enter warm_up
     rng = np.random.default_rng(0)
     M, D, U, H = 3, 2, 1, 2
     a = LGMFFArrays(Omega=rng.standard_normal((M, D + U)), b=rng.standard_normal(M),
@@ -553,5 +594,9 @@ def warm_up() -> None:
                     noise_var=np.ones(D), Bcc=np.eye(M), Bss=np.eye(M), Bsc=np.zeros((M, M)))
     from eed.planner.losses import SaturatingLoss
     loss = SaturatingLoss(np.ones(1), np.ones((1, D)), np.zeros((H, 1)))
-    for delta in (True, False):
-        value_and_grad(pack(a, D), delta, np.zeros(D), 0.1 * np.eye(D), np.zeros((H, U)), loss)
+    try:
+        for delta in (True, False):
+            value_and_grad(pack(a, D), delta, np.zeros(D), 0.1 * np.eye(D), np.zeros((H, U)), loss)
+    except BaseException:
+        _READY = False
+        raise

@@ -223,3 +223,39 @@ def test_warm_up_covers_the_loops_array_types_no_compile_inside_the_loop():
     fast.value_and_grad(fast.pack(a, D), True, np.zeros(D), S, np.zeros((H, U))[:, ::1], SaturatingLoss(weights, C, targets))
     after = {k: len(v.signatures) for k, v in vars(fast).items() if isinstance(v, numba.core.registry.CPUDispatcher)}
     assert after == before
+
+
+_PROBE = """
+import json, numpy as np
+from eed.planner import fast
+from eed.model.lgmff import LGMFFArrays
+from eed.planner.losses import SaturatingLoss
+rng = np.random.default_rng(1)
+M, D, U, H = 40, 9, 1, 3
+A = rng.standard_normal((M, M)) * 0.01
+a = LGMFFArrays(Omega=rng.standard_normal((M, D + U)), b=rng.uniform(0, 6, M), Wc=0.1 * rng.standard_normal((M, D)),
+                Ws=0.1 * rng.standard_normal((M, D)), y_mean=np.zeros(D), noise_var=0.01 * np.ones(D),
+                Bcc=A @ A.T + 0.1 * np.eye(M), Bss=A @ A.T + 0.1 * np.eye(M), Bsc=0.001 * rng.standard_normal((M, M)))
+loss = SaturatingLoss(np.ones(1), rng.standard_normal((1, D)), np.zeros((H, 1)))
+v, g, mu, S = fast.value_and_grad(fast.pack(a, D), True, 0.1 * rng.standard_normal(D), 0.01 * np.eye(D),
+                                  0.1 * rng.standard_normal((H, U)), loss)
+print(json.dumps({"bits": [float(x).hex() for x in [v, *g.ravel(), *mu.ravel(), *S.ravel()]],
+                  "from_cache": fast.kernels_from_cache()}))
+"""
+
+
+def test_a_cold_cache_run_gives_the_numbers_of_a_warm_cache_run(tmp_path):
+    """JIT-compiled and cache-loaded kernels round differently (the ``reassoc`` flag), so the first
+    process on a cold numba cache would not repeat; every process must run the cached kernels."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba"), "OMP_NUM_THREADS": "1",
+           "OPENBLAS_NUM_THREADS": "1"}
+    runs = [json.loads(subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True,
+                                      check=True).stdout.strip().splitlines()[-1]) for _ in range(2)]
+    assert any((tmp_path / "numba").rglob("*.nbc"))          # the first run filled the cold cache
+    assert runs[0]["from_cache"] and runs[1]["from_cache"]
+    assert runs[0]["bits"] == runs[1]["bits"]
