@@ -291,7 +291,13 @@ assert summary_f["failures"] == len(failures) and summary_f["torso_over"] <= len
 # "Session 4"). Before crediting the model, compare it with the simplest rule that does what it
 # does: its choice sits on the box's upper edge u* + delta in most states, and the fixed rule
 # "kick u* + delta", with nothing learned (`--control-space none --ustar-kick-offset 1`), gives +12
-# of its +17 points over u* on 60 seeds (results.md, "Session 11").
+# of its +17 points over u* on 60 seeds (results.md, "Session 11"). And before building a better
+# model, ask whether anything *could* be learned: `python -m eed.learning.kick_ceiling` takes the
+# replica's clean loss curves over 9 kicks at the DS states of several checked walks (`eed diagnose
+# DIR --lookahead --json`) and asks how well a predictor trained on the other walks picks the kick.
+# On 0-15 mm ground none did much better than "always kick softest" (0.39-0.46 against 0.43), where
+# each state's own trend would lose 0.13: the per-state part is not learnable from this much data
+# (results.md, "Session 12").
 
 # %%
 from eed.learning.mbrl import lookahead_data
