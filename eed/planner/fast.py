@@ -575,6 +575,12 @@ def warm_up() -> None:
                        check=False, stdout=subprocess.DEVNULL)
         _run_kernels()
         _READY = True
+        if not kernels_from_cache():
+            import warnings
+
+            warnings.warn("the pMPC kernels were compiled in this process (numba's cache is not usable: "
+                          "set NUMBA_CACHE_DIR to a writable directory); its runs round differently from "
+                          "those of processes that load the kernels from a cache", RuntimeWarning, stacklevel=2)
 
 
 def kernels_from_cache() -> bool:

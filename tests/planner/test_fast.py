@@ -259,3 +259,19 @@ def test_a_cold_cache_run_gives_the_numbers_of_a_warm_cache_run(tmp_path):
     assert any((tmp_path / "numba").rglob("*.nbc"))          # the first run filled the cold cache
     assert runs[0]["from_cache"] and runs[1]["from_cache"]
     assert runs[0]["bits"] == runs[1]["bits"]
+
+
+def test_warm_up_warns_when_the_kernels_could_not_come_from_a_cache(monkeypatch):
+    import subprocess
+
+    from eed.planner import fast
+
+    calls = []
+    monkeypatch.setattr(fast, "_READY", False)
+    monkeypatch.setattr(subprocess, "run", lambda *a, **k: calls.append(a))
+    monkeypatch.setattr(fast, "kernels_from_cache", lambda: False)
+    with pytest.warns(RuntimeWarning, match="NUMBA_CACHE_DIR"):
+        fast.warm_up()
+    assert len(calls) == 1 and fast._READY
+    fast.warm_up()          # once per process: no second child, no second warning
+    assert len(calls) == 1
