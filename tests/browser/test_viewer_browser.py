@@ -160,15 +160,17 @@ def test_estop_button_halts_the_producer_and_rearm_resumes(viewer):
     assert producer.estop.reason == "viser page"
     page.get_by_text("E-STOP ENGAGED").wait_for(timeout=5000)   # the page shows the state
     time.sleep(0.2)
-    t_halted = float(walker.data.time)
+    # the samples counter, not data.time: the toy resets (time back to 0) when it falls or reaches the
+    # plane's end, which made the resume check below flaky when a reset followed the Re-arm
+    t_halted = walker.samples_s
     time.sleep(0.5)
-    assert float(walker.data.time) == t_halted, "the walker moved while e-stopped"
+    assert walker.samples_s == t_halted, "the walker moved while e-stopped"
 
     rearm = page.get_by_role("button", name="Re-arm", exact=True)
     rearm.wait_for(state="visible", timeout=5000)
     rearm.click()
     assert wait_for(lambda: not producer.estop.engaged, timeout=5), "the Re-arm click did not arrive"
-    assert wait_for(lambda: float(walker.data.time) > t_halted + 0.1, timeout=5)
+    assert wait_for(lambda: walker.samples_s > t_halted + 0.1, timeout=5)
     page.get_by_text("e-stop: armed").wait_for(timeout=5000)
     assert app.errors == []
 
