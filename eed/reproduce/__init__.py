@@ -52,7 +52,8 @@ def add_arguments(parser) -> None:
                         help="run only these variants' attempts (comma-separated run-directory names); "
                              "the analysis still covers every finished attempt of the experiment")
     parser.add_argument("--analyse-only", action="store_true",
-                        help="start no attempt: analyse the finished run directories that exist")
+                        help="start no attempt: analyse the finished run directories that exist (the rows of the "
+                             "out directory's earlier CSV whose run directories are gone are kept)")
     parser.add_argument("--quick", action="store_true",
                         help="smoke run: 2 attempts x 4 s of samples, 1 m walks (not a measurement)")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")

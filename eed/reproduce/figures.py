@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from eed.reproduce import experiments as ex
+from eed.reproduce import tables
 
 
 def _plt():
@@ -81,6 +82,26 @@ def attempt_row(attempt: ex.Attempt, checkpoints: list[float], evals: dict) -> d
             t = trial_outcome_after(metrics, d) if summary else None
             row[f"success_at_{key}s"], row[f"source_at_{key}s"] = t, ("trial" if t is not None else "")
     return row
+
+
+def recorded_rows(path: Path, exp, present: set[tuple[str, int]], planned: set[tuple[str, int]] | None = None,
+                  budget: float | None = None) -> list[dict]:
+    """The rows of an earlier CSV of the experiment at ``path`` whose attempts have no run directory here.
+
+    Run directories are not committed (hundreds of MB), so the figure's CSV is the record of the
+    attempts measured before: a re-analysis keeps the rows of this experiment's variants it cannot
+    recompute, marked ``row_source = <the CSV's name>``, and recomputes those whose run directory
+    exists (``present``). ``planned`` (``(variant, seed)`` pairs) keeps only the attempts of this
+    sweep, and ``budget`` only the rows measured with that sample duration (a 120 s CSV is never mixed
+    into a 480 s figure)."""
+    if not path.exists():
+        return []
+    names = {v.name for v in exp.variants}
+    return [{**r, "row_source": path.name} for r in tables.read_csv(path)
+            if r.get("experiment") == exp.name and r.get("variant") in names
+            and (r["variant"], r["seed"]) not in present
+            and (planned is None or (r["variant"], r["seed"]) in planned)
+            and (budget is None or (r.get("finished") is True and r.get("samples_s") == budget))]
 
 
 def success_rates(rows: list[dict], variants, checkpoints: list[float]) -> dict:

@@ -177,21 +177,28 @@ def _evaluations(args, exp, done, checkpoints, executor, evaluate_fn, chosen=Non
 
 
 def _success_figure(args, exp, atts, done, checkpoints, evals, out, command) -> dict:
-    rows = [figures.attempt_row(a, checkpoints, evals) for a in atts if Path(a.run_dir, "metrics.jsonl").exists()]
-    rates = figures.success_rates(rows, exp.variants, checkpoints)
     name = exp.name
     png, csv, md = out / f"{name}.png", out / f"{name}.csv", out / f"{name}.md"
     budget = atts[0].config.samples_s
-    if exp.name == "fig10":
-        for r in rows:
-            c = evals.get((next(a.run_dir for a in atts if a.variant == r["variant"] and a.seed == r["seed"]), "cross"))
+    rows = []
+    for a in atts:
+        if Path(a.run_dir, "metrics.jsonl").exists():
+            rows.append({**figures.attempt_row(a, checkpoints, evals), "row_source": "run_dir"})
+            c = evals.get((a.run_dir, "cross"))
             if c is not None:
-                r.update(cross_speed=c["overrides"]["speed"], cross_success_rate=c["success_rate"],
-                         cross_mean_distance_m=sum(c["distances_m"]) / len(c["distances_m"]))
+                rows[-1].update(cross_speed=c["overrides"]["speed"], cross_success_rate=c["success_rate"],
+                                cross_mean_distance_m=sum(c["distances_m"]) / len(c["distances_m"]))
+    # the rows of attempts measured before whose run directories are gone (not committed)
+    kept = figures.recorded_rows(csv, exp, {(r["variant"], r["seed"]) for r in rows},
+                                 planned={(a.variant, a.seed) for a in atts}, budget=budget)
+    rows += kept
+    rates = figures.success_rates(rows, exp.variants, checkpoints)
     tables.write_csv(csv, rows)
     walk = atts[0].config.target_distance
-    figures.plot_success(png, f"{exp.title}, {walk:g} m walk ({len(done)} finished attempts, {budget:g} s budget)",
-                         exp.variants, checkpoints, rates, rows)
+    finished = {v.name: sum(1 for r in rows if r["variant"] == v.name and r.get("finished") is True)
+                for v in exp.variants}
+    figures.plot_success(png, f"{exp.title}, {walk:g} m walk ({sum(finished.values())} finished attempts, "
+                         f"{budget:g} s budget)", exp.variants, checkpoints, rates, rows)
     header = ["Variant", "paper"] + [f"ours at {d:g} s" for d in checkpoints] + ["finished attempts"]
     body = []
     for v in exp.variants:
@@ -199,12 +206,12 @@ def _success_figure(args, exp, atts, done, checkpoints, evals, out, command) -> 
         for d in checkpoints:
             k, n, src = rates[v.name][d]
             cells.append(tables.rate_text(k, n) + ("" if src in (["eval"], []) else " (" + "+".join(src) + ")"))
-        body.append([v.label, v.paper] + cells + [sum(1 for a in done if a.variant == v.name)])
+        body.append([v.label, v.paper] + cells + [finished[v.name]])
     text = f"### {exp.title}, success of a {walk:g} m walk\n\n" + tables.markdown_table(header, body)
     if exp.name == "fig10":
         crow = []
         for source, speed, label, paper in ex.CROSS:
-            rs = [r for r in rows if r["variant"] == source and "cross_success_rate" in r]
+            rs = [r for r in rows if r["variant"] == source and r.get("cross_success_rate") is not None]
             if rs:
                 sr = sum(r["cross_success_rate"] for r in rs) / len(rs)
                 dist = sum(r["cross_mean_distance_m"] for r in rs) / len(rs)
@@ -216,7 +223,9 @@ def _success_figure(args, exp, atts, done, checkpoints, evals, out, command) -> 
             ["Test", "paper", "ours: success", "ours: mean distance"], crow)
     text += ("\nSuccess at d = a walk of the target distance with the models after d s of samples "
              "(eval); '(trial)' = from the learning trial that starts after d (no per-trial models saved).\n\n"
-             f"{tables.provenance(command)}.\n")
+             + (f"{len(kept)} of the {len(rows)} attempts' rows were kept from the earlier `{csv.name}` (their run "
+                "directories are not here).\n\n" if kept else "")
+             + f"{tables.provenance(command)}.\n")
     md.write_text(text)
     return {"markdown": text, "files": [str(png), str(csv), str(md)], "rows": rows,
             "rates": {v: {f"{d:g}": list(r[:2]) for d, r in dr.items()} for v, dr in rates.items()}}

@@ -80,20 +80,6 @@ def _successes(result: dict) -> list[bool]:
     return [True] * k + [False] * (n - k)
 
 
-def recorded_rows(path: Path, exp, present: set[tuple[str, int]]) -> list[dict]:
-    """The rows of an earlier ``value.csv`` at ``path`` whose attempts have no run directory here.
-
-    Run directories are not committed (hundreds of MB), so ``value.csv`` is the record of the attempts
-    measured before: a re-analysis keeps the rows of this experiment's variants it cannot recompute,
-    marked ``row_source = "value.csv"``, and recomputes those whose run directory exists."""
-    if not path.exists():
-        return []
-    names = {v.name for v in exp.variants}
-    return [{**r, "row_source": "value.csv"} for r in tables.read_csv(path)
-            if r.get("experiment") == exp.name and r.get("variant") in names
-            and (r["variant"], r["seed"]) not in present]
-
-
 def value_figure(args, exp, atts, done, checkpoints, evals, out: Path, command: str) -> dict:
     """Rows (one per attempt: from its run directory, or kept from the earlier ``value.csv`` when the
     run directory is gone), the paired table per condition, the PNG and the markdown."""
@@ -111,7 +97,7 @@ def value_figure(args, exp, atts, done, checkpoints, evals, out: Path, command: 
             r.update(value_success_rate=float(np.mean(walks)), value_walks=len(walks),
                      value_distances_m=[ev["distance_m"]] + list(e["distances_m"]))
         rows.append(r)
-    kept = recorded_rows(out / "value.csv", exp, present)
+    kept = figures.recorded_rows(out / "value.csv", exp, present)
     rows += kept
     tables.write_csv(out / "value.csv", rows)
     learners = [m for m, _, _ in ex.VALUE_METHODS if m != "nopmpc"]

@@ -520,3 +520,49 @@ def test_read_csv_gives_back_what_write_csv_wrote(tmp_path):
     assert back[0]["seed"] == 3 and back[0]["finished"] is True and back[0]["walks"] == [20.0, 1.5]
     assert back[0]["rate"] == pytest.approx(1 / 3, rel=1e-5) and back[0]["variant"] == "ours-flat"
     assert back[1]["rate"] is None and back[1]["finished"] is False and back[1]["walks"] == []
+
+
+def cross_evaluate(run_dir, trial, n, overrides_json, cache_name):
+    """fake_evaluate, plus Fig. 10's cross-performing: seed 0 walks 2 of 5, the others none."""
+    if not cache_name.startswith("cross"):
+        return fake_evaluate(run_dir, trial, n, overrides_json, cache_name)
+    k = 2 if Path(run_dir).name == "seed_0" else 0
+    result = {"success": k > 0, "success_rate": k / n, "n": n, "distances_m": [30.0] * k + [5.0] * (n - k),
+              "overrides": json.loads(overrides_json)}
+    cache = Path(run_dir) / "reproduce" / f"{cache_name}.json"   # as evaluate_task does (--analyse-only reads it)
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    cache.write_text(json.dumps(result))
+    return result
+
+
+def test_success_figure_keeps_the_recorded_rows_of_run_directories_that_are_gone(tmp_path):
+    """Figs. 5-10: a re-analysis keeps the CSV rows it cannot recompute (run directories are not
+    committed), but only this sweep's attempts at this budget, and recomputes the others."""
+    import shutil
+
+    base = ("fig10", "--attempts", "3", "--samples", "120", "--out", str(tmp_path), "--workers", "1",
+            "--checkpoints", "120")
+    first = pipeline.run_target(parse(*base), "test", learn_fn=fake_learn, evaluate_fn=cross_evaluate)
+    cross = {r["variant"]: r["cross_success_rate"] for r in first["rows"] if r["seed"] == 0 and r["variant"] != "alternating"}
+    assert cross == {"v0.3": 0.4, "v0.7": 0.4}
+    shutil.rmtree(tmp_path / "runs" / "v0.3" / "seed_0")      # its row is now only in fig10.csv
+    shutil.rmtree(tmp_path / "runs" / "alternating")
+    from eed.reproduce.tables import read_csv, write_csv
+    recorded = read_csv(tmp_path / "fig10.csv")
+    stray = [{**recorded[0], "seed": 9},                          # not an attempt of this sweep
+             {**recorded[0], "seed": 1, "variant": "v0.7", "samples_s": 480.0}]  # present, other budget
+    write_csv(tmp_path / "fig10.csv", recorded + stray)
+    again = pipeline.run_target(parse(*base, "--analyse-only"), "test", learn_fn=fake_learn,
+                                evaluate_fn=cross_evaluate)
+    assert again["rates"] == first["rates"]
+    src = {(r["variant"], r["seed"]): r["row_source"] for r in again["rows"]}
+    assert len(again["rows"]) == 9 and ("v0.3", 9) not in src
+    assert src[("v0.3", 0)] == "fig10.csv" and src[("alternating", 2)] == "fig10.csv"
+    assert src[("v0.3", 1)] == "run_dir" and src[("v0.7", 1)] == "run_dir"
+    md = (tmp_path / "fig10.md").read_text()
+    assert "4 of the 9 attempts' rows were kept from the earlier `fig10.csv`" in md
+    assert "13 % of 3 x 5 trials" in md  # the cross row of v0.3: seed 0's 2/5 (kept) + two 0/5
+    # a 480 s analysis of the same directory keeps none of the 120 s rows
+    later = pipeline.run_target(parse(*base[:4], "480", *base[5:], "--analyse-only"), "test",
+                                learn_fn=fake_learn, evaluate_fn=cross_evaluate)
+    assert all(r["row_source"] == "run_dir" for r in later["rows"])
