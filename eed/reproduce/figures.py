@@ -92,8 +92,9 @@ def recorded_rows(path: Path, exp, present: set[tuple[str, int]], planned: set[t
     attempts measured before: a re-analysis keeps the rows of this experiment's variants it cannot
     recompute, marked ``row_source = <the CSV's name>``, and recomputes those whose run directory
     exists (``present``). ``planned`` (``(variant, seed)`` pairs) keeps only the attempts of this
-    sweep, and ``budget`` only the rows measured with that sample duration (a 120 s CSV is never mixed
-    into a 480 s figure)."""
+    sweep, and ``budget`` only the finished rows measured with that sample duration (a run ends within
+    a control step of its budget: 480.025 s counts as 480 s; a 120 s CSV is never mixed into a 480 s
+    figure)."""
     if not path.exists():
         return []
     names = {v.name for v in exp.variants}
@@ -101,7 +102,8 @@ def recorded_rows(path: Path, exp, present: set[tuple[str, int]], planned: set[t
             if r.get("experiment") == exp.name and r.get("variant") in names
             and (r["variant"], r["seed"]) not in present
             and (planned is None or (r["variant"], r["seed"]) in planned)
-            and (budget is None or (r.get("finished") is True and r.get("samples_s") == budget))]
+            and (budget is None or (r.get("finished") is True and isinstance(r.get("samples_s"), (int, float))
+                                    and abs(r["samples_s"] - budget) <= 0.5))]
 
 
 def success_rates(rows: list[dict], variants, checkpoints: list[float]) -> dict:

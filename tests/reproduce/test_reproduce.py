@@ -551,6 +551,7 @@ def test_success_figure_keeps_the_recorded_rows_of_run_directories_that_are_gone
     recorded = read_csv(tmp_path / "fig10.csv")
     stray = [{**recorded[0], "seed": 9},                          # not an attempt of this sweep
              {**recorded[0], "seed": 1, "variant": "v0.7", "samples_s": 480.0}]  # present, other budget
+    recorded[0]["samples_s"] = 120.025                            # a run ends within a step of its budget
     write_csv(tmp_path / "fig10.csv", recorded + stray)
     again = pipeline.run_target(parse(*base, "--analyse-only"), "test", learn_fn=fake_learn,
                                 evaluate_fn=cross_evaluate)
