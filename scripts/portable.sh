@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Runs a command with the floating point of the AVX2 VMs on which the committed rows were measured,
+# so that a CPU with AVX-512 repeats them bit for bit (eed/reproduce/portable.py says what and why).
+# usage: bash scripts/portable.sh eed reproduce fig9 --attempts 1 --samples 480
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+PY="$ROOT/.venv/bin/python"
+[ -x "$PY" ] || PY=python3
+eval "$("$PY" -m eed.reproduce.portable)"
+# numba's cache keeps kernels per CPU name and features; a directory of their own keeps them apart
+export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$ROOT/.numba-portable}"
+[ -x "$ROOT/.venv/bin/python" ] && export PATH="$ROOT/.venv/bin:$PATH"
+exec "$@"
