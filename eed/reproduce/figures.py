@@ -90,7 +90,8 @@ def recorded_rows(path: Path, exp, present: set[tuple[str, int]], planned: set[t
 
     Run directories are not committed (hundreds of MB), so the figure's CSV is the record of the
     attempts measured before: a re-analysis keeps the rows of this experiment's variants it cannot
-    recompute, marked ``row_source = <the CSV's name>``, and recomputes those whose run directory
+    recompute, marked ``row_source = <the CSV's name>`` (or the source an earlier analysis recorded,
+    unless that was its run directory), and recomputes those whose run directory
     exists (``present``). ``planned`` (``(variant, seed)`` pairs) keeps only the attempts of this
     sweep, and ``budget`` only the finished rows measured with that sample duration (a run ends within
     a control step of its budget: 480.025 s counts as 480 s; a 120 s CSV is never mixed into a 480 s
@@ -98,7 +99,8 @@ def recorded_rows(path: Path, exp, present: set[tuple[str, int]], planned: set[t
     if not path.exists():
         return []
     names = {v.name for v in exp.variants}
-    return [{**r, "row_source": path.name} for r in tables.read_csv(path)
+    return [{**r, "row_source": path.name if r.get("row_source") in (None, "run_dir") else r["row_source"]}
+            for r in tables.read_csv(path)
             if r.get("experiment") == exp.name and r.get("variant") in names
             and (r["variant"], r["seed"]) not in present
             and (planned is None or (r["variant"], r["seed"]) in planned)

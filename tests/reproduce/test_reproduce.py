@@ -552,6 +552,7 @@ def test_success_figure_keeps_the_recorded_rows_of_run_directories_that_are_gone
     stray = [{**recorded[0], "seed": 9},                          # not an attempt of this sweep
              {**recorded[0], "seed": 1, "variant": "v0.7", "samples_s": 480.0}]  # present, other budget
     recorded[0]["samples_s"] = 120.025                            # a run ends within a step of its budget
+    recorded[2]["row_source"] = "fig7.csv"                        # alternating seed 0, carried in from elsewhere
     write_csv(tmp_path / "fig10.csv", recorded + stray)
     again = pipeline.run_target(parse(*base, "--analyse-only"), "test", learn_fn=fake_learn,
                                 evaluate_fn=cross_evaluate)
@@ -559,6 +560,7 @@ def test_success_figure_keeps_the_recorded_rows_of_run_directories_that_are_gone
     src = {(r["variant"], r["seed"]): r["row_source"] for r in again["rows"]}
     assert len(again["rows"]) == 9 and ("v0.3", 9) not in src
     assert src[("v0.3", 0)] == "fig10.csv" and src[("alternating", 2)] == "fig10.csv"
+    assert src[("alternating", 0)] == "fig7.csv"                  # an earlier source is kept
     assert src[("v0.3", 1)] == "run_dir" and src[("v0.7", 1)] == "run_dir"
     md = (tmp_path / "fig10.md").read_text()
     assert "4 of the 9 attempts' rows were kept from the earlier `fig10.csv`" in md
