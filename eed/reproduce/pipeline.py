@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import sys
+from collections import Counter
 import time
 from pathlib import Path
 
@@ -224,7 +225,9 @@ def _success_figure(args, exp, atts, done, checkpoints, evals, out, command) -> 
     text += ("\nSuccess at d = a walk of the target distance with the models after d s of samples "
              "(eval); '(trial)' = from the learning trial that starts after d (no per-trial models saved).\n\n"
              + (f"{len(kept)} of the {len(rows)} attempts' rows were kept from the earlier `{csv.name}` (their run "
-                "directories are not here).\n\n" if kept else "")
+                "directories are not here; by source: " + "; ".join(
+                    f"{src}: {n}" for src, n in sorted(Counter(r["row_source"] for r in kept).items()))
+                + ").\n\n" if kept else "")
              + f"{tables.provenance(command)}.\n")
     md.write_text(text)
     return {"markdown": text, "files": [str(png), str(csv), str(md)], "rows": rows,

@@ -564,6 +564,7 @@ def test_success_figure_keeps_the_recorded_rows_of_run_directories_that_are_gone
     assert src[("v0.3", 1)] == "run_dir" and src[("v0.7", 1)] == "run_dir"
     md = (tmp_path / "fig10.md").read_text()
     assert "4 of the 9 attempts' rows were kept from the earlier `fig10.csv`" in md
+    assert "by source: fig10.csv: 3; fig7.csv: 1)" in md
     assert "13 % of 3 x 5 trials" in md  # the cross row of v0.3: seed 0's 2/5 (kept) + two 0/5
     # a 480 s analysis of the same directory keeps none of the 120 s rows
     later = pipeline.run_target(parse(*base[:4], "480", *base[5:], "--analyse-only"), "test",
