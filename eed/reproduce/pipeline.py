@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import json
 import sys
-from collections import Counter
 import time
+from collections import Counter
 from pathlib import Path
 
 from eed.reproduce import experiments as ex
