@@ -4,10 +4,11 @@
 # usage: bash scripts/portable.sh eed reproduce fig9 --attempts 1 --samples 480
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-PY="$ROOT/.venv/bin/python"
-[ -x "$PY" ] || PY=python3
+# the interpreter: EED_PYTHON (the tests pass their own), else the project's .venv, else python3
+PY="${EED_PYTHON:-$ROOT/.venv/bin/python}"
+[ -x "$PY" ] || PY="$(command -v python3 || command -v python)"
 eval "$("$PY" -m eed.reproduce.portable)"
 # numba's cache keeps kernels per CPU name and features; a directory of their own keeps them apart
 export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$ROOT/.numba-portable}"
-[ -x "$ROOT/.venv/bin/python" ] && export PATH="$ROOT/.venv/bin:$PATH"
+export PATH="$(dirname "$PY"):$PATH"
 exec "$@"

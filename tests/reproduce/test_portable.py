@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -47,8 +48,10 @@ def test_the_script_runs_a_command_with_avx512_off_in_numpy_and_numba(tmp_path):
              "print(f.get('X86_V4'), f.get('AVX512_ICL'), config.CPU_NAME,"
              " any(x.startswith('+avx512') for x in (config.CPU_FEATURES or '').split(',')),"
              " bool(config.CPU_FEATURES))\n")
+    # the interpreter that runs the suite, in whatever environment (not only the repository's .venv)
     out = subprocess.run(["bash", str(ROOT / "scripts" / "portable.sh"), "python", "-c", probe],
                          capture_output=True, text=True, timeout=120,
-                         env={"PATH": "/usr/bin:/bin", "NUMBA_CACHE_DIR": str(tmp_path), "HOME": str(tmp_path)})
+                         env={"PATH": "/usr/bin:/bin", "NUMBA_CACHE_DIR": str(tmp_path), "HOME": str(tmp_path),
+                              "EED_PYTHON": sys.executable})
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["False", "False", "znver3", "False", "True"]
