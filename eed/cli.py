@@ -21,7 +21,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 COMMANDS: dict[str, tuple[str, str]] = {
     "learn": ("eed.learning.cli_learn", "learn to walk from scratch (MBRL loop, Fig. 4)"),
     "evaluate": ("eed.learning.cli_evaluate", "run evaluation trials on a saved run's models"),
-    "diagnose": ("eed.learning.cli_diagnose", "out-of-sample model error per state dimension"),
+    "diagnose": ("eed.studies.cli_diagnose", "out-of-sample model error per state dimension"),
     "view": ("viz.cli", "live browser view (viser) of a run or a replay"),
     "bench": ("eed.bench", "benchmarks that print JSON (sim, pmpc, loop, view, stalls, work)"),
     "reproduce": ("eed.reproduce", "reproduce the paper's Table II and Figs. 5-10"),

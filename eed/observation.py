@@ -75,3 +75,25 @@ class SensorFrame:
     def theta_dot(self) -> np.ndarray:
         """Joint rates, (4,)."""
         return self.theta_act_dot + self.theta_spr_dot
+
+
+FRAME_FIELDS = ("theta_act (4)", "theta_spr (4)", "theta_act_dot (4)", "theta_spr_dot (4)",
+                "theta_T", "theta_T_dot", "F_foot (2)")
+"""Layout of a frame as one vector (20 values): the trial logs' ``frame``, for offline re-analysis of
+a run in any state formulation."""
+
+
+def frame_vector(frame: SensorFrame) -> np.ndarray:
+    """The readings of a sensor frame as one vector (``FRAME_FIELDS``)."""
+    return np.concatenate([frame.theta_act, frame.theta_spr, frame.theta_act_dot, frame.theta_spr_dot,
+                           [frame.theta_T, frame.theta_T_dot], frame.F_foot])
+
+
+def frame_from_vector(v, t: float = 0.0) -> SensorFrame:
+    """The inverse of :func:`frame_vector` (the time is not in the vector: ``t``)."""
+    v = np.asarray(v, dtype=float)
+    if v.shape != (20,):
+        raise ValueError(f"a frame vector has 20 values ({', '.join(FRAME_FIELDS)}), got shape {v.shape}")
+    return SensorFrame(t=float(t), theta_act=v[0:4].copy(), theta_spr=v[4:8].copy(), theta_act_dot=v[8:12].copy(),
+                       theta_spr_dot=v[12:16].copy(), theta_T=float(v[16]), theta_T_dot=float(v[17]),
+                       F_foot=v[18:20].copy())

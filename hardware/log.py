@@ -14,7 +14,7 @@ Each record is encoded when it is appended and handed to the OS by a writer thre
 milliseconds (a SIGKILL loses only the records still queued: ~2 ms of them measured), which also
 calls ``os.fsync`` every ``fsync_interval`` = 1 s, so a power cut loses at most ~1 s. Neither runs in
 the caller's 40 Hz loop: fsync takes ~12 ms, up to 100 ms, here, and a plain ``write(2)`` of a 4 kB
-step now and then stalls for 10-50 ms on this VM's disk (measured session 4: 2-4 of ~770 writes in
+step now and then stalls for 10-50 ms on this VM's disk (measured: 2-4 of ~770 writes in
 20 s, while a loop without writes beside it never passed 2 ms).
 
 Readers stop at the first incomplete or corrupt record and say so (``LogContents.truncated``).
@@ -39,6 +39,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from eed.observation import SensorFrame
+from eed.params import RobotParams
 from hardware.interface import HardwareFrame
 
 MAGIC = b"EEDLOG\x01\n"
@@ -272,7 +273,7 @@ class LogContents:
         return [frame_from_record(r) for r in self.of_kind("sensor")]
 
 
-def summary(contents: LogContents, deadline: float = 0.025, stalls=None) -> dict:
+def summary(contents: LogContents, deadline: float = RobotParams().dt, stalls=None) -> dict:
     """Numbers of a controller-side log (written by :class:`hardware.learning.HardwareEnv`):
     steps, trials and how they ended; control-step compute time (frame read -> command sent) and
     latency (frame arrival -> command sent) median / p99 / max in ms; deadline misses as

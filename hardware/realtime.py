@@ -65,7 +65,7 @@ class RealtimeParams:
         0.0005, "s", "-", "chosen here: sys.setswitchinterval of a real-time process (Python's "
         "default 5 ms is a fifth of the 25 ms period)")
     plan_reserve: float = param(
-        0.003, "-", "s", "chosen here (session 8): the ahead plan of a step must end this long before "
+        0.003, "-", "s", "chosen here: the ahead plan of a step must end this long before "
         "the next frame is due (its arrival + 1/f), for the rest of the cycle (returning from the "
         "agent, the step's bookkeeping); HardwareEnv.plan_until")
     lock_memory: bool = param(
@@ -297,8 +297,8 @@ class TrialPriority:
     as a refit on the loop's thread does, is stopped for ~50 ms while the normal tasks of its CPU
     (kernel workers, the softirq thread that delivers its packets) catch up -- a probe here saw a
     49.6 ms gap in a tight FIFO loop. (It was suspected behind the late first steps of the first
-    trial, but was not their cause: the stall watch, FIFO on the same CPU, never paused then;
-    hardware/README.md, session 7. The cause was the stall watch's own start-up at the loop's
+    trial, but was not their cause: the stall watch, FIFO on the same CPU, never paused then.
+    The cause was the stall watch's own start-up at the loop's
     priority, see :func:`normal_policy`.) ``status`` is what :func:`enter_realtime` obtained: anything but SCHED_FIFO makes
     this a no-op. ``setscheduler`` is ``os.sched_setscheduler`` (a stand-in in tests); a refusal
     is counted in ``refused``, never raised."""
@@ -336,8 +336,8 @@ def normal_policy(getscheduler=None, getparam=None, setscheduler=None):
     inherits the policy and CPU affinity of the thread that forks it, and would otherwise run its
     whole start-up (the interpreter and numpy: 0.3-0.45 s of CPU for the stall watch here) at the
     loop's SCHED_FIFO priority on the loop's CPU, where a thread of equal priority waits until it
-    sleeps (measured before this: the first trial's first steps waited 12-70 ms on the run queue,
-    hardware/README.md, session 8). Not real-time, or refused: the body runs as it is. The three
+    sleeps (measured without it: the first trial's first steps waited 12-70 ms on the run queue).
+    Not real-time, or refused: the body runs as it is. The three
     arguments are ``os.sched_getscheduler``, ``os.sched_getparam``, ``os.sched_setscheduler``
     (stand-ins in tests)."""
     get = getscheduler if getscheduler is not None else os.sched_getscheduler

@@ -23,7 +23,9 @@ import time
 
 import numpy as np
 
-PERIOD = 0.025
+from eed.params import RobotParams
+
+PERIOD = RobotParams().dt
 """s: one block per 40 Hz period, as the loop's work."""
 WORK_MS = 2.0
 """ms: the block's calibrated CPU time, about the loop's work between a frame and its command."""

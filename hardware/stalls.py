@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from eed.params import RobotParams
+
 INTERVAL = 0.001
 """s: the watch's sleep."""
 THRESHOLD = 0.004
@@ -85,7 +87,7 @@ def stalled(gaps: np.ndarray, t0: float, t1: float) -> float:
     return float(np.sum(np.clip(overlap, 0.0, None)))
 
 
-def attribute(steps: list[dict], gaps: np.ndarray, deadline: float = 0.025, period: float = 0.025) -> dict:
+def attribute(steps: list[dict], gaps: np.ndarray, deadline: float = RobotParams().dt, period: float = RobotParams().dt) -> dict:
     """Which deadline misses of ``steps`` the ``gaps`` explain. Each step: ``t_sent`` (monotonic s),
     ``latency`` (s), ``skipped`` (frames never answered just before this one) and ``wait`` (s the
     loop was blocked reading this frame). A late step is explained when ``latency -

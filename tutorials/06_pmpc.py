@@ -41,6 +41,7 @@ from eed import kinematics, states
 from eed.gait.losses import ds_loss_spec
 from eed.model.transition import TransitionModel
 from eed.observation import LEFT
+from eed.params import RobotParams
 from eed.planner import fast
 from eed.planner.losses import SaturatingLoss, expected_exp_abs, expected_loss
 from eed.planner.pmpc import PMPC, PMPCOptions, objective_numpy
@@ -240,7 +241,7 @@ ax_g.set_xlabel(r"mean residual $m = a - c^\top\mu$")
 ax_g.set_ylabel(r"expected loss $-g(m, v)$")
 ax_g.set_title("saturating loss under uncertainty", fontsize=10)
 ax_g.legend(fontsize=7)
-steps = np.arange(n_loop) * 0.025
+steps = np.arange(n_loop) * RobotParams().dt
 ax_loop.plot(steps, E_log, "C0", label=r"replica $\mathbf{1}^\top\mathbf{E}$")
 ax_loop.plot(steps, target_log, "k--", lw=1, label="target (Eq. 21)")
 ax_loop.set_xlabel("time (s)")

@@ -27,7 +27,8 @@
 # 3. how to read the learning curve (distance per trial against samples collected, as in Fig. 5/7),
 #    the energy state against $E^*$ with the model's one-step predictions (Fig. 6), and the planning time
 #    against the 25 ms control period;
-# 4. how to watch a run live in the browser (viser).
+# 4. how options beyond the paper plug in, without touching the method;
+# 5. how to watch a run live in the browser (viser).
 #
 # This is a short run (seconds of samples, not the paper's 480 s): it shows the machinery and the
 # numbers to look at, not the paper's success rates.
@@ -39,12 +40,14 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from eed import energy, states
-from eed.learning import falls, sensitivity
-from eed.learning.cli_evaluate import load_models
+from eed import energy
 from eed.learning.config import LearnConfig
-from eed.learning.mbrl import START_SPEED_SPREAD, Learner, nominal_entry_speed
+from eed.learning.controls import paper_controls
+from eed.learning.mbrl import F_CONTROL, Learner
 from eed.learning.rundir import RunDir
+from eed.learning.starts import START_SPEED_SPREAD, nominal_entry_speed
+from eed.options import controls
+from eed.params import RobotParams
 from eed.planner import fast
 
 from _figures import FAST, save
@@ -52,17 +55,21 @@ from _figures import FAST, save
 # %% [markdown]
 # ## 1. One step of the agent (Fig. 4)
 #
-# `eed.learning.agent.WalkingAgent.act` at step $t$:
+# `eed.learning.agent.WalkingAgent.act` at step $t$ is four steps, each one module:
 #
-# 1. update the gait phase from the foot forces (DS → SS when $|F_\mathrm{sup}| \le 5$ N, SS → DS when
-#    $|F_\mathrm{swg}| \ge 20$ N, Sec. IV-C1) and measure the 9-D energy state with the support leg (Eq. 16-18);
-# 2. pick the control of the phase (Eq. 20 in DS: $\dot\phi_\mathrm{sup}$; Eq. 22 in SS: $\dot\phi_\mathrm{swg}, \dot\psi_\mathrm{swg}$) — the ahead plan
-#    made at $t-1$ if there is one for this phase; otherwise, before any model exists, a uniform draw from
-#    the state-aware box (exploration), or the theoretical control $u^*$;
-# 3. add the PD holds of the other task variables and map to the four actuators through the one clamp
-#    (±6 rad/s, joint limits);
-# 4. plan ahead (tutorial 06): predict $p(x_{t+1})$ with this phase's model and solve Eq. (2) from it, in the
-#    boxes of Eq. (24)-(30) (tutorial 07).
+# 1. **phase and state** (`eed.learning.step`): update the gait phase from the foot forces (DS → SS when
+#    $|F_\mathrm{sup}| \le 5$ N, SS → DS when $|F_\mathrm{swg}| \ge 20$ N, Sec. IV-C1) and measure the frame *once*
+#    with the support leg into a `ControlStep`: the 9-D energy state (Eq. 16-18) and this step's control
+#    space, the box and $u^*$ (Eq. 24-30);
+# 2. **the control** from the run's *control source* (`eed.learning.controls`): the ahead plan made at
+#    $t-1$ for this step, clipped into the box; $u^*$ when there is none; before a phase has a model (the
+#    first trial), a uniform draw from the box. "No pMPC" is the source that always answers $u^*$;
+# 3. **controller and clamp** (`eed.gait.controller.command`): add the PD holds of the other task
+#    variables, map to the four actuators through the one clamp (±6 rad/s, joint limits), and return
+#    beside the commands the task-space control they amount to (what the transition records);
+# 4. **the ahead plan** (`eed.learning.ahead`, tutorial 06): predict $p(x_{t+1})$ with this phase's
+#    model and solve Eq. (2) from it in the boxes of Eq. (24)-(30) (tutorial 07), inline in the
+#    simulation or on a helper thread on a robot; its first control is kept for step $t+1$.
 #
 # After the robot has moved, `observe` stores $(x_t, u_t, x_{t+1})$ in the phase's buffer, with $x_{t+1}$ measured
 # with the *same* support leg (so the role swap at DS → SS is not a jump in the data).
@@ -77,6 +84,20 @@ config = (LearnConfig(samples_s=10.0, target_distance=3.0, n_frequencies=50, see
 print(config.to_json())
 print(f"nominal entry speed {nominal_entry_speed(config):.3f} m/s, spread s = {START_SPEED_SPREAD}; "
       f"E* = {energy.target_energy():.3f} J")
+
+# %% [markdown]
+# **Options beyond the paper are plug-ins.** The paper's method has two control sources: the ahead
+# plan (ours and standard pMPC) and $u^*$ (No pMPC). Every option the package keeps (deviations L8,
+# L11, L14, L16) is a small control source in `eed/options` that wraps one of them, built from the
+# config in one place, `eed.options.controls(config)`. The default config uses none, so the source is
+# the paper's own; the method's modules never import an option (a test scans their imports):
+
+# %%
+print(type(controls(config)).__name__, "=", type(paper_controls(config.control_space)).__name__)
+with_options = LearnConfig(ds_lookahead=16, plan_phases="ds", explore_noise=0.5)
+print(with_options.options_in_use(), "->", type(controls(with_options)).__name__,
+      "wrapping", type(controls(with_options).inner).__name__)
+assert config.options_in_use() == [] and type(controls(config)) is type(paper_controls(config.control_space))
 
 # %% [markdown]
 # ## 2. Run the loop
@@ -120,8 +141,8 @@ metrics = out.metrics()
 trials = [np.load(p) for p in out.trial_files()]
 print("log keys:", ", ".join(k for k in trials[0].files if k.startswith("log_")))
 n_ds, n_ss = sum(len(t["ds_X"]) for t in trials), sum(len(t["ss_X"]) for t in trials)
-print(f"{n_ds} DS and {n_ss} SS transitions = {(n_ds + n_ss) / 40:.2f} s at 40 Hz")
-assert n_ds + n_ss == round(40 * summary["samples_s"])
+print(f"{n_ds} DS and {n_ss} SS transitions = {(n_ds + n_ss) / F_CONTROL:.2f} s at {F_CONTROL:.0f} Hz")
+assert n_ds + n_ss == round(F_CONTROL * summary["samples_s"])
 
 # %% [markdown]
 # ## 4. Reading the run
@@ -155,22 +176,14 @@ if planned.any():
 print(f"1^T E along the trial: median {np.median(E_sum):.2f} J against E* = {E_star[0]:.2f} J")
 
 # %% [markdown]
-# What we saw when writing this (the non-`EED_FAST` run: 120 s of samples, seed 0, 2-core machine), in
-# three runs of this very notebook:
-#
-# * runs A and B (an earlier version that started every trial at exactly the nominal speed): in A (machine
-#   busy) the exploring first trial walked the 20 m, and so did trial 2; the six later trials fell after
-#   1-19 m and the evaluation fell at 5.6 m; in B (quieter machine) trials 0, 2 and 3 reached 20 m, trial 1
-#   fell at 13.9 m and the evaluation walked 20 m.
-# * run C (this version, start speeds spread by the trial seed; the figure in
-#   `docs/img/tutorial_08_learning.png`): trial 1 reached 20 m, the others fell or ran out of budget after
-#   7.5-19.2 m, and the evaluation trial fell at 1.4 m. One-step error of $\mathbf 1^\top\mathbf E$: median 0.18 J;
-#   plans: median 8.5 ms, 95th percentile 19 ms.
-#
-# Same seed, different outcomes between A and B: in those versions the planner stopped at a wall-clock
-# deadline (20 ms), so how much it optimised depended on the machine's load (no longer: see section 2). A run of a quarter of the paper's budget says
-# nothing about success rates — those need the paper's 480 s and many seeds (Fig. 5, 7) — but it shows
-# where to look: the curve, the energy against $E^*$, the prediction error, the planning time.
+# The full (non-`EED_FAST`) run, 120 s of samples, seed 0 (the figure in
+# `docs/img/tutorial_08_learning.png`): trial 1 reached 20 m, the others fell or ran out of budget after
+# 7.5-19.2 m, and the evaluation trial fell at 1.4 m. One-step error of $\mathbf 1^\top\mathbf E$: median
+# 0.18 J; plans: median 8.5 ms, 95th percentile 19 ms. A run of a quarter of the paper's budget says
+# nothing about success rates — those need the paper's 480 s and many seeds (Fig. 5, 7,
+# `papers/kuo2023_eed/results.md`) — but it shows where to look: the curve, the energy against $E^*$,
+# the prediction error, the planning time. Why a run falls, and whether a better model would help, is
+# tutorial 10.
 
 # %%
 fig, (ax_c, ax_e, ax_p) = plt.subplots(1, 3, figsize=(13, 3.8), gridspec_kw={"width_ratios": [1, 1.7, 0.9]})
@@ -198,127 +211,12 @@ ax_e.set_title(f"energy state, trial {best} (Fig. 6)", fontsize=10)
 ax_e.legend(fontsize=7, loc="lower right", ncol=2)
 if planned.any():
     ax_p.hist(np.minimum(plan_ms, 50.0), bins=np.linspace(0, 50, 51), color="C0")
-ax_p.axvline(1e3 / 40, color="r", lw=1, label="25 ms (40 Hz)")
+ax_p.axvline(1e3 * RobotParams().dt, color="r", lw=1, label=f"{1e3 * RobotParams().dt:.0f} ms ({F_CONTROL:.0f} Hz)")
 ax_p.set_xlabel("ahead plan per step (ms; > 50 in the last bin)")
 ax_p.set_title("planning time", fontsize=10)
 ax_p.legend(fontsize=7)
 fig.tight_layout()
 save(fig, "tutorial_08_learning")
-
-# %% [markdown]
-# ## 4b. Does the model know what the controls do?
-#
-# The planner chooses $u$ by following the model's *response to the control*, $\partial x_{t+1}/\partial u_t$ at a fixed
-# state. A model can predict the next state well on the data and still get this wrong: in closed-loop
-# data $u$ is almost a function of $x$ ($u = u^*(x)$ plus a small planned or exploratory part), so a
-# flexible model may explain a change by either. `eed.learning.sensitivity` measures the derivative
-# against the truth: it copies the MuJoCo state, steps it once with $u \pm \varepsilon$, and compares the central
-# difference with the model's, along a trial driven by $u^*$ (`eed diagnose DIR --sensitivity` does the
-# same for any saved run). What we saw on the 120 s runs (`papers/kuo2023_eed/model_quality.md`,
-# section 7): with the paper's 9-D energy state, the sign of $\partial\phi_\mathrm{swg}/\partial\dot\phi_\mathrm{swg}$
-# is right in only 50-84 % of the states, and the DS model's response of the energy sum to the kick has
-# the wrong sign in most states, while a state with the swing leg's rates (TDE2) gets the swing
-# response right in 99-100 %. Here, on this run's models:
-
-# %%
-models = load_models(out)
-probe_options = sensitivity.SensitivityOptions(steps=200 if FAST else 1200)
-pairs = sensitivity.probe(config, models, probe_options)
-names = states.STATE_FORMULATIONS[config.state].names()
-fig, axes = plt.subplots(1, len(pairs), figsize=(5 * len(pairs), 3.6), squeeze=False)
-for ax, (phase, (J_true, J_model)) in zip(axes[0], pairs.items()):
-    d = names.index("phi_swg" if phase == "SS" else "E_R")
-    ax.plot(J_true[:, d, 0], J_model[:, d, 0], "o", ms=3)
-    lim = np.max(np.abs(np.r_[J_true[:, d, 0], J_model[:, d, 0]])) * 1.1
-    ax.plot([-lim, lim], [-lim, lim], "k--", lw=0.8, label="model = truth")
-    ax.axhline(0, color="0.7", lw=0.5), ax.axvline(0, color="0.7", lw=0.5)
-    ax.set_xlabel(f"replica: d {names[d]}' / d {sensitivity.CONTROL_NAMES[phase][0]}")
-    ax.set_ylabel("model")
-    ax.set_title(f"{phase}: {len(J_true)} states", fontsize=10)
-    ax.legend(fontsize=7)
-    for row in sensitivity.summarise(J_true, J_model, names, sensitivity.CONTROL_NAMES[phase])[:4]:
-        print(f"{phase} {row['dim']:8s}/{row['control']:12s} truth {row['true_median']:+.4f}  "
-              f"model {row['model_median']:+.4f}  sign agrees {row['sign_agreement']:.0%}")
-fig.tight_layout()
-save(fig, "tutorial_08_sensitivity")
-# the replica's swing leg follows its own command within one step, by less than u * dt (servo lag)
-if "SS" in pairs:
-    J_ss = pairs["SS"][0][:, names.index("phi_swg"), 0]
-    assert 0.0 < np.median(J_ss) < 0.025
-
-# %% [markdown]
-# ## 4c. How do the trials fail, and would a perfect model help?
-#
-# The termination rules say *that* a trial failed, not how. `eed.learning.falls` (`eed diagnose DIR
-# --falls`) reads the step logs of every failed trial: when the torso pitch and the hip height left their
-# walking ranges, where the swing foot was at the last touchdown, and whether the robot was airborne
-# (the support foot unloaded too) in the SS phase before it. Over the 880 failed learning trials of the
-# value sweep (`papers/kuo2023_eed/results.md`, "Session 3"), 93 % start the same way: the kick throws
-# the body into a short flight, the trailing foot -- just lifted, still behind the hip -- touches the
-# ground first about 4 steps after lift-off, the force rule of Sec. IV-C1 reads that as a landing, and
-# the robot collapses within a few tenths of a second.
-#
-# Is that something a better model could fix? `python -m eed.learning.oracle` plans with *the replica
-# itself* as the model: at every DS step it simulates each candidate kick on a copy of the MuJoCo state
-# and applies the one with the smallest Eq. (21) loss over H = 3 steps. On the same 30 starts of 0-15 mm
-# ground it walked 6/30 where u* alone walked 11/30 (choosing the swing controls the same way by
-# Eq. 23: 1/30): minimising the paper's losses perfectly over H = 3 steps does not keep the robot on
-# the ground. Scored over 16 steps (400 ms) across the lift-off, on whichever leg supports, the same DS
-# oracle walks 23/30: the value is there for a model that can predict across the phase switch. (It takes
-# a few minutes, so it is not run here.) The failures of this run, if it has any:
-
-# %%
-failures = falls.run_failures(out.path)
-print(falls.format_failures(failures) if failures else "this run had no failed trial (fall or back)")
-summary_f = falls.summary(failures)
-assert summary_f["failures"] == len(failures) and summary_f["torso_over"] <= len(failures)
-
-# %% [markdown]
-# ## 4d. A model that predicts across the lift-off (option L14)
-#
-# The paper's DS model predicts DS states, measured with the DS support leg; it cannot say what a kick
-# does after the lift-off, where the oracle found the value. `eed learn --ds-lookahead 16` learns that
-# directly: `eed.model.lookahead` turns every DS step $t$ of the trial logs into an input
-# $[x_t, u_t]$ and the 16 step losses $-\exp(-|E^* - \mathbf 1^\top \mathbf E_{t+k}|)$, $k = 1..16$, each measured on the
-# leg that supports step $t+k$, and fits one LGM-FF to them; the kick is the best of 25 in the
-# state-aware box by the summed predicted loss. It learns the bounded loss, not the energy error,
-# because the error is heavy-tailed (falls give hundreds of J) and did not predict out of sample
-# (`papers/kuo2023_eed/model_quality.md`, section 9). Here it is fitted to this run's logs (a run
-# *without* the option: any run's logs have what it needs), and we look at what it predicts for the
-# kicks of a few DS states. `eed diagnose DIR --lookahead` checks such a model against the replica,
-# kick by kick; on 0-15 mm ground its ranking of the kicks agreed with the replica's (median rank
-# correlation 0.91-0.97), and the option walked 18/30 starts where u* walked 11/30 (results.md,
-# "Session 4"). Before crediting the model, compare it with the simplest rule that does what it
-# does: its choice sits on the box's upper edge u* + delta in most states, and the fixed rule
-# "kick u* + delta", with nothing learned (`--control-space none --ustar-kick-offset 1`), gives +12
-# of its +17 points over u* on 60 seeds (results.md, "Session 11"). And before building a better
-# model, ask whether anything *could* be learned: `python -m eed.learning.kick_ceiling` takes the
-# replica's clean loss curves over 9 kicks at the DS states of several checked walks (`eed diagnose
-# DIR --lookahead --json`) and asks how well a predictor trained on the other walks picks the kick.
-# On 0-15 mm ground none did much better than "always kick softest" (0.39-0.46 against 0.43), where
-# each state's own trend would lose 0.13: the per-state part is not learnable from this much data
-# (results.md, "Session 12").
-
-# %%
-from eed.learning.mbrl import lookahead_data
-from eed.model.lookahead import LookaheadModel
-
-Z_look, Y_look = lookahead_data(out, 16)
-print(f"{len(Z_look)} DS steps, each with 16 step losses (mean {Y_look.mean():.2f}, in [-1, 0])")
-look = LookaheadModel(n_frequencies=config.n_frequencies, seed=0).fit(Z_look, Y_look)
-fig, ax = plt.subplots(figsize=(6, 3.6))
-rows = np.linspace(0, len(Z_look) - 1, min(4, len(Z_look))).astype(int)
-for i in rows:
-    x_i, u_i = Z_look[i, :-1], Z_look[i, -1]
-    kicks = np.linspace(u_i - 1.2, u_i + 1.2, 25)          # delta = 1.2 rad/s around the applied kick
-    ax.plot(kicks, look.loss(x_i, kicks), label=f"DS step {i}")
-    ax.plot([u_i], look.loss(x_i, [u_i]), "k.", ms=6)
-ax.set_xlabel("kick phi_sup_dot (rad/s)"), ax.set_ylabel("predicted 16-step loss (sum)")
-ax.set_title("lookahead model: the kick's predicted consequences (dot: the kick applied)", fontsize=9)
-ax.legend(fontsize=7)
-fig.tight_layout()
-save(fig, "tutorial_08_lookahead")
-assert np.all((Y_look <= 0) & (Y_look >= -1))
 
 # %% [markdown]
 # ## 5. Watching it live

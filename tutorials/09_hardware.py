@@ -95,7 +95,7 @@ assert np.allclose(frame.sensor.theta_act / step, np.round(frame.sensor.theta_ac
 asked, sent, events = [], [], []
 
 
-def command(u, note=""):
+def send_and_read(u, note=""):
     """Send one command through the safety layer, read the next frame, record both."""
     u = np.asarray(u, dtype=float)
     try:
@@ -110,16 +110,16 @@ def command(u, note=""):
 
 
 for _ in range(10):
-    command(np.zeros(4))
+    send_and_read(np.zeros(4))
 for _ in range(10):                                   # 10 rad/s on theta1 L: clamped to 6
-    command([10.0, 0.0, 0.0, 0.0], "" if events and events[-1][1] == "10 rad/s asked" else "10 rad/s asked")
-command([np.nan, 0, 0, 0], "NaN command")
+    send_and_read([10.0, 0.0, 0.0, 0.0], "" if events and events[-1][1] == "10 rad/s asked" else "10 rad/s asked")
+send_and_read([np.nan, 0, 0, 0], "NaN command")
 for _ in range(5):
-    command(np.zeros(4))
+    send_and_read(np.zeros(4))
 safe.estop()
 events.append((len(sent), "e-stop"))
 for _ in range(10):
-    command([2.0, 0.0, 0.0, 0.0])
+    send_and_read([2.0, 0.0, 0.0, 0.0])
 report = safe.report()
 print(json.dumps(report, indent=1))
 assert np.max(np.abs(sent)) <= robot_params.u_max
@@ -143,7 +143,7 @@ print(f"after the operator's rearm(): trial {frame.trial} started, status {frame
 # %%
 theta1_trace, end_step = [], None
 for k in range(60):
-    frame = command([-3.0, 0.0, 0.0, 0.0])
+    frame = send_and_read([-3.0, 0.0, 0.0, 0.0])
     theta1_trace.append(frame.sensor.theta[0])
     if safe.trial_end == "joint_limit" and end_step is None:
         end_step = k

@@ -21,9 +21,7 @@ hypervisor's steal still does, see :class:`hardware.realtime.StealClock`).
 back to nice -10); trials run without automatic garbage collection (:class:`hardware.realtime.TrialGC`).
 ``--send-before-plan`` sends each command through ``HardwareEnv.send_now`` before the ahead plan
 is computed (the order of Sec. III-D: the control of period t is known before the plan for t + 1
-starts), by wrapping two methods of the agent instance; the agent's code is unchanged. It is a
-measurement of a change asked of ``eed.learning`` (``WalkingAgent.act`` plans before it returns).
-Then ``median_ms``/``p99_ms`` are frame read -> command sent, and a miss is a command later than
+starts), through ``WalkingAgent.on_command``, as ``eed learn --robot`` does. Then ``median_ms``/``p99_ms`` are frame read -> command sent, and a miss is a command later than
 1/f or a whole cycle longer than 1/f (the next frame would wait for it). Output (JSON)::
 
     {"median_ms", "p99_ms", "max_ms", "deadline_misses", "steps", "stages": [...],
@@ -68,7 +66,7 @@ def add_arguments(parser) -> None:
                         help="SCHED_FIFO 20 on CPU 0 if permitted (else nice -10), as eed learn --robot runs")
     parser.add_argument("--send-before-plan", action="store_true",
                         help="send each command before the ahead plan is computed (the order Sec. III-D "
-                             "implies; a prototype of a change asked of eed.learning, see the module doc)")
+                             "implies, as eed learn --robot does)")
 
 
 def _percentile(values, q: float) -> float:
@@ -77,34 +75,31 @@ def _percentile(values, q: float) -> float:
 
 
 class PlanTimer:
-    """Wraps one agent's ``_realised`` and ``_plan_ahead`` (instance attributes only; the agent's
-    code is unchanged) to time the ahead pMPC apart from the rest of ``act``, and, with
-    ``send_first``, to send the command through ``env.send_now`` before the plan starts."""
+    """Times the ahead pMPC apart from the rest of ``act`` (it wraps the agent's ahead planner's
+    ``start``, an instance attribute only) and, with ``send_first``, sends each command through
+    ``env.send_now`` as soon as the agent has it (``agent.on_command``), before the plan starts."""
 
     def __init__(self, agent, env, send_first: bool) -> None:
         self.plan_s = 0.0
         self.sent_at: float | None = None
-        self.command = None
-        realised, plan_ahead = agent._realised, agent._plan_ahead
+        ahead, start = agent.ahead, agent.ahead.start
 
-        def _realised(command, gp):
-            self.command = command
-            return realised(command, gp)
-
-        def _plan_ahead(*a, **k):
-            if send_first and self.command is not None:
-                env.send_now(self.command)
-                self.sent_at = time.perf_counter()
+        def timed_start(job):
             t = time.perf_counter()
             try:
-                return plan_ahead(*a, **k)
+                return start(job)
             finally:
                 self.plan_s += time.perf_counter() - t
 
-        agent._realised, agent._plan_ahead = _realised, _plan_ahead
+        def send(command):
+            env.send_now(command)
+            self.sent_at = time.perf_counter()
+
+        ahead.start = timed_start
+        agent.on_command = send if send_first else None
 
     def begin_step(self) -> None:
-        self.plan_s, self.sent_at, self.command = 0.0, None, None
+        self.plan_s, self.sent_at = 0.0, None
 
 
 def _episodes(env, agent, steps: int, seed0: int, on_step=None, timer: PlanTimer | None = None):
@@ -191,7 +186,7 @@ def run(args) -> int:
     t_warm = time.perf_counter()
     agent = WalkingAgent(config)
     timer = PlanTimer(agent, env, send_first=args.send_before_plan)
-    _episodes(env, agent, int(round(args.warm_samples * 40)), seed0=10_000, timer=timer)
+    _episodes(env, agent, int(round(args.warm_samples * agent.robot.f_control)), seed0=10_000, timer=timer)
     warm_steps = len(agent.dataset)
     models = fit_models(agent.dataset, config)
     agent.set_models(models)
@@ -255,7 +250,7 @@ def run(args) -> int:
         "plan_ms_p99": round(_percentile(plan_ms, 99), 4) if plan_ms else None,
         "controls": {"plan": sources.get(0, 0), "u*": sources.get(1, 0), "explore": sources.get(2, 0)},
         "models": sorted(models),
-        "warm_samples_s": warm_steps / 40.0,
+        "warm_samples_s": warm_steps / agent.robot.f_control,
         "trials": trials,
         "safety_deadline_misses": env.robot.deadline_misses - misses_before,
         "robot": "in-process emulator: eed.sim replica behind hardware.protocol, noise, 14-bit encoders",

@@ -56,10 +56,8 @@ class HoldGains:
     """Gains (velocity command per rad of error) and hold variable of the PD holds of Sec. IV-C3.
 
     Shared by every variant (state formulation, control space, terrain, speed): never tuned per
-    ablation. The walking notes' scripted prototype recorded: paper-like 20/s on every hold failed
-    (0/20 walks at damping 3); torso 5/s alone 16/20; torso 5/s with stance hold 10/s 20/20 at
-    damping 3. The values below are chosen on the physical grounds given per field; that they agree
-    with the working prototype is noted, not the reason."""
+    ablation. The values below are chosen on the physical grounds given per field (the scripted
+    prototype of ``walking-notes.md`` agrees with them; that is noted, not the reason)."""
 
     K_length: float = param(
         10.0, "K_phi", "1/s",
@@ -150,8 +148,7 @@ def actuator_inner_angles(frame: SensorFrame, robot: RobotParams = _R) -> np.nda
 def task_command(gait_phase: GaitPhase, m: Measurements, u, gains: HoldGains = HoldGains(),
                  robot: RobotParams = _R, gait: GaitParams = _G, phi_act=None) -> TaskCommand:
     """Combine the planner control ``u`` (Eq. 20 in DS: ``[phi_sup_dot]``; Eq. 22 in SS:
-    ``[phi_swg_dot, psi_swg_dot]``, or ``[phi_swg_dot, psi_swg_dot, psi_sup_dot]`` with option L13,
-    whose third entry replaces the torso hold) with the holds of the current phase.
+    ``[phi_swg_dot, psi_swg_dot]``) with the holds of the current phase.
 
     ``phi_act`` (2,): actuator-side inner angles per leg (LEFT, RIGHT), :func:`actuator_inner_angles`;
     required when ``gains.length_hold == "actuator"`` (the default), where the leg-length holds use
@@ -175,14 +172,10 @@ def task_command(gait_phase: GaitPhase, m: Measurements, u, gains: HoldGains = H
                                                          gains, robot, gait)
         return TaskCommand(float(phi_swg_dot), float(psi_swg_dot), float(u[0]), float(psi_sup_dot))
     if gait_phase.phase == SS:
-        if u.shape not in ((2,), (3,)):
-            raise ValueError(f"SS control is [phi_swg_dot, psi_swg_dot] (Eq. 22), or with the support "
-                             f"hip rate psi_sup_dot appended (option L13), got shape {u.shape}")
+        if u.shape != (2,):
+            raise ValueError(f"SS control is [phi_swg_dot, psi_swg_dot] (Eq. 22), got shape {u.shape}")
         phi_sup_dot, psi_sup_dot = ss_holds(phi_sup, m.theta_T, gains, gait,
                                             psi_sup_w_dot=m.P_T_dot / m.sup.L)
-        if u.shape == (3,):
-            # Deviation: L13 (option) -- the planner sets the support hip instead of the torso hold.
-            psi_sup_dot = u[2]
         return TaskCommand(float(u[0]), float(u[1]), float(phi_sup_dot), float(psi_sup_dot))
     raise ValueError(f"unknown phase {gait_phase.phase!r}")  # pragma: no cover - GaitPhase validates
 
@@ -213,3 +206,33 @@ def control(frame: SensorFrame, gait_phase: GaitPhase, u, gains: HoldGains = Hol
     m = measure(frame, gait_phase.support, robot) if measured is None else measured
     cmd = task_command(gait_phase, m, u, gains, robot, gait, phi_act=actuator_inner_angles(frame, robot))
     return actuator_commands(cmd, gait_phase.support, frame.theta, robot)
+
+
+@dataclass(frozen=True)
+class Command:
+    """What one control step sends, and what it amounts to."""
+
+    actuators: np.ndarray
+    """The four actuator velocity commands after THE clamp, rad/s."""
+    u: np.ndarray
+    """The task-space control they command (Eq. 20 in DS, Eq. 22 in SS), after the clamp: the control
+    the transition sample records, which is the planner's only where the clamp left it alone."""
+
+
+def commanded_control(actuators, gait_phase: GaitPhase) -> np.ndarray:
+    """The task-space control of four (clamped) actuator commands: the rate map of Eq. (34)-(35)
+    (:func:`eed.kinematics.task_rates_from_local`) on the support leg's phi in DS, ``[phi_sup_dot]``,
+    and on the swing leg in SS, ``[phi_swg_dot, psi_swg_dot]``."""
+    actuators = np.asarray(actuators, dtype=float)
+    if gait_phase.phase == DS:
+        phi_sup_dot, _ = kinematics.task_rates_from_local(*actuators[leg_slice(gait_phase.support)])
+        return np.array([phi_sup_dot])
+    phi_swg_dot, psi_swg_dot = kinematics.task_rates_from_local(*actuators[leg_slice(gait_phase.swing)])
+    return np.array([phi_swg_dot, psi_swg_dot])
+
+
+def command(frame: SensorFrame, gait_phase: GaitPhase, u, gains: HoldGains = HoldGains(),
+            robot: RobotParams = _R, gait: GaitParams = _G, measured: Measurements | None = None) -> Command:
+    """:func:`control`, with the task-space control the clamped commands amount to beside them."""
+    actuators = control(frame, gait_phase, u, gains, robot, gait, measured)
+    return Command(actuators, commanded_control(actuators, gait_phase))

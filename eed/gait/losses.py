@@ -173,25 +173,12 @@ def ss_targets(psi_sup_w_seq, robot: RobotParams = _R, gait: GaitParams = _G,
 
 
 def ss_loss_spec(layout, psi_sup_w_seq, robot: RobotParams = _R, gait: GaitParams = _G,
-                 shape: SwingReferenceParams = SwingReferenceParams(), targets=None,
-                 torso_weight: float = 0.0) -> LossSpec:
+                 shape: SwingReferenceParams = SwingReferenceParams(), targets=None) -> LossSpec:
     """Eq. (23) as a :class:`LossSpec`: weights (0.5, 0.5), rows ``phi_swg`` and
     ``psi_swg + theta_T``, targets ``a = ss_targets(psi_sup_w_seq)`` (H, 2) (or ``targets`` when the
-    caller has computed them already).
-
-    ``torso_weight`` w > 0 (option, deviation L12; 0 is the paper) appends a third term
-    ``-w exp(-|theta_T* - theta_T|)`` with ``theta_T* = gait.theta_T_ss`` (-5 deg, Sec. IV-C3): the
-    torso pitch the support-hip hold aims at, so a plan may trade swing tracking for torso stability."""
+    caller has computed them already)."""
     a = ss_targets(psi_sup_w_seq, robot, gait, shape) if targets is None else np.asarray(targets, float)
-    names = layout_names(layout)
-    if not torso_weight:
-        return LossSpec(weights=np.array([0.5, 0.5]), C=_ss_rows(names), a=a)
-    if not (np.isfinite(torso_weight) and torso_weight > 0):
-        raise ValueError(f"torso_weight must be a finite number >= 0, got {torso_weight!r}")
-    # Deviation: L12 (option) -- a torso-pitch term beside Eq. (23)'s two swing terms.
-    C = np.vstack([_ss_rows(names), selector_row(names, {"theta_T": 1.0})])
-    a = np.column_stack([a, np.full(a.shape[0], gait.theta_T_ss)])
-    return LossSpec(weights=np.array([0.5, 0.5, float(torso_weight)]), C=C, a=a)
+    return LossSpec(weights=np.array([0.5, 0.5]), C=_ss_rows(layout_names(layout)), a=a)
 
 
 @functools.lru_cache(maxsize=16)

@@ -26,7 +26,7 @@ import numpy as np
 
 from eed.gait import control_space as cs
 from eed.gait import losses as gl
-from eed.gait.controller import HoldGains, ds_holds, ss_holds
+from eed.gait.controller import HoldGains, ds_holds
 from eed.gait.phases import DS, SS, Phase
 from eed.gait.reference import SwingReferenceParams, ds_reference
 from eed.params import GaitParams, PlannerParams, RobotParams
@@ -89,6 +89,8 @@ class StepProblem:
     loss: gl.LossSpec | None
     """None when built with ``with_loss=False`` (:func:`step_box`)."""
     box: cs.ControlBox
+    reference: np.ndarray | None = None
+    """SS: the swing references ``[phi*, psi^w*]`` (Eq. 12-13) of the first horizon step; None in DS."""
 
 
 def step_problem(phase: Phase, x, layout, psi_sup_w_dot: float, H: int = _P.H,
@@ -97,8 +99,7 @@ def step_problem(phase: Phase, x, layout, psi_sup_w_dot: float, H: int = _P.H,
                  gains: HoldGains = HoldGains(),
                  shape: SwingReferenceParams = SwingReferenceParams(),
                  params: cs.ControlSpaceParams = cs.ControlSpaceParams(),
-                 phi_sup_act: float | None = None, torso_weight: float = 0.0,
-                 torso_control: bool = False, with_loss: bool = True) -> StepProblem:
+                 phi_sup_act: float | None = None, with_loss: bool = True) -> StepProblem:
     """The DS or SS planning problem from the start state ``x``.
 
     ``psi_sup_w_dot`` is the support leg's world rotation rate used to forecast the SS references
@@ -106,9 +107,7 @@ def step_problem(phase: Phase, x, layout, psi_sup_w_dot: float, H: int = _P.H,
     it is ignored in DS. ``phi_sup_act``, the support leg's actuator-side inner angle (Eq. 34 of
     ``theta_act``), feeds the DS knee guard (:func:`eed.gait.control_space.ds_control_space`); without
     it the guard uses ``phi_sup``. For the standard state, the DS loss is linearised about ``x``
-    (deviation G4). ``torso_weight`` > 0 adds the SS torso term of deviation L12 (option);
-    ``torso_control`` appends the support hip rate to the SS controls (deviation L13, option):
-    :func:`torso_control_box`. ``with_loss=False`` leaves the loss out (None): :func:`step_box`."""
+    (deviation G4). ``with_loss=False`` leaves the loss out (None): :func:`step_box`."""
     q = planning_quantities(x, layout, robot)
     if phase == DS:
         E_star = ds_reference(robot, gait).E_star
@@ -122,11 +121,8 @@ def step_problem(phase: Phase, x, layout, psi_sup_w_dot: float, H: int = _P.H,
         targets = gl.ss_targets(psi_seq, robot, gait, shape)
         box = cs.ss_control_space(q.phi_swg, q.psi_swg_w, targets[:, 0], targets[:, 1], H, mode, delta,
                                   planner.alpha, robot, params)
-        if torso_control:
-            box = torso_control_box(box, q, mode, delta, robot, gait, gains)
-        loss = gl.ss_loss_spec(layout, psi_seq, robot, gait, shape, targets,
-                               torso_weight=torso_weight) if with_loss else None
-        return StepProblem(SS, loss, box)
+        loss = gl.ss_loss_spec(layout, psi_seq, robot, gait, shape, targets) if with_loss else None
+        return StepProblem(SS, loss, box, reference=targets[0])
     raise ValueError(f"phase must be 'DS' or 'SS', got {phase!r}")
 
 
@@ -134,30 +130,6 @@ def step_box(phase: Phase, x, layout, psi_sup_w_dot: float, **kwargs) -> cs.Cont
     """Only the control space of :func:`step_problem` (its arguments, the same numbers), without
     building the loss: what a control step needs before its command goes out."""
     return step_problem(phase, x, layout, psi_sup_w_dot, with_loss=False, **kwargs).box
-
-
-def torso_control_box(box: cs.ControlBox, q: PlanningQuantities, mode: cs.Mode, delta: float,
-                      robot: RobotParams = _R, gait: GaitParams = _G,
-                      gains: HoldGains = HoldGains()) -> cs.ControlBox:
-    """Deviation L13 (option, not in the paper): append the support hip rate ``psi_sup_dot`` to an SS
-    box as a third control. Its theoretical value is the controller's torso hold
-    (:func:`eed.gait.controller.ss_holds`, ``K_T (theta_T - theta_T*)``) at the plan's start state,
-    the same for every horizon step (as in DS); the box is ``[u* - delta, u* + delta]`` ("full":
-    the whole range) inside ``|psi_sup_dot| <= u_max - |phi_sup_dot hold|`` (the support leg's two
-    actuators also carry its length hold, deviation G7's diamond)."""
-    # Deviation: L13 (option) -- the paper's SS controls are the swing leg's only (Eq. 22).
-    H = box.lo.shape[0]
-    phi_hold, u = (float(v) for v in ss_holds(q.phi_sup, q.theta_T, gains, gait))
-    A = max(robot.u_max - abs(phi_hold), 0.0)
-    if mode == "state-aware":
-        lo, hi = np.clip(u - delta, -A, A), np.clip(u + delta, -A, A)
-    elif mode == "full":
-        lo, hi = -A, A
-    else:
-        lo = hi = float(np.clip(u, -A, A))
-    col = lambda v: np.full((H, 1), v)  # noqa: E731
-    return cs.ControlBox(lo=np.hstack([box.lo, col(lo)]), hi=np.hstack([box.hi, col(hi)]),
-                         u_star=np.hstack([box.u_star, col(u)]))
 
 
 def theoretical_control(phase: Phase, x, layout, psi_sup_w_dot: float, **kwargs) -> np.ndarray:

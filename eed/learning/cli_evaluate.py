@@ -16,20 +16,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
-def load_models(rundir, trial: int | None = None) -> dict:
-    """The saved models of a run (the latest, or those fitted after ``trial``), ``{"DS":
-    TransitionModel, "SS": ..., "LOOK": LookaheadModel}`` (phases without a file are absent: the
-    agent uses u* there)."""
-    from eed.model.lookahead import LookaheadModel
-    from eed.model.transition import TransitionModel
-
-    kinds = {"ds": TransitionModel, "ss": TransitionModel, "look": LookaheadModel}
-    return {ph.upper(): kinds[ph].from_dict(arrays) for ph, arrays in rundir.load_models(trial).items()}
-
-
 def run(args) -> int:
-    from eed.learning.mbrl import evaluate_models, make_env
+    from eed.learning.mbrl import evaluate_models, load_models, make_env
     from eed.learning.rundir import RunDir
+    from eed.options import controls
 
     if args.trials < 1:
         print("eed evaluate: --trials must be >= 1", file=sys.stderr)
@@ -37,14 +27,16 @@ def run(args) -> int:
     rd = RunDir(args.dir)
     try:
         config = rd.config()
-        models = load_models(rd)
+        source = controls(config)
+        models = load_models(rd, source)
     except (ValueError, FileNotFoundError, KeyError) as exc:
         print(f"eed evaluate: {exc}", file=sys.stderr)
         return 2
     if not models and config.control_space != "none":
         print(f"eed evaluate: {rd.path} holds no models (models/ds.npz, ss.npz)", file=sys.stderr)
         return 2
-    result = evaluate_models(config, models, make_env(config), n=args.trials, seed_offset=args.seed_offset)
+    result = evaluate_models(config, models, make_env(config), n=args.trials, seed_offset=args.seed_offset,
+                             controls=source)
     result = {"run": str(rd.path), "models": sorted(models), "trials": args.trials, **result}
     if "success_rate" not in result:
         result["success_rate"] = float(result["success"])

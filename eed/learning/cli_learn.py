@@ -7,7 +7,9 @@ import json
 import sys
 from pathlib import Path
 
-from eed.learning.config import CONTROL_SPACES, FITS, PLAN_PHASES, STATES, TERRAINS, LearnConfig
+import argparse
+
+from eed.learning.config import CONTROL_SPACES, PLAN_PHASES, RETIRED, STATES, TERRAINS, LearnConfig, retired_message
 
 
 class StopRequested(Exception):
@@ -24,35 +26,18 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--samples", type=float, default=480.0, help="target sample duration, s")
     parser.add_argument("--frequencies", type=int, default=100, help="LGM-FF frequencies M")
-    parser.add_argument("--fit", choices=FITS, default="nlml",
-                        help="model hyperparameters: nlml (paper) or fixed-lengthscales (option L7)")
     parser.add_argument("--plan-phases", choices=PLAN_PHASES, default="both",
                         help="plan in both phases (paper), only in SS with u* in DS, or only in DS "
                              "with u* in SS (option L8)")
     parser.add_argument("--ds-lookahead", type=int, default=0, metavar="H",
                         help="option L14: choose each DS kick with a learned model of the Eq. (21) loss "
                              "over the next H steps (default 0: the paper's DS pMPC)")
-    parser.add_argument("--look-risk", type=float, default=0.0, metavar="KAPPA",
-                        help="option L15: choose the lookahead kick by mean + KAPPA std of its predicted "
-                             "loss (default 0: by the mean)")
-    parser.add_argument("--look-width", type=float, default=1.0, metavar="W",
-                        help="option L15: search the lookahead kick in u* +- W delta (default 1: the "
-                             "state-aware box)")
     parser.add_argument("--explore-noise", type=float, default=0.0, metavar="SIGMA",
                         help="option L11: add U(-SIGMA*delta, SIGMA*delta) to every learning trial's "
                              "controls (default 0: the paper)")
-    parser.add_argument("--look-explore", type=float, default=0.0, metavar="EPS",
-                        help="option L17: in learning trials draw each lookahead DS kick uniformly from "
-                             "the box with probability EPS (default 0)")
     parser.add_argument("--ustar-kick-offset", type=float, default=0.0, metavar="C",
                         help="ablation L16, with --control-space none: the DS kick is u* + C delta in the "
                              "state-aware box (default 0: the paper's No pMPC)")
-    parser.add_argument("--ss-torso-weight", type=float, default=0.0, metavar="W",
-                        help="option L12: add -W exp(-|theta_T* - theta_T|) to the SS loss Eq. (23) "
-                             "(default 0: the paper)")
-    parser.add_argument("--ss-torso-control", action="store_true",
-                        help="option L13: the support hip rate is a third SS control (planned in a box "
-                             "around the torso hold)")
     parser.add_argument("--spring-damping", type=float, default=None,
                         help="override the replica's spring damping, N m s/rad (harder conditions)")
     parser.add_argument("--initial-speed", type=float, default=None,
@@ -70,6 +55,20 @@ def add_arguments(parser) -> None:
                         help="stop the viewer (and the run) after this many seconds")
     parser.add_argument("--robot", default=None, metavar="ADDRESS",
                         help="learn on a robot (or the emulator) at HOST:PORT instead of the replica")
+    add_retired(parser)
+
+
+class _Retired(argparse.Action):
+    """A retired option's flag: refused, saying where its result is."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        parser.error(retired_message(self.dest))
+
+
+def add_retired(parser) -> None:
+    """The flags of retired options (``eed.learning.config.RETIRED``), hidden from --help."""
+    for field_name, (_, _, flag) in RETIRED.items():
+        parser.add_argument(flag, dest=field_name, nargs="?", action=_Retired, help=argparse.SUPPRESS)
 
 
 def config_from_args(args) -> LearnConfig:
@@ -77,16 +76,14 @@ def config_from_args(args) -> LearnConfig:
                        speed=args.speed, seed=args.seed, samples_s=args.samples,
                        n_frequencies=args.frequencies, target_distance=args.target_distance,
                        spring_damping=args.spring_damping, initial_speed=args.initial_speed,
-                       fit=args.fit, plan_phases=args.plan_phases,
-                       explore_noise=args.explore_noise, ss_torso_weight=args.ss_torso_weight,
-                       ss_torso_control=args.ss_torso_control, ds_lookahead=args.ds_lookahead,
-                       look_risk=args.look_risk, look_width=args.look_width,
-                       look_explore=args.look_explore, ustar_kick_offset=args.ustar_kick_offset)
+                       plan_phases=args.plan_phases, explore_noise=args.explore_noise,
+                       ds_lookahead=args.ds_lookahead, ustar_kick_offset=args.ustar_kick_offset)
 
 
 def run(args) -> int:
     from eed.learning.mbrl import Learner
     from eed.learning.rundir import RunDir
+    from eed.options import controls
 
     try:
         if args.resume:
@@ -124,7 +121,7 @@ def run(args) -> int:
                 raise StopRequested(f"--max-seconds {args.max_seconds} reached")
     try:
         learner = Learner(config, out, env=env, progress=not args.quiet, on_step=on_step,
-                          resume=bool(args.resume))
+                          resume=bool(args.resume), controls=controls(config))
     except (ValueError, FileExistsError, FileNotFoundError) as exc:
         print(f"eed learn: {exc}", file=sys.stderr)
         if viewer is not None:

@@ -15,7 +15,6 @@ from eed.params import param
 
 STATES = ("eed", "tde2", "standard")
 CONTROL_SPACES = ("state-aware", "full", "none")
-FITS = ("nlml", "fixed-lengthscales")
 PLAN_PHASES = ("both", "ss", "ds")
 TERRAINS = ("flat", "rough10", "rough15")
 
@@ -42,74 +41,28 @@ class LearnConfig:
         "stance moving at the gait's nominal DS entry speed sqrt(2 (E* - E_g,stance) / m) (~0.70 m/s, "
         "the energy Eq. (8) assumes) times U(0.85, 1.15) from the trial's seed; a number fixes the "
         "speed (0 = from rest: Eq. 25 then asks for a 2.7 J kick)")
-    fit: str = param(
-        "nlml", "-", "-",
-        "issue (LGM-FF): 'nlml' fits lengthscales, signal and noise by marginal likelihood; "
-        "'fixed-lengthscales' (option, deviation L7) keeps every lengthscale at sqrt(E) of the normalised "
-        "inputs (LGM-FF's start value) and fits signal and noise only (model_quality.md: the search was unstable)")
     plan_phases: str = param(
         "both", "-", "-",
-        "Sec. III-D plans in both phases ('both'); 'ss' (option, deviation L8) applies u* in DS and plans "
-        "only in SS (walking-notes: DS lasts 1-3 steps and no model predicted the DS energy sum); 'ds' "
-        "(option, L8) plans only in DS and applies u* in SS (the oracle's SS)")
+        "Sec. III-D plans in both phases ('both'); 'ss' or 'ds' plans in that phase only, u* in the "
+        "other (option L8, papers/kuo2023_eed/deviations.md)")
     explore_noise: float = param(
         0.0, "sigma", "delta",
-        "0 = the paper (controls are the plan or u*); > 0 (option, deviation L11): in every learning "
-        "trial the applied control is the plan or u* plus U(-sigma delta, +sigma delta) per control "
-        "dimension, clipped into the box, so that the control is not a function of the state in the "
-        "data (model_quality.md section 7: the learned response to the controls had the wrong sign); "
-        "evaluation trials never add noise")
-    ss_torso_weight: float = param(
-        0.0, "w_T", "-",
-        "0 = Eq. (23) as printed; > 0 (option, deviation L12): the SS loss gains a term "
-        "-w_T exp(-|theta_T* - theta_T|), theta_T* = -5 deg (Sec. IV-C3), beside the two 0.5-weighted "
-        "swing terms (tried because falls on rough ground end with the torso pitched over; measured worse than "
-        "No pMPC with L13, results.md 'Session 3')")
-    ss_torso_control: bool = param(
-        False, "-", "-",
-        "False = Eq. (22): the SS controls are the swing leg's; True (option, deviation L13): the support "
-        "hip rate psi_sup_dot is a third SS control, in a box of +-delta around the torso hold "
-        "K_T (theta_T - theta_T*), learned and planned like the others (tried because falls on rough "
-        "ground end with the torso pitched over, which the swing controls barely move; measured: 1/30 "
-        "walks vs No pMPC's 11/30 on 0-15 mm, results.md 'Session 3')")
+        "0 = the paper; > 0: learning trials add U(-sigma delta, sigma delta) to the planned controls "
+        "(option L11)")
     ds_lookahead: int = param(
         0, "H_L", "steps",
-        "0 = the paper (the DS kick is planned with the DS model, Eq. 2); > 0 (option, deviation L14): "
-        "the kick is the best of 25 in the state-aware box by a learned model of the Eq. (21) loss of "
-        "each of the next H_L steps on the leg supporting it (eed.model.lookahead; tried because the "
-        "replica-as-model oracle gained +30-40 points only with H = 16 steps scored across the lift-off)")
-    look_risk: float = param(
-        0.0, "kappa", "-",
-        "0 = L14's choice by the summed predicted loss; > 0 (option, deviation L15): by the summed "
-        "mean + kappa * sqrt(summed variance), so that a kick far from the data, whose predicted loss "
-        "reverts to the prior mean, does not look better than the sampled ones (needs ds_lookahead)")
-    look_width: float = param(
-        1.0, "w_L", "delta",
-        "1 = L14 searches the state-aware box u* +- delta (Eq. 29); > 1 (option, deviation L15): "
-        "u* +- w_L delta, intersected with the actuator range, and the learning trials' dither is "
-        "clipped into that box (needs ds_lookahead)")
-    look_explore: float = param(
-        0.0, "epsilon", "-",
-        "0 = L14's learning trials kick as chosen (plus L11's dither); > 0 (option, deviation L17): in a "
-        "learning trial each DS kick is drawn uniformly from the state-aware box with probability "
-        "epsilon, else chosen by the model (needs ds_lookahead; evaluation trials never explore). Tried "
-        "because L14 with a +-0.5 delta dither leaves ~90 % of its planned DS kicks in the top quarter of "
-        "the box, where its choices sit, so it cannot learn where a harder kick is better (results.md "
-        "'Session 11')")
+        "0 = the paper (the DS kick planned with the DS model); > 0: the kick from a learned model of "
+        "the Eq. (21) loss over the next H_L steps (option L14)")
     ustar_kick_offset: float = param(
         0.0, "c_k", "delta",
-        "0 = 'No pMPC' applies u* (Sec. V-A2); != 0 (ablation, deviation L16): with control_space 'none' "
-        "the DS kick is u* + c_k delta, clipped into the state-aware box (no learning): the fixed rule "
-        "that the learned L14 kick model's choices amount to on 0-15 mm ground (it picks the box's soft "
-        "edge u* + delta in 87 % of DS states; results.md 'Session 11'). |c_k| > 1 clips into the box "
-        "widened to u* +- |c_k| delta (intersected with the actuator range): how success depends on a "
-        "fixed kick bias beyond the box (results.md 'Session 12')")
+        "0 = 'No pMPC' applies u*; != 0 with control space 'none': the DS kick is u* + c_k delta, no "
+        "learning (ablation L16)")
     spring_damping: float | None = param(
         None, "c", "N m s/rad", "replica default when None (eed.sim.robot.ReplicaParams); set for the harder condition")
 
     def __post_init__(self) -> None:
         for name, allowed in (("state", STATES), ("control_space", CONTROL_SPACES),
-                              ("terrain", TERRAINS), ("fit", FITS), ("plan_phases", PLAN_PHASES)):
+                              ("terrain", TERRAINS), ("plan_phases", PLAN_PHASES)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if self.speed != "alternating":
@@ -123,28 +76,20 @@ class LearnConfig:
             raise ValueError(f"samples_s must be positive, got {self.samples_s}")
         if not 0.0 <= self.explore_noise <= 1.0:
             raise ValueError(f"explore_noise must lie in [0, 1] (a fraction of delta), got {self.explore_noise}")
-        if not (0.0 <= self.ss_torso_weight < float("inf")):
-            raise ValueError(f"ss_torso_weight must be finite and >= 0, got {self.ss_torso_weight}")
         if not 0 <= int(self.ds_lookahead) <= 80 or int(self.ds_lookahead) != self.ds_lookahead:
             raise ValueError(f"ds_lookahead must be an integer number of steps in [0, 80], got {self.ds_lookahead}")
         if self.ds_lookahead and self.plan_phases == "ss":
             raise ValueError("ds_lookahead plans the DS kick: it needs plan_phases 'both' or 'ds', not 'ss'")
-        if not 0.0 <= self.look_risk < float("inf"):
-            raise ValueError(f"look_risk must be finite and >= 0, got {self.look_risk}")
-        if not 1.0 <= self.look_width <= 5.0:
-            raise ValueError(f"look_width must lie in [1, 5] (a multiple of delta), got {self.look_width}")
-        if (self.look_risk or self.look_width != 1.0) and not self.ds_lookahead:
-            raise ValueError("look_risk and look_width shape the lookahead kick: they need ds_lookahead > 0")
-        if not 0.0 <= self.look_explore <= 1.0:
-            raise ValueError(f"look_explore must lie in [0, 1] (a probability), got {self.look_explore}")
-        if self.look_explore and not self.ds_lookahead:
-            raise ValueError("look_explore explores the lookahead kick: it needs ds_lookahead > 0")
         if not -5.0 <= self.ustar_kick_offset <= 5.0:
             raise ValueError(f"ustar_kick_offset must lie in [-5, 5] (a multiple of delta), got {self.ustar_kick_offset}")
         if self.ustar_kick_offset and self.control_space != "none":
             raise ValueError("ustar_kick_offset shifts the applied u*: it needs control_space 'none'")
         if self.n_frequencies < 1:
             raise ValueError(f"n_frequencies must be >= 1, got {self.n_frequencies}")
+
+    def options_in_use(self) -> list[str]:
+        """The options beyond the paper this config turns on (deviation ids), in ``OPTIONS`` order."""
+        return [row for row, field_name in OPTIONS if getattr(self, field_name) != _DEFAULTS[field_name]]
 
     def planned_phases(self) -> tuple[str, ...]:
         """The phases whose controls are planned (deviation L8: ``plan_phases``)."""
@@ -162,8 +107,41 @@ class LearnConfig:
     @classmethod
     def from_json(cls, text: str) -> "LearnConfig":
         data = json.loads(text)
+        for key in set(data) & set(RETIRED):
+            if data.pop(key) != RETIRED[key][0]:
+                raise ValueError(retired_message(key))
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = set(data) - known
         if unknown:
             raise ValueError(f"unknown config keys {sorted(unknown)} (from a newer version?)")
         return cls(**data)
+
+
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(LearnConfig)}
+
+OPTIONS = (("L8", "plan_phases"), ("L11", "explore_noise"), ("L14", "ds_lookahead"),
+           ("L16", "ustar_kick_offset"))
+"""The options beyond the paper (deviation row, field): each is a control source in ``eed/options``."""
+
+RETIRED = {
+    "fit": ("nlml", "L7", "--fit"),
+    "ss_torso_weight": (0.0, "L12", "--ss-torso-weight"),
+    "ss_torso_control": (False, "L13", "--ss-torso-control"),
+    "look_risk": (0.0, "L15", "--look-risk"),
+    "look_width": (1.0, "L15", "--look-width"),
+    "look_explore": (0.0, "L17", "--look-explore"),
+}
+"""Options no published result needs, removed: field -> (the paper's value, deviation row, flag).
+A saved config with the paper's value still loads; any other value is refused, saying where the
+option's measured result is."""
+
+RETIRED_AT = "99fe5bb"
+"""The last commit that has the retired options (their code and the runs that measured them)."""
+
+
+def retired_message(field_name: str) -> str:
+    """Why a retired option is refused, and where its result is."""
+    _, row, flag = RETIRED[field_name]
+    return (f"{flag} (option {row}) is retired: no published result needs it. Its measured result is in "
+            f"papers/kuo2023_eed/results.md (section 'Options beyond the paper') and its deviations.md row "
+            f"{row}; the code is at commit {RETIRED_AT}")

@@ -64,17 +64,28 @@ class PhaseBuffer:
 
 @dataclass
 class Dataset:
-    """All samples so far: a DS buffer (U = 1, Eq. 20) and an SS buffer (U = 2, Eq. 22; 3 with the
-    torso control of deviation L13)."""
+    """All samples so far: a DS buffer (U = 1, Eq. 20) and an SS buffer (U = 2, Eq. 22)."""
 
     D: int
-    U_ss: int = 2
     ds: PhaseBuffer = None  # type: ignore[assignment]
     ss: PhaseBuffer = None  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         self.ds = self.ds or PhaseBuffer(self.D, 1)
-        self.ss = self.ss or PhaseBuffer(self.D, self.U_ss)
+        self.ss = self.ss or PhaseBuffer(self.D, 2)
+
+    def ends(self) -> tuple[int, int]:
+        """The buffers' lengths (DS, SS): where the samples added next will start."""
+        return len(self.ds), len(self.ss)
+
+    def part(self, starts: tuple[int, int], ends: tuple[int, int] | None = None) -> "Dataset":
+        """The samples from ``starts`` to ``ends`` (default: the end) of each buffer, as a new Dataset."""
+        out = Dataset(self.D)
+        for buf, src, n0, n1 in ((out.ds, self.ds, starts[0], (ends or self.ends())[0]),
+                                 (out.ss, self.ss, starts[1], (ends or self.ends())[1])):
+            for i in range(n0, n1):
+                buf.add(src.X[i], src.Uc[i], src.X_next[i], src.crossed[i], src.trial[i])
+        return out
 
     def buffer(self, phase: str) -> PhaseBuffer:
         if phase == "DS":

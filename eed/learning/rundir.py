@@ -6,7 +6,7 @@ Layout of ``--out DIR``::
     DIR/trials/trial_0000.npz   one file per finished trial: transition samples per phase
                                 (ds_X, ds_U, ds_Xn, ds_crossed, ds_trial, ss_...) and the per-step
                                 log (log_* arrays: t, qpos, energies, predictions, phase ...;
-                                log_frame is the raw sensor frame, eed.learning.agent.FRAME_FIELDS;
+                                log_frame is the raw sensor frame, eed.observation.FRAME_FIELDS;
                                 log_pred_x_mean / log_pred_x_var the model's prediction of x_t
                                 made at t-1, NaN where no plan was used)
     DIR/trials/partial.npz      the trial in progress, rewritten every few seconds of samples, so
@@ -36,6 +36,7 @@ import numpy as np
 
 from eed.learning.config import LearnConfig
 from eed.learning.dataset import Dataset
+from eed.params import RobotParams
 
 
 def _atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
@@ -85,14 +86,14 @@ class RunDir:
         index = len(self.trial_files())
         os.replace(partial, self.trials / f"trial_{index:04d}.npz")
         with np.load(self.trials / f"trial_{index:04d}.npz") as data:
-            samples = float(data["log_t"].size) / 40.0 if "log_t" in data else 0.0
+            samples = float(data["log_t"].size) * RobotParams().dt if "log_t" in data else 0.0
         self.append_metrics({"trial": index, "samples_s": samples, "distance_m": float("nan"),
                              "success": False, "reason": "interrupted"})
         return True
 
-    def load_dataset(self, D: int, U_ss: int = 2) -> Dataset:
-        """All samples of the finished trials, in order (``U_ss``: SS controls, 3 with option L13)."""
-        ds = Dataset(D, U_ss)
+    def load_dataset(self, D: int) -> Dataset:
+        """All samples of the finished trials, in order."""
+        ds = Dataset(D)
         for f in self.trial_files():
             with np.load(f) as data:
                 ds.ds.extend_from(data, "ds")
@@ -159,9 +160,9 @@ class RunDir:
             os.fsync(fh.fileno())
 
     def save_models(self, models: dict[str, dict[str, np.ndarray]], trial: int | None = None) -> None:
-        """``models = {"ds": arrays, "ss": arrays}`` (each from ``TransitionModel.to_dict()``; "look":
-        ``LookaheadModel.to_dict()`` with deviation L14), as the
-        latest models and, with ``trial``, also as the models fitted after that trial."""
+        """``models = {"ds": arrays, "ss": arrays, ...}`` (each from the model's ``to_dict()``; other
+        keys: a control source's own models), as the latest models and, with ``trial``, also as the
+        models fitted after that trial."""
         self.models.mkdir(parents=True, exist_ok=True)
         for phase, arrays in models.items():
             _atomic_savez(self.models / f"{phase}.npz", arrays)
@@ -169,12 +170,13 @@ class RunDir:
                 _atomic_savez(self.models / f"trial_{trial:04d}_{phase}.npz", arrays)
 
     def load_models(self, trial: int | None = None) -> dict[str, dict[str, np.ndarray]]:
-        """The latest models, or those fitted after ``trial``."""
+        """The latest models, or those fitted after ``trial``: ``{key: arrays}``."""
         out = {}
-        for phase in ("ds", "ss", "look"):
-            name = f"{phase}.npz" if trial is None else f"trial_{trial:04d}_{phase}.npz"
-            f = self.models / name
-            if f.exists():
-                with np.load(f, allow_pickle=False) as data:
-                    out[phase] = {k: data[k] for k in data.files}
+        prefix = "" if trial is None else f"trial_{trial:04d}_"
+        for f in sorted(self.models.glob(f"{prefix}*.npz")):
+            key = f.stem[len(prefix):]
+            if trial is None and key.startswith("trial_"):
+                continue  # a per-trial file, not one of the latest models
+            with np.load(f, allow_pickle=False) as data:
+                out[key] = {k: data[k] for k in data.files}
         return out

@@ -22,6 +22,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from eed.observation import SensorFrame
+from eed.params import RobotParams
 
 
 class Agent(Protocol):
@@ -60,7 +61,7 @@ class TrialResult:
 
     @property
     def samples_s(self) -> float:
-        return self.steps / 40.0
+        return self.steps / RobotParams().f_control
 
     def metrics(self) -> dict:
         return {"samples_s": self.samples_s, "distance_m": round(self.distance_m, 4),

@@ -42,6 +42,8 @@ class Variant:
     overrides: dict = field(default_factory=dict)
     paper: str = ""
     """The paper's value for this variant, as printed (text or figure caption)."""
+    retired: str = ""
+    """The retired options (deviation rows) it uses: its measured rows are kept, it runs no more."""
 
 
 @dataclass(frozen=True)
@@ -87,99 +89,44 @@ CROSS = (("v0.3", "0.7", "models learned at 0.3 m/s walking at 0.7 m/s", "> 75 %
 CROSS_TRIALS = 5
 """Fig. 10 caption: "average walking distance over five trials"."""
 
-# Issue 5's "learning must add value": ours vs No pMPC on the same seeds in the harder conditions the
-# issue names (all three, fixed before any outcome of this sweep was seen). Not a figure of the paper.
+# Does learning add value? Ours vs No pMPC on the same seeds in three harder conditions (fixed before
+# any outcome of the sweep was seen) and on flat ground. Not a figure of the paper; each method was
+# registered with its expected effect before its sweep.
 VALUE_CONDITIONS = (
     ("v0.7", "v_p = 0.7 m/s", {"speed": "0.7"}),
     ("rough15", "0-15 mm terrain (10 m walks, as Fig. 9)", {"terrain": "rough15", "target_distance": 10.0}),
     ("damp3", "springs damped 3x less (0.468 N m s/rad)", {"spring_damping": 0.468}),
-    # not a harder condition: issue 5's flat-ground target (>= 90 % of seeds after <= 120 s), measured
-    # the same paired way (added 12:12 UTC)
     ("flat", "flat ground, default replica (the 90 % target)", {}),
 )
+_LOOK = {"ds_lookahead": 16, "plan_phases": "ds"}
+_LOOKDITHER = {**_LOOK, "explore_noise": 0.5}
 VALUE_METHODS = (
     ("nopmpc", "No pMPC (u* applied)", {"control_space": "none"}),
     ("ours", "Ours (paper-faithful)", {}),
     ("fixed", "Ours, --fit fixed-lengthscales (L7)", {"fit": "fixed-lengthscales"}),
-    # added at 12:10 UTC before any of its outcomes, after `eed diagnose --sensitivity` showed the 9-D
-    # model's response to the swing controls has a coin-flip sign while TDE2's (with rates) is right
     ("tde2ss", "TDE2 state, planning in SS only (L8)", {"state": "tde2", "plan_phases": "ss"}),
-    # added at 14:16 UTC (session 3) before any of their sweep outcomes, after the falls of No pMPC on
-    # 0-15 mm ground and with damping / 3 were found to end with the torso pitched over (1.5-2.2 rad)
-    # while the swing controls barely move the torso (model_quality.md section 8): the support hip
-    # becomes a planned SS control and the SS loss gains a torso term (weight 1 = the two swing terms')
     ("torso", "Ours + support-hip control and torso term (L12, L13)",
      {"ss_torso_control": True, "ss_torso_weight": 1.0}),
     ("tde2sstorso", "TDE2, SS only, + support-hip control and torso term (L8, L12, L13)",
      {"state": "tde2", "plan_phases": "ss", "ss_torso_control": True, "ss_torso_weight": 1.0}),
-    # added at 16:47 UTC (session 4) before any of their sweep outcomes (one pilot run, seed 0 on 0-15 mm,
-    # was looked at), after the replica-as-model oracle gained +30-40 points only when each kick was
-    # scored over 16 steps across the lift-off with u* in SS: the kick from a learned model of those
-    # 16 step losses (L14), SS u* (L8 'ds'); 'lookdither' also dithers the learning trials' kicks (L11)
-    ("look", "DS kick from the learned 16-step loss model, u* in SS (L8, L14)",
-     {"ds_lookahead": 16, "plan_phases": "ds"}),
-    ("lookdither", "as look, learning trials' kicks dithered by +-0.5 delta (L8, L11, L14)",
-     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5}),
-    # added at 17:21 UTC (session 4) after the look/lookdither sweep at 120 s (rough15 18/30, +23 pp),
-    # before any of its outcomes: the oracle's success grew with the horizon (H = 3, 8, 16: 6, 16, 23
-    # of 30), so the same with 24 steps (600 ms)
+    ("look", "DS kick from the learned 16-step loss model, u* in SS (L8, L14)", _LOOK),
+    ("lookdither", "as look, learning trials' kicks dithered by +-0.5 delta (L8, L11, L14)", _LOOKDITHER),
     ("lookdither24", "as lookdither with a 24-step (600 ms) lookahead (L8, L11, L14)",
-     {"ds_lookahead": 24, "plan_phases": "ds", "explore_noise": 0.5}),
-    # added at 17:49 UTC (session 4) before any of its outcomes, after `eed diagnose --lookahead` found
-    # lookdither's chosen kick on the upper edge of the state-aware box (u* + delta, a softer kick) in
-    # 71-78 % of the DS states of 4 seeds, and the replica-as-model oracle's on a bound in 50 %: the
-    # same kick model searching the whole actuator range (the "standard pMPC" box of Sec. V-A2)
+     {**_LOOKDITHER, "ds_lookahead": 24}),
     ("lookfull", "as lookdither, the kick searched over the actuator range (L8, L11, L14, 'full')",
-     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "control_space": "full"}),
-    # added at 19:15 UTC (session 5) before any of their outcomes (no pilot looked at), after lookfull
-    # walked less than lookdither (14/60 vs 30/60 on 0-15 mm) although its chosen kicks sat on the box
-    # edge: a kick far from the data has a predicted loss that reverts to the prior mean, so where every
-    # sampled kick looks bad an unexplored one looks good (choosing by the mean alone is optimistic).
-    # 'lookpess' picks the kick by mean + 1 std of the summed loss (L15); 'lookwidepess' does so in a
-    # box twice as wide, u* +- 2 delta (L15), its learning trials' dither clipped into that box
+     {**_LOOKDITHER, "control_space": "full"}),
     ("lookpess", "as lookdither, the kick chosen by mean + 1 std of the predicted loss (L8, L11, L14, L15)",
-     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "look_risk": 1.0}),
+     {**_LOOKDITHER, "look_risk": 1.0}),
     ("lookwidepess", "as lookpess, the kick searched in u* +- 2 delta (L8, L11, L14, L15)",
-     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "look_risk": 1.0, "look_width": 2.0}),
-    # added at 22:20 UTC on 2026-12-19 (session 7) before any closed-loop outcome, for fresh seeds
-    # 40-59 beside lookdither and No pMPC: the L14 model's kick choice on 0-15 mm ground loses 0.37 of
-    # the 16-step loss to the best of 9 kicks, not reduced by M = 200-400, ensembles, half the data or
-    # the feet's height difference as an input, while a replica that does not see the tiles ahead
-    # loses only 0.04-0.10 (model_quality.md section 10); with the TDE2 state (rates) as its input the
-    # model's regret was 0.21-0.40 on three pilot runs (seeds 20-22, against 0.22-0.78 with the 9-D state)
+     {**_LOOKDITHER, "look_risk": 1.0, "look_width": 2.0}),
     ("looktde2", "as lookdither, TDE2 state (with rates) as the kick model's input (L8, L11, L14)",
-     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "state": "tde2"}),
-    # added at 22:48 UTC on 2026-12-19 (session 7) after looktde2's outcome (+2 over lookdither on
-    # seeds 40-59) and before any outcome of its own (no pilot): the replica-as-model kick, blind to
-    # the tiles, keeps nearly all of the clairvoyant oracle's gain, so a model of the loss from a
-    # fuller state should too; the standard state (rates, hip height and speeds, spring deflections)
-    # is the fullest of the three. Seeds 40-59, paired with lookdither and No pMPC there
+     {**_LOOKDITHER, "state": "tde2"}),
     ("lookstd", "as lookdither, the standard state (16-D) as the kick model's input (L8, L11, L14)",
-     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "state": "standard"}),
-    # added at 08:15 UTC on 2026-12-20 (session 11) before any of its outcomes (no pilot): at the DS
-    # states of the evaluation walks of lookdither seeds 40-43 (0-15 mm), the learned kick model picks
-    # the box's soft edge u* + delta in 87 % of the states (first written as 91 %, a miscount) and its
-    # choice's regret on the replica (0.61) is no smaller than that of always kicking u* + delta (0.58).
-    # So: does the learned model do more than a fixed softer kick? The same seeds as nopmpc and
-    # lookdither, no learning (ablation L16)
+     {**_LOOKDITHER, "state": "standard"}),
     ("softkick", "u* + delta as the DS kick, u* in SS, no learning (ablation L16)",
      {"control_space": "none", "ustar_kick_offset": 1.0}),
-    # added at 08:17 UTC on 2026-12-20 (session 11) before any of its outcomes and before softkick's
-    # (no pilot): the same look at lookdither seeds 40-43 found ~90 % of its planned DS kicks in the
-    # top quarter of the box (the model's choices sit at u* + delta, the dither is +-0.5 delta), while
-    # the replica's best kick lies below that in half of the states; a per-state linear trend of the
-    # replica's loss over the kicks would pick with regret 0.34 against the model's 0.61. So the
-    # learning trials also draw a quarter of the DS kicks uniformly from the box (L17, epsilon = 0.25)
     ("lookexplore", "as lookdither, a quarter of the learning trials' DS kicks uniform in the box (L8, L11, L14, L17)",
-     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "look_explore": 0.25}),
-    # added at 03:37 UTC on 2026-12-23 (session 12) before any of their outcomes (no pilot): a best-kick
-    # ceiling (eed.learning.kick_ceiling) finds that, given the replica's clean 9-kick loss curves at
-    # 1 498 DS states of 20 lookdither walks (seeds 40-59, 0-15 mm), no predictor of the curve from the
-    # energy state, the sensor frame or the full simulator state picks the kick at a held-out walk's
-    # states much better than always kicking u* + delta (regret 0.39-0.46 against 0.43; each state's own
-    # quadratic trend: 0.13). So what a kick model can learn there is little more than a bias; is a
-    # bias beyond the box (u* + c delta, c > 1) worth more than c = 1? Seeds 0-19 of 0-15 mm ground,
-    # paired with No pMPC and softkick there; a measurement of the replica, not a method (L16)
+     {**_LOOKDITHER, "look_explore": 0.25}),
     ("softkick15", "u* + 1.5 delta as the DS kick, u* in SS, no learning (ablation L16)",
      {"control_space": "none", "ustar_kick_offset": 1.5}),
     ("softkick2", "u* + 2 delta as the DS kick, u* in SS, no learning (ablation L16)",
@@ -187,8 +134,12 @@ VALUE_METHODS = (
     ("softkick3", "u* + 3 delta as the DS kick, u* in SS, no learning (ablation L16)",
      {"control_space": "none", "ustar_kick_offset": 3.0}),
 )
+"""(name, label, LearnConfig fields) of every method of the value sweep."""
+VALUE_RETIRED = {"fixed": "L7", "torso": "L12, L13", "tde2sstorso": "L12, L13", "lookpess": "L15",
+                 "lookwidepess": "L15", "lookexplore": "L17"}
+"""Methods whose options are retired: their committed rows are kept and shown, they run no more."""
 VALUE = Experiment("value", "Learning adds value? Ours vs No pMPC on the same seeds", tuple(
-    Variant(f"{m}-{c}", f"{mlabel}; {clabel}", {**mo, **co})
+    Variant(f"{m}-{c}", f"{mlabel}; {clabel}", {**mo, **co}, retired=VALUE_RETIRED.get(m, ""))
     for c, clabel, co in VALUE_CONDITIONS for m, mlabel, mo in VALUE_METHODS), checkpoints=(480.0,))
 VALUE_TRIALS = 3
 """Evaluation walks per attempt with its final models: the closing evaluation (trial 10 000) and
@@ -229,9 +180,15 @@ def attempts(experiment: Experiment, runs: Path, n: int, samples_s: float, quick
     if n < 1:
         raise ValueError(f"--attempts must be >= 1, got {n}")
     kw = base_config(experiment, samples_s, quick)
+    asked = [v for v in variants or () if v.retired]
+    if asked:
+        from eed.learning.config import RETIRED_AT
+
+        raise ValueError(f"{', '.join(v.name for v in asked)}: uses retired options ({asked[0].retired}); "
+                         f"its measured rows stay in {experiment.name}.csv, its code is at commit {RETIRED_AT}")
     out = []
     for seed in range(n):
-        for v in variants or experiment.variants:
+        for v in [v for v in variants or experiment.variants if not v.retired]:
             cfg = LearnConfig(**{**kw, **v.overrides, "seed": seed})
             out.append(Attempt(experiment.name, v.name, seed, str(runs / v.name / f"seed_{seed}"), cfg))
     return out
@@ -249,6 +206,7 @@ def learn_task(run_dir: str, config_json: str) -> dict:
     """Run (or resume, or skip if finished) one attempt; returns its summary (``Learner.run()``)."""
     from eed.learning.mbrl import Learner
     from eed.learning.rundir import RunDir
+    from eed.options import controls
 
     path = Path(run_dir)
     config = LearnConfig.from_json(config_json)
@@ -258,7 +216,7 @@ def learn_task(run_dir: str, config_json: str) -> dict:
             raise ValueError(f"{path} holds a finished run with another config:\n{saved}\nwanted:\n{config}")
         return json.loads((path / "summary.json").read_text())
     resume = (path / "config.json").exists()
-    learner = Learner(config, RunDir(path), progress=False, resume=resume)
+    learner = Learner(config, RunDir(path), progress=False, resume=resume, controls=controls(config))
     summary = learner.run()
     if not (path / "summary.json").exists():  # a Learner that does not write it itself
         (path / "summary.json").write_text(json.dumps(summary, indent=1))
@@ -292,19 +250,20 @@ def evaluate_task(run_dir: str, trial: int | None, n: int, overrides_json: str, 
     fresh trials without learning (evaluation trials ``seed_offset ...``; 10 000 is the closing
     evaluation's), under the run's config with ``overrides`` (e.g. another speed); cached in
     ``<run_dir>/reproduce/<cache_name>.json``."""
-    from eed.learning.cli_evaluate import load_models
-    from eed.learning.mbrl import evaluate_models, make_env
+    from eed.learning.mbrl import evaluate_models, load_models, make_env
     from eed.learning.rundir import RunDir
+    from eed.options import controls
 
     cache = _cache(run_dir, cache_name)
     if cache.exists():
         return json.loads(cache.read_text())
     rd = RunDir(run_dir)
     config = dataclasses.replace(rd.config(), **json.loads(overrides_json))
-    models = load_models(rd, trial)
+    source = controls(config)
+    models = load_models(rd, source, trial)
     if not models and config.control_space != "none":
         raise FileNotFoundError(f"{run_dir}: no models saved for trial {trial}")
-    result = evaluate_models(config, models, make_env(config), n=n, seed_offset=seed_offset)
+    result = evaluate_models(config, models, make_env(config), n=n, seed_offset=seed_offset, controls=source)
     if "success_rate" not in result:
         result["success_rate"] = float(result["success"])
         result["distances_m"] = [result["distance_m"]]

@@ -20,6 +20,7 @@ import numpy as np
 
 from eed.reproduce import experiments as ex
 from eed.reproduce import tables
+from eed.params import RobotParams
 
 
 def _plt():
@@ -251,7 +252,7 @@ def swing_samples(run_dirs: list[str], early_s: float, late_s: float) -> dict:
             with np.load(f) as z:
                 x, phase = z["log_x"], z["log_phase"]
             # Interpretation P2: each step is early / late by the cumulative sample time at that step
-            cum = offset + np.arange(1, len(phase) + 1) / 40.0
+            cum = offset + np.arange(1, len(phase) + 1) * RobotParams().dt
             offset = cum[-1] if len(cum) else offset
             ss = phase == 1
             psi_sup, theta_T, phi_swg, psi_swg = (x[:, i] for i in idx)

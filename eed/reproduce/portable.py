@@ -13,7 +13,7 @@ Two libraries pick their code by the CPU at run time:
 as the AVX2 VMs on which the committed rows were measured (AMD Zen 1 and Zen 3, which agree with
 each other): NumPy's AVX-512 loops off, and numba's kernels for ``znver3`` with the host's features
 less every AVX-512 one. ``scripts/portable.sh CMD...`` runs a command with them. Measured on an AMD
-Zen 5 (session 13): a lookdither run (seed 40, 0-15 mm) and a Fig. 9 attempt (seed 0, 0-10 mm,
+Zen 5: a lookdither run (seed 40, 0-15 mm) and a Fig. 9 attempt (seed 0, 0-10 mm,
 480 s, 52 trials) repeat their Zen 3 rows exactly with these settings and do not without them.
 OpenBLAS's kernel choice (``OPENBLAS_CORETYPE``) made no difference in those checks.
 """
@@ -21,7 +21,7 @@ OpenBLAS's kernel choice (``OPENBLAS_CORETYPE``) made no difference in those che
 from __future__ import annotations
 
 NUMBA_CPU_NAME = "znver3"
-"""The CPU the pMPC kernels are compiled for: the Zen 3 VM of the committed rows (session 12)."""
+"""The CPU the pMPC kernels are compiled for: the Zen 3 VM of the committed rows."""
 
 NUMPY_DISABLED = ("X86_V4", "AVX512F", "AVX512CD", "AVX512_SKX", "AVX512_CLX", "AVX512_CNL",
                   "AVX512_ICL", "AVX512_SPR")

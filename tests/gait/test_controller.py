@@ -117,10 +117,6 @@ def test_task_command_uses_u_for_the_controlled_joint_and_holds_the_rest():
     assert act.psi_sup_dot == ss.psi_sup_dot
     act = ctl.task_command(GaitPhase("DS", LEFT), m, [-3.0], phi_act=[15 * DEG, 17 * DEG])
     assert act.phi_swg_dot == pytest.approx(10.0 * (14 - 17) * DEG)
-    # option L13: a third SS control replaces the torso hold on the support hip, nothing else
-    three = ctl.task_command(GaitPhase("SS", LEFT), m, [2.0, -1.0, 0.7], phi_act=[15 * DEG, 17 * DEG])
-    assert (three.phi_swg_dot, three.psi_swg_dot, three.psi_sup_dot) == (2.0, -1.0, 0.7)
-    assert three.phi_sup_dot == pytest.approx(10.0 * (14 - 15) * DEG)
     with pytest.raises(ValueError):
         ctl.task_command(GaitPhase("DS", LEFT), m, [-3.0, 0.0, 0.0], joint)
     with pytest.raises(ValueError, match="phi_act"):
@@ -192,9 +188,9 @@ frames = st.builds(
 
 
 @given(frames, st.sampled_from(["DS", "SS"]), st.sampled_from([LEFT, RIGHT]),
-       st.lists(st.floats(-50, 50), min_size=3, max_size=3), st.booleans())
-def test_commands_always_within_limits_and_joint_safe(frame, phase, support, u, torso_control):
-    u = u[:1] if phase == "DS" else (u if torso_control else u[:2])
+       st.lists(st.floats(-50, 50), min_size=2, max_size=2))
+def test_commands_always_within_limits_and_joint_safe(frame, phase, support, u):
+    u = u[:1] if phase == "DS" else u
     out = ctl.control(frame, GaitPhase(phase, support), u)
     assert out.shape == (4,) and np.all(np.abs(out) <= R.u_max)
     lo, hi = joint_limits(R)
@@ -230,3 +226,21 @@ def test_passing_the_measurements_in_changes_nothing(frame, phase, support, u):
     gp = GaitPhase(phase, support)
     assert np.array_equal(ctl.control(frame, gp, u, measured=measure(frame, support)),
                           ctl.control(frame, gp, u))
+
+
+@given(frames, st.sampled_from(["DS", "SS"]), st.sampled_from([LEFT, RIGHT]),
+       st.lists(st.floats(-50, 50), min_size=2, max_size=2))
+def test_command_returns_the_task_control_its_clamped_actuator_commands_amount_to(frame, phase, support, u):
+    """The control a transition records is what went out: Eq. (34)-(35) rates of the clamped
+    commands, the planner's u itself wherever the clamp left it alone."""
+    u = np.array(u[:1] if phase == "DS" else u)
+    gp = GaitPhase(phase, support)
+    out = ctl.command(frame, gp, u)
+    np.testing.assert_array_equal(out.actuators, ctl.control(frame, gp, u))
+    leg = support if phase == "DS" else 1 - support
+    twin = kinematics.task_rates_from_local(*out.actuators[2 * leg: 2 * leg + 2])
+    np.testing.assert_allclose(out.u, twin[:u.size], atol=1e-12)
+    raw = ctl.actuator_velocities(ctl.task_command(gp, measure(frame, support), u,
+                                                   phi_act=ctl.actuator_inner_angles(frame)), support)
+    if np.array_equal(raw[2 * leg: 2 * leg + 2], out.actuators[2 * leg: 2 * leg + 2]):
+        np.testing.assert_allclose(out.u, u, atol=1e-9)  # the clamp left this leg alone

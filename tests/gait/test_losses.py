@@ -74,21 +74,6 @@ def test_ss_spec_equals_the_plain_eq23(phi, psi, theta_T, psi_sup_w):
                                rtol=1e-12)
 
 
-@given(st.floats(10 * DEG, 40 * DEG), st.floats(-0.4, 0.4), st.floats(-0.6, 0.6), st.floats(0.1, 3.0),
-       st.lists(st.floats(-0.3, 0.3), min_size=3, max_size=3))
-def test_torso_term_option_adds_exactly_one_weighted_term(phi, psi, theta_T, w, psi_sup_w):
-    # deviation L12: Eq. (23) plus -w exp(-|theta_T* - theta_T|), theta_T* = -5 deg
-    plain = L.ss_loss_spec(TDE2State, psi_sup_w)
-    spec = L.ss_loss_spec(TDE2State, psi_sup_w, torso_weight=w)
-    assert spec.weights.tolist() == [0.5, 0.5, w] and spec.C.shape == (3, TDE2State.dim())
-    x = vec(TDE2State, phi_swg=phi, psi_swg=psi, theta_T=theta_T, E_g=50.0)
-    np.testing.assert_allclose(L.evaluate(spec, x),
-                               L.evaluate(plain, x) - w * math.exp(-abs(-5 * DEG - theta_T)), rtol=1e-12)
-    assert L.ss_loss_spec(TDE2State, psi_sup_w, torso_weight=0.0).weights.tolist() == [0.5, 0.5]
-    with pytest.raises(ValueError):
-        L.ss_loss_spec(TDE2State, psi_sup_w, torso_weight=-w)
-
-
 def test_ss_loss_by_hand():
     # phi error 0.1, world psi error 0.2 - 0.05 - 0.1 = 0.05
     got = L.ss_loss(0.5, 0.2, 0.4, 0.05, 0.1)

@@ -77,51 +77,27 @@ def test_ss_problem_forecasts_the_support_leg_one_step_per_horizon_step():
         pb.step_problem("flight", x, EnergyState, 0.0)
 
 
-@given(st.floats(5 * DEG, 40 * DEG), st.floats(-0.5, 0.5), st.floats(-1.0, 1.0), st.floats(-2.0, 2.0),
-       st.sampled_from(["state-aware", "full", "none"]), st.floats(0.0, 3.0))
-def test_torso_control_box_appends_a_feasible_support_hip_control(phi_sup, psi_sup, theta_T, rate, mode,
-                                                                  delta):
-    # deviation L13: the SS box gains a third column around the torso hold, inside the support
-    # leg's actuator budget left by its length hold; the swing columns are untouched
-    from eed.gait.controller import ss_holds
-
-    x = vec(EnergyState, phi_swg=16 * DEG, psi_swg=0.1, phi_sup=phi_sup, psi_sup=psi_sup,
-            theta_T=theta_T, E_g=52.0)
-    plain = pb.step_problem("SS", x, EnergyState, rate, H=3, mode=mode, delta=delta)
-    prob = pb.step_problem("SS", x, EnergyState, rate, H=3, mode=mode, delta=delta, torso_control=True)
-    np.testing.assert_array_equal(prob.box.lo[:, :2], plain.box.lo)
-    np.testing.assert_array_equal(prob.box.hi[:, :2], plain.box.hi)
-    phi_hold, hold = ss_holds(phi_sup, theta_T)
-    A = R.u_max - abs(phi_hold)
-    lo, hi = prob.box.lo[:, 2], prob.box.hi[:, 2]
-    assert np.all(lo <= hi) and np.all(np.abs(lo) <= A + 1e-12) and np.all(np.abs(hi) <= A + 1e-12)
-    np.testing.assert_allclose(prob.box.u_star[:, 2], hold)
-    if mode == "state-aware":
-        np.testing.assert_allclose(lo, np.clip(hold - delta, -A, A))
-        np.testing.assert_allclose(hi, np.clip(hold + delta, -A, A))
-    elif mode == "none":
-        np.testing.assert_allclose(lo, np.clip(hold, -A, A))
-        np.testing.assert_array_equal(lo, hi)
-    u = pb.theoretical_control("SS", x, EnergyState, rate, torso_control=True)
-    assert u.shape == (3,)
-
-
 @given(st.sampled_from(["DS", "SS"]), st.floats(5 * DEG, 40 * DEG), st.floats(-0.5, 0.5), st.floats(-0.3, 0.3),
        st.floats(40.0, 60.0), st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.integers(1, 4),
-       st.sampled_from(["state-aware", "full", "none"]), st.floats(0.0, 3.0), st.booleans(),
+       st.sampled_from(["state-aware", "full", "none"]), st.floats(0.0, 3.0),
        st.one_of(st.none(), st.floats(5 * DEG, 40 * DEG)))
-def test_step_box_is_step_problems_box(phase, phi_sup, psi_sup, theta_T, E_g, E_T, rate, H, mode, delta,
-                                       torso_control, phi_act):
-    # the command's box is computed without the loss (step_box); it must be the problem's box, exactly
+def test_the_box_without_the_loss_is_the_problems_box(phase, phi_sup, psi_sup, theta_T, E_g, E_T, rate, H, mode,
+                                                      delta, phi_act):
+    # a control step's box is computed without the loss (with_loss=False); it must be the problem's box
     x = vec(EnergyState, phi_swg=16 * DEG, psi_swg=0.1, phi_sup=phi_sup, psi_sup=psi_sup, theta_T=theta_T,
             E_g=E_g, E_T=E_T)
-    kw = dict(H=H, mode=mode, delta=delta, phi_sup_act=phi_act, torso_control=torso_control)
-    box = pb.step_box(phase, x, EnergyState, rate, **kw)
-    full = pb.step_problem(phase, x, EnergyState, rate, **kw).box
-    for a, b in ((box.lo, full.lo), (box.hi, full.hi), (box.u_star, full.u_star)):
+    kw = dict(H=H, mode=mode, delta=delta, phi_sup_act=phi_act)
+    light = pb.step_problem(phase, x, EnergyState, rate, with_loss=False, **kw)
+    full = pb.step_problem(phase, x, EnergyState, rate, **kw)
+    assert light.loss is None and full.loss is not None
+    for a, b in ((light.box.lo, full.box.lo), (light.box.hi, full.box.hi), (light.box.u_star, full.box.u_star)):
         np.testing.assert_array_equal(a, b)
+    if phase == "SS":
+        np.testing.assert_array_equal(light.reference, full.reference)
+    else:
+        assert light.reference is None and full.reference is None
     with pytest.raises(ValueError):
-        pb.step_box("flight", x, EnergyState, 0.0)
+        pb.step_problem("flight", x, EnergyState, 0.0, with_loss=False)
 
 
 @pytest.mark.smoke

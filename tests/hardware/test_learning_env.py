@@ -279,7 +279,8 @@ def test_the_loop_does_not_wait_for_a_plan_slowed_past_the_next_frame(monkeypatc
     background, where that step takes u* and counts as a late plan."""
     from eed.learning.agent import WalkingAgent
     from eed.learning.config import LearnConfig
-    from eed.learning.mbrl import fit_models, make_env, reset_kwargs, trial_seed
+    from eed.learning.mbrl import fit_models, make_env
+    from eed.learning.starts import reset_kwargs, trial_seed
     from eed.learning.trial import run_trial
 
     from eed.planner import fast

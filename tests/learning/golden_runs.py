@@ -52,12 +52,13 @@ def record(name: str, overrides: dict | None = None) -> dict[str, np.ndarray]:
     from eed.learning.config import LearnConfig
     from eed.learning.mbrl import Learner
     from eed.learning.rundir import RunDir
+    from eed.options import controls
 
     fields = {**SHORT, **(RUNS[name] if overrides is None else overrides)}
     config = LearnConfig(**fields)
     steps: list[dict] = []
     with tempfile.TemporaryDirectory() as tmp:
-        learner = Learner(config, RunDir(Path(tmp) / name), progress=False,
+        learner = Learner(config, RunDir(Path(tmp) / name), progress=False, controls=controls(config),
                           on_step=lambda rec: steps.append({k: rec[k] for k in KEYS}))
         learner.run()
     return {k: np.array([s[k] for s in steps]) for k in KEYS}

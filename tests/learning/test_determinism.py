@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from eed.learning.config import LearnConfig
-from eed.learning.mbrl import Learner, planner_options
+from eed.learning.mbrl import Learner
+from eed.learning.ahead import planner_options
 from eed.learning.rundir import RunDir
 
 

@@ -197,7 +197,8 @@ class _SendsEarly:
 def _agent_after_one_trial(**agent_options):
     """``(cfg, env, agent)``: an agent with models fitted on one 3 s exploration trial of the replica."""
     from eed.learning.agent import WalkingAgent
-    from eed.learning.mbrl import fit_models, make_env, reset_kwargs, trial_seed
+    from eed.learning.mbrl import fit_models, make_env
+    from eed.learning.starts import reset_kwargs, trial_seed
     from eed.learning.trial import run_trial
 
     cfg = LearnConfig(samples_s=3.0, seed=1, max_trial_s=3.0)
@@ -209,13 +210,13 @@ def _agent_after_one_trial(**agent_options):
 
 
 def test_a_robot_with_send_now_gets_the_command_before_the_ahead_plan():
-    from eed.learning.mbrl import reset_kwargs, trial_seed
+    from eed.learning.starts import reset_kwargs, trial_seed
     from eed.learning.trial import run_trial
 
     cfg, env, agent = _agent_after_one_trial()
     events = []
-    plan = agent._plan_ahead
-    agent._plan_ahead = lambda *a, **k: (events.append("plan"), plan(*a, **k))[1]
+    start = agent.ahead.start
+    agent.ahead.start = lambda job: (events.append("plan"), start(job))[1]
     run_trial(_SendsEarly(env, events), agent, trial=1, seed=trial_seed(cfg, 1), target_distance=20.0,
               max_steps=40, reset_kwargs=reset_kwargs(cfg, trial_seed(cfg, 1)))
     assert events.count("plan") > 10
@@ -235,7 +236,8 @@ class _DueNow(_SendsEarly):
 
 
 def test_a_robot_with_plan_until_bounds_the_ahead_plan():
-    from eed.learning.mbrl import planner_options, reset_kwargs, trial_seed
+    from eed.learning.ahead import planner_options
+    from eed.learning.starts import reset_kwargs, trial_seed
     from eed.learning.trial import run_trial
 
     cfg, env, agent = _agent_after_one_trial(pmpc_options=planner_options(False))  # no deadline of its own
@@ -283,24 +285,38 @@ def test_background_partial_write_skips_while_busy_and_never_outlives_the_trial(
     assert not (rd.trials / "partial.npz").exists()
 
 
-def test_the_agent_measures_a_frame_once_per_support_leg(monkeypatch):
-    import dataclasses
-
+def test_the_agent_measures_a_frame_once_per_step_unless_the_support_leg_changes(monkeypatch):
+    """observe() measures the next frame with the step's support leg; act() on that frame, and the
+    termination check, take it from there; only a phase switch that swaps the support leg (DS -> SS)
+    measures the frame again, with the new support leg."""
     from eed.learning import agent as agent_module
-    from eed.sim.env import WalkerEnv
+    from eed.learning.mbrl import make_env
+    from eed.learning.starts import reset_kwargs, trial_seed
     from eed.states import measure
 
+    cfg = LearnConfig(seed=0, control_space="none")
+    env = make_env(cfg)
     calls = []
     monkeypatch.setattr(agent_module, "measure", lambda f, s, r: (calls.append(s), measure(f, s, r))[1])
-    agent = agent_module.WalkingAgent(LearnConfig(seed=0))
-    frame = WalkerEnv().reset(seed=0)
-    m = agent.measure(frame, 0)
-    assert agent.measure(frame, 0) is m and calls == [0]  # the same frame and leg: remembered
-    assert agent.measure(frame, 1).P_z == measure(frame, 1).P_z and calls == [0, 1]  # the other leg
-    copy = dataclasses.replace(frame)  # an equal frame that is another object: measured again
-    assert agent.measure(copy, 1).P_z == measure(frame, 1).P_z and calls == [0, 1, 1]
-    m0 = agent.measure(frame, 0)  # only the last one is remembered
-    assert m0 is not m and calls == [0, 1, 1, 0] and np.array_equal(m0.E, m.E)
+    agent = agent_module.WalkingAgent(cfg, explore=False)
+    frame = env.reset(seed=trial_seed(cfg, 0), **reset_kwargs(cfg, trial_seed(cfg, 0)))
+    agent.begin_trial(frame, 0)
+    calls.clear()
+    swaps = 0
+    for _ in range(120):
+        before = agent.tracker.state.support
+        n0 = len(calls)
+        command = agent.act(frame)
+        swapped = agent.tracker.state.support != before
+        swaps += swapped
+        frame = env.step(command)
+        agent.observe(frame)
+        P_z, _ = agent.com_from_support(frame)
+        assert P_z == measure(frame, agent.tracker.state.support).P_z
+        # the first step measures its frame; then one measurement per step, two where the support swapped
+        expected = 2 if n0 == 0 else 1 + swapped
+        assert len(calls) - n0 == expected, (len(calls) - n0, swapped)
+    assert swaps >= 2
 
 
 class _RealTime(_SendsEarly):
@@ -315,7 +331,7 @@ class _RealTime(_SendsEarly):
 
 
 def test_a_background_plan_that_fails_stops_the_loop_and_is_not_lost():
-    from eed.learning.mbrl import reset_kwargs, trial_seed
+    from eed.learning.starts import reset_kwargs, trial_seed
     from eed.learning.trial import run_trial
 
     cfg, env, agent = _agent_after_one_trial()
@@ -331,7 +347,7 @@ def test_a_background_plan_that_fails_stops_the_loop_and_is_not_lost():
 
 
 def test_background_plans_are_finished_before_the_next_trial_and_used_when_ready():
-    from eed.learning.mbrl import reset_kwargs, trial_seed
+    from eed.learning.starts import reset_kwargs, trial_seed
     from eed.learning.trial import run_trial
 
     cfg, env, agent = _agent_after_one_trial()
@@ -343,23 +359,24 @@ def test_background_plans_are_finished_before_the_next_trial_and_used_when_ready
     assert sum(used) > 10 and not any(u and late for u, late in zip(used, r.log["plan_late"]))
     assert sum(r.log["plan_late"]) == agent.plans_late
     agent.begin_trial(env.reset(seed=5), trial=2)  # waits for the last plan of trial 1
-    assert agent._plan_job is None and agent._plan_pool._work_queue.empty()
+    assert agent.ahead._job is None and agent.ahead._pool._work_queue.empty()
     agent.close()
-    assert agent._plan_pool is None
+    assert agent.ahead._pool is None
 
 
 def test_a_late_background_plan_is_logged_with_its_wait_and_run_time_once_it_has_ended():
     import concurrent.futures
 
-    from eed.learning.agent import _late_plan_fields, _Pending
+    from eed.learning.ahead import Plan, ThreadedAhead
 
+    _late_plan_fields = ThreadedAhead().record
     assert _late_plan_fields(None) == {"plan_late": False, "late_plan_wait_ms": pytest.approx(np.nan, nan_ok=True),
                                        "late_plan_ms": pytest.approx(np.nan, nan_ok=True), "late_plan_evals": -1}
     running = concurrent.futures.Future()
     f = _late_plan_fields(running)
     assert f["plan_late"] and np.isnan(f["late_plan_ms"]) and f["late_plan_evals"] == -1
     done = concurrent.futures.Future()
-    done.set_result(_Pending(phase="SS", support=0, u=np.zeros(2), means=np.zeros((4, 9)), covs=np.zeros((4, 9, 9)),
+    done.set_result(Plan(phase="SS", support=0, u=np.zeros(2), means=np.zeros((4, 9)), covs=np.zeros((4, 9, 9)),
                              hit_bound=False, evaluations=7, elapsed=0.031, waited=0.004))
     f = _late_plan_fields(done)
     assert f == {"plan_late": True, "late_plan_wait_ms": pytest.approx(4.0), "late_plan_ms": pytest.approx(31.0),
@@ -370,7 +387,7 @@ def test_a_late_background_plan_is_logged_with_its_wait_and_run_time_once_it_has
 
 
 def test_a_late_background_plan_that_fails_is_raised_at_a_later_step():
-    from eed.learning.mbrl import reset_kwargs, trial_seed
+    from eed.learning.starts import reset_kwargs, trial_seed
     from eed.learning.trial import run_trial
 
     cfg, env, agent = _agent_after_one_trial()
@@ -396,17 +413,17 @@ class _Deferred:
     def __init__(self):
         self.calls = []
 
-    def submit(self, fn, *args):
+    def submit(self, fn, *args, **kwargs):
         import concurrent.futures
 
-        self.calls.append((fn, args))
+        self.calls.append((fn, args, kwargs))
         return concurrent.futures.Future()
 
 
 def test_a_background_plan_uses_the_gait_of_its_step_even_if_the_distance_changes_before_it_runs():
     import dataclasses
 
-    from eed.learning.mbrl import reset_kwargs, trial_seed
+    from eed.learning.starts import reset_kwargs, trial_seed
 
     cfg, env, agent = _agent_after_one_trial()
     agent.config = dataclasses.replace(cfg, speed="alternating")  # 0.3 m/s below 5 m, 0.7 from 5 m
@@ -414,10 +431,10 @@ def test_a_background_plan_uses_the_gait_of_its_step_even_if_the_distance_change
     agent.begin_trial(frame, 1)
     agent.plan_in_background = True
     pool = _Deferred()
-    agent._pool = lambda: pool
+    agent.ahead._executor = lambda: pool
     gaits = []
-    problem = agent._problem
-    agent._problem = lambda *a, **k: (gaits.append(k.get("gait") or agent.gait), problem(*a, **k))[1]
+    problem = agent._horizon_problem
+    agent._horizon_problem = lambda s, mu: (gaits.append(s.gait), problem(s, mu))[1]
     for _ in range(200):  # until a step plans (the first DS step has no plan: u* until one exists)
         command = agent.act(frame)
         if pool.calls:
@@ -426,15 +443,15 @@ def test_a_background_plan_uses_the_gait_of_its_step_even_if_the_distance_change
         agent.observe(frame)
     assert pool.calls, "no step planned"
     agent.distance = 7.0  # the loop moves on (alternating v_p: 0.7 m/s now) before the plan runs
-    fn, args = pool.calls[0]
-    fn(*args)
+    fn, args, kwargs = pool.calls[0]
+    fn(*args, **kwargs)
     assert gaits and gaits[-1].v_p == 0.3
 
 
 @settings(max_examples=30)
 @given(st.lists(st.floats(-50.0, 50.0, allow_nan=False), min_size=20, max_size=20))
 def test_frame_vector_round_trips(values):
-    from eed.learning.agent import frame_from_vector, frame_vector
+    from eed.observation import frame_from_vector, frame_vector
 
     v = np.array(values)
     frame = frame_from_vector(v, t=1.25)

@@ -386,7 +386,8 @@ def test_value_sweep_pairs_ours_with_no_pmpc_on_the_same_seeds(tmp_path):
     EVALS.clear()
     args = parse("value", "--attempts", "3", "--samples", "120", "--out", str(tmp_path), "--workers", "1")
     r = pipeline.run_target(args, "test", learn_fn=fake_learn, evaluate_fn=fake_value_evaluate)
-    assert len(CALLS) == 3 * len(ex.VALUE_CONDITIONS) * len(ex.VALUE_METHODS) and not r["failed"]
+    running = len(ex.VALUE_METHODS) - len(ex.VALUE_RETIRED)
+    assert len(CALLS) == 3 * len(ex.VALUE_CONDITIONS) * running and not r["failed"]
     # each attempt: the closing evaluation (trial 10 000) plus two walks from trial 10 001
     assert {e[3:] for e in EVALS} == {("value_extra", 2, 10_001)}
     s = r["summary"]["v0.7"]
@@ -399,7 +400,10 @@ def test_value_sweep_pairs_ours_with_no_pmpc_on_the_same_seeds(tmp_path):
     assert "6/9 = 67 % (3 seeds)" in md and "+67" in md
     cfgs = {a.variant: a.config for a in ex.attempts(ex.VALUE, tmp_path, 1, 120.0)}
     assert cfgs["ours-rough15"].target_distance == 10.0 and cfgs["ours-rough15"].terrain == "rough15"
-    assert cfgs["fixed-damp3"].fit == "fixed-lengthscales" and cfgs["fixed-damp3"].spring_damping == 0.468
+    assert "fixed-damp3" not in cfgs and cfgs["tde2ss-damp3"].spring_damping == 0.468
+    retired = [v for v in ex.VALUE.variants if v.name == "fixed-damp3"]
+    with pytest.raises(ValueError, match="retired options .L7.*99fe5bb"):
+        ex.attempts(ex.VALUE, tmp_path, 1, 120.0, variants=tuple(retired))
     assert cfgs["nopmpc-v0.7"].control_space == "none" and cfgs["nopmpc-v0.7"].speed == "0.7"
 
 
@@ -409,7 +413,7 @@ def test_variants_option_runs_only_the_chosen_and_rejects_unknown(tmp_path):
                  "--variants", "nopmpc-rough15,ours-rough15")
     r = pipeline.run_target(args, "test", learn_fn=fake_learn, evaluate_fn=fake_value_evaluate)
     assert sorted(Path(c).parent.name for c in CALLS) == ["nopmpc-rough15"] * 2 + ["ours-rough15"] * 2
-    assert r["attempts"] == {"planned": 2 * len(ex.VALUE.variants), "finished": 4}
+    assert r["attempts"] == {"planned": 2 * len([v for v in ex.VALUE.variants if not v.retired]), "finished": 4}
     bad = parse("value", "--out", str(tmp_path), "--variants", "ours-moon")
     with pytest.raises(ValueError, match="ours-moon"):
         pipeline.run_target(bad, "test", learn_fn=fake_learn, evaluate_fn=fake_value_evaluate)

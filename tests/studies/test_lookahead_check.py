@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 from scipy.stats import spearmanr
 
-from eed.learning import lookahead_check as lc
+from eed.studies import lookahead_check as lc
+from eed.options import controls
 from eed.learning.config import LearnConfig
 from eed.learning.rundir import RunDir
 
@@ -59,7 +60,7 @@ def test_check_scores_real_states_and_refuses_other_runs(tmp_path):
 
     cfg = LearnConfig(samples_s=8.0, seed=3, max_trial_s=4.0, ds_lookahead=4, plan_phases="ds")
     rd = RunDir(tmp_path / "look")
-    Learner(cfg, rd, progress=False).run_one()
+    Learner(cfg, rd, progress=False, controls=controls(cfg)).run_one()
     report = lc.check(rd.path, candidates=5, max_states=3)
     assert report["summary"]["states"] == 3 and report["horizon"] == 4
     for row in report["states"]:
@@ -68,7 +69,7 @@ def test_check_scores_real_states_and_refuses_other_runs(tmp_path):
         assert -4.0 - 1e-9 <= row["loss_best"] <= 0.0  # H = 4 step losses, each in [-1, 0]
         assert len(row["loss_kicks"]) == 5 and row["loss_best"] == min(row["loss_kicks"])
         assert row["loss_kicks"][row["index_model"]] == row["loss_model_choice"]
-        # what a ceiling analysis needs (eed.learning.kick_ceiling): the state, box and full sim state
+        # what a ceiling analysis needs (eed.studies.kick_ceiling): the state, box and full sim state
         lo, hi = row["box"]
         assert lo <= row["kick_model"] <= hi and lo <= row["u_star"] <= hi
         assert len(row["x"]) == 9 and all(np.isfinite(row["x"]))
@@ -94,10 +95,10 @@ def test_logged_kick_positions_rebuild_the_box_the_kick_was_chosen_in(tmp_path):
 
     cfg = LearnConfig(samples_s=8.0, seed=3, max_trial_s=4.0, ds_lookahead=4, plan_phases="ds")
     rd = RunDir(tmp_path / "look")
-    learner = Learner(cfg, rd, progress=False)
+    learner = Learner(cfg, rd, progress=False, controls=controls(cfg))
     learner.run_one()
     learner.run_one()
-    agent = WalkingAgent(cfg)
+    agent = WalkingAgent(cfg, controls=controls(cfg))
     rel = lc.relative_kicks(rd, agent)
     assert rel.size > 0
     assert np.all(rel >= -1e-6) and np.all(rel <= 1.0 + 1e-6)

@@ -1,7 +1,7 @@
 """``eed diagnose DIR``: out-of-sample one-step and H-step error of a saved run's DS and SS models
 (Eq. 1, rolled out as in Eq. 2) per state dimension, against the amount of data, in- vs out-of-sample,
 and how often the planner's first control sits on a bound of the control box (issue 5, item 9).
-The measurement itself is :mod:`eed.learning.diagnose`."""
+The measurement itself is :mod:`eed.studies.diagnose`."""
 
 from __future__ import annotations
 
@@ -48,14 +48,14 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from eed.learning import diagnose as dg
+    from eed.studies import diagnose as dg
 
     if args.sensitivity:
         return _sensitivity(args)
     if args.falls:
         return _falls(args)
     if args.lookahead:
-        from eed.learning import lookahead_check as lc
+        from eed.studies import lookahead_check as lc
 
         return _report(args, lc.check, lambda r: r, lc.format_check)
     try:
@@ -90,13 +90,13 @@ def _report(args, compute, to_json, to_text) -> int:
 
 
 def _sensitivity(args) -> int:
-    from eed.learning import sensitivity as sn
+    from eed.studies import sensitivity as sn
 
     return _report(args, sn.control_sensitivity, lambda r: r, sn.format_sensitivity)
 
 
 def _falls(args) -> int:
-    from eed.learning import falls
+    from eed.studies import falls
 
     return _report(args, falls.run_failures,
                    lambda f: {"failures": falls.to_dicts(f), "summary": falls.summary(f)},

@@ -1,4 +1,4 @@
-"""The best-kick ceiling (eed.learning.kick_ceiling): leave-one-walk-out pick regrets from clean curves."""
+"""The best-kick ceiling (eed.studies.kick_ceiling): leave-one-walk-out pick regrets from clean curves."""
 
 import json
 
@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from eed.learning import kick_ceiling as kc
+from eed.studies import kick_ceiling as kc
 
 S = np.linspace(-1.0, 1.0, 9)
 

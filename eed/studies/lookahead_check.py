@@ -3,7 +3,7 @@
 The L14 planner picks, at each DS step, the kick whose *predicted* 16-step Eq. (21) loss is smallest.
 It helps only if the model's ranking of the kicks at a fixed state matches the truth, which a good
 out-of-sample fit does not guarantee (in closed-loop data the kick is nearly a function of the state;
-:mod:`eed.learning.sensitivity` shows that trap for the one-step models). So this measures the ranking
+:mod:`eed.studies.sensitivity` shows that trap for the one-step models). So this measures the ranking
 directly against the replica:
 
 * an evaluation walk with the run's final models (no learning, trial ``EVAL_TRIAL``) in the run's
@@ -11,7 +11,7 @@ directly against the replica:
 * ``K`` kicks spread over that step's state-aware box are scored twice: by the model
   (``LookaheadModel.loss``) and by simulating each on a copy of the replica for H steps, each step's
   loss measured on the leg supporting it, with the agent's own policy afterwards
-  (:func:`eed.learning.oracle.rollout_loss`, ``follow_support``);
+  (:func:`eed.studies.oracle.rollout_loss`, ``follow_support``);
 * per state: the rank correlation of the two scores over the K kicks, and the replica's loss of the
   model's choice, of u* and of the best kick (the *regret* of a choice = its loss minus the best's).
 
@@ -29,8 +29,10 @@ import numpy as np
 
 from eed.gait.phases import DS
 from eed.gait.reference import ds_reference
-from eed.learning.agent import LOOK, frame_vector
-from eed.learning.oracle import AgentWrapper, ds_rollout_loss
+from eed.learning.mbrl import F_CONTROL
+from eed.options.lookahead import LOOK
+from eed.observation import frame_vector
+from eed.studies.oracle import AgentWrapper, ds_rollout_loss
 
 EVAL_TRIAL = 20_000
 """Trial index (seed) of the checked walk: not a learning or evaluation trial's start."""
@@ -67,8 +69,8 @@ class _CheckingAgent(AgentWrapper):
         gp = ag.tracker.state
         if look is None or gp.phase != DS or len(self.rows) >= self.max_states:
             return command
-        _, x, rate, phi_act = ag.measured(frame, gp)
-        box = ag._problem(gp.phase, x, rate, "state-aware", 1, phi_act).box
+        x = ag.acted.step.x
+        box = ag.box(ag.acted.step, 1.0)
         lo, hi, u_star = float(box.lo[0][0]), float(box.hi[0][0]), float(box.u_star[0][0])
         u_star = min(max(u_star, lo), hi)
         kicks = np.linspace(lo, hi, self.K)
@@ -98,7 +100,7 @@ def relative_kicks(rd, agent) -> np.ndarray:
     """``(u - lo) / (hi - lo)``, the place in its state-aware box [lo, hi] of every *planned* DS kick of
     the run's learning trials (source 'plan'; boxes of zero width, e.g. at the knee guard G9, left
     out), each box rebuilt from the step's logged sensor frame with ``agent``'s parameters."""
-    from eed.learning.agent import frame_from_vector
+    from eed.observation import frame_from_vector
     from eed.gait.phases import GaitPhase
 
     rel = []
@@ -110,8 +112,7 @@ def relative_kicks(rd, agent) -> np.ndarray:
                                                                "log_source", "log_frame"))
         for t in np.flatnonzero((phase == 0) & (source == 0)):
             gp = GaitPhase(DS, int(support[t]))
-            _, x, rate, phi_act = agent.measured(frame_from_vector(frames[t]), gp)
-            box = agent._box(DS, x, rate, "state-aware", phi_act)
+            box = agent.box(agent.step_of(frame_from_vector(frames[t]), gp), 1.0)
             lo, hi = float(box.lo[0][0]), float(box.hi[0][0])
             if hi - lo > 1e-9:
                 rel.append((u[t, 0] - lo) / (hi - lo))
@@ -130,24 +131,28 @@ def logged_kick_positions(rd, agent) -> dict:
 def check(run_dir, candidates: int = 9, max_states: int = 150) -> dict:
     """The ranking check of a saved L14 run's final models (module docstring)."""
     from eed.learning.agent import WalkingAgent
-    from eed.learning.cli_evaluate import load_models
-    from eed.learning.mbrl import make_env, planner_options, reset_kwargs, trial_seed
+    from eed.learning.ahead import planner_options
+    from eed.learning.mbrl import load_models, make_env
     from eed.learning.rundir import RunDir
+    from eed.learning.starts import reset_kwargs, trial_seed
     from eed.learning.trial import run_trial
+    from eed.options import controls
 
     rd = RunDir(run_dir)
     config = rd.config()
     if not config.ds_lookahead:
         raise ValueError(f"{run_dir}: not a --ds-lookahead run (deviation L14)")
-    models = load_models(rd)
+    source = controls(config)
+    models = load_models(rd, source)
     if LOOK not in models:
         raise FileNotFoundError(f"{run_dir}: no saved lookahead model (models/look.npz)")
     env = make_env(config)
-    agent = _CheckingAgent(WalkingAgent(config, models, explore=False, pmpc_options=planner_options(False)),
+    agent = _CheckingAgent(WalkingAgent(config, models, explore=False, pmpc_options=planner_options(False),
+                                        controls=source),
                            env, candidates, max_states)
     seed = trial_seed(config, EVAL_TRIAL)
     result = run_trial(env, agent, trial=EVAL_TRIAL, seed=seed, target_distance=config.target_distance,
-                       max_steps=int(config.max_trial_s * 40), reset_kwargs=reset_kwargs(config, seed))
+                       max_steps=int(config.max_trial_s * F_CONTROL), reset_kwargs=reset_kwargs(config, seed))
     return {"run": str(run_dir), "walk": {"success": result.success, "distance_m": round(result.distance_m, 3),
                                           "reason": result.reason},
             "candidates": candidates, "horizon": config.ds_lookahead, "states": agent.rows,
@@ -220,7 +225,7 @@ def compare_targets(train_dirs, test_dirs, H: int = 16, n_frequencies: int = 100
     ``|E*_t - 1^T E_{t+k}|`` and the step loss ``-exp(-|.|)`` (the one it learns), same inputs. Per horizon step k,
     the RMSE normalised by the test targets' standard deviation (1 = no better than a constant), and
     R^2 of the summed loss over the H steps (what the kick is chosen by)."""
-    from eed.learning.mbrl import lookahead_data
+    from eed.options.lookahead import lookahead_data
     from eed.learning.rundir import RunDir
     from eed.model.lgmff import LGMFF
 
@@ -249,7 +254,7 @@ def main(argv=None) -> int:
     import argparse
     import json
 
-    p = argparse.ArgumentParser(prog="python -m eed.learning.lookahead_check",
+    p = argparse.ArgumentParser(prog="python -m eed.studies.lookahead_check",
                                 description="L14 lookahead model checks (see eed diagnose DIR --lookahead)")
     p.add_argument("--compare-targets", nargs="+", metavar="TRAIN_DIR", required=True,
                    help="run directories to fit on")

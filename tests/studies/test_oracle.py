@@ -1,4 +1,4 @@
-"""eed.learning.oracle: the DS planner with the replica as its model leaves the replica as it found
+"""eed.studies.oracle: the DS planner with the replica as its model leaves the replica as it found
 it, chooses inside the state-aware box, and changes nothing outside DS."""
 
 import numpy as np
@@ -9,9 +9,10 @@ from eed.params import PlannerParams
 
 
 def test_rollouts_restore_the_replica_and_the_choice_stays_in_the_box():
-    from eed.learning import oracle
-    from eed.learning.mbrl import make_env, reset_kwargs, trial_seed
-    from eed.learning.sensitivity import snapshot_state
+    from eed.studies import oracle
+    from eed.learning.mbrl import make_env
+    from eed.learning.starts import reset_kwargs, trial_seed
+    from eed.studies.sensitivity import snapshot_state
 
     cfg = LearnConfig(terrain="rough15", seed=1)
     env = make_env(cfg)

@@ -1,7 +1,7 @@
 """How predictable is the best DS kick from the robot's state? A ceiling for any learned kick model (L14-L17).
 
 The learned kick of deviation L14 picks, at a DS state, the kick whose predicted 16-step Eq. (21) loss
-is smallest. :mod:`eed.learning.lookahead_check` measures its choice against the replica: at every DS
+is smallest. :mod:`eed.studies.lookahead_check` measures its choice against the replica: at every DS
 state of an evaluation walk, K kicks spread over the state-aware box are simulated, which gives that
 state's *clean* loss curve over the kick (no noise from one kick per state, no on-policy bias). This
 module asks what no learned model can beat: given those clean curves at the DS states of *other*
@@ -14,7 +14,7 @@ walk (leave one walk out)?
   k nearest training states;
 * baselines: always the box's upper edge (the softest kick, ablation L16), the one kick index that is
   best on average over the training walks (a fixed rule), and each state's own quadratic trend of its
-  curve (:func:`eed.learning.lookahead_check.smooth_choice_regret`: a choice that knew the trend of
+  curve (:func:`eed.studies.lookahead_check.smooth_choice_regret`: a choice that knew the trend of
   *this* state, an oracle).
 
 Regret = the replica's loss of the pick minus that of the best of the K kicks (mean over states). If
@@ -22,7 +22,7 @@ a predictor trained on clean curves cannot beat the fixed rules, a model learned
 per state cannot either: the data then limit learning, not the model class.
 
 Use: ``eed diagnose RUN --lookahead --json > RUN.json`` for several runs (each is one group), then
-``python -m eed.learning.kick_ceiling RUN1.json RUN2.json ...``.
+``python -m eed.studies.kick_ceiling RUN1.json RUN2.json ...``.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eed.learning.lookahead_check import smooth_choice_regret
+from eed.studies.lookahead_check import smooth_choice_regret
 
 INPUTS = ("x", "frame", "sim")
 """Inputs a predictor may use: the energy state, the sensor frame, the simulator state."""
@@ -178,7 +178,7 @@ def main(argv=None) -> int:
     import argparse
     import sys
 
-    p = argparse.ArgumentParser(prog="python -m eed.learning.kick_ceiling",
+    p = argparse.ArgumentParser(prog="python -m eed.studies.kick_ceiling",
                                 description="how predictable the best DS kick is from the state (module docstring)")
     p.add_argument("reports", nargs="+", help="JSON of `eed diagnose DIR --lookahead --json`, one per walk")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")

@@ -1,11 +1,11 @@
-"""eed.learning.falls: which leaves its walking range first at the end of a failed trial."""
+"""eed.studies.falls: which leaves its walking range first at the end of a failed trial."""
 
 import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from eed.learning import falls
+from eed.studies import falls
 
 
 def test_a_torso_that_pitches_over_while_the_hip_holds_is_torso_first():

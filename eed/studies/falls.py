@@ -29,10 +29,12 @@ from pathlib import Path
 
 import numpy as np
 
-DT = 1.0 / 40.0
+from eed.params import RobotParams
+
+DT = RobotParams().dt
 BAND = 0.6
 """rad: an excursion of theta_T this far from the trial's median pitch counts as the torso leaving
-its walking range (walking pitch varies by about +-0.2 rad, model_quality.md section 8)."""
+its walking range (walking pitch varies by about +-0.2 rad)."""
 FLIGHT_N = 1.0
 """N: a support foot force below this is no contact (the touchdown rule itself uses 20 N)."""
 HIP_BAND = 0.02
@@ -147,7 +149,7 @@ def run_failures(run_dir, band: float = BAND) -> list[Failure]:
             phase = z["log_phase"] if "log_phase" in z.files else None
             F_sup = None
             if "log_frame" in z.files and "log_support" in z.files:
-                # log_frame ends with the two foot forces (eed.learning.agent.FRAME_FIELDS)
+                # log_frame ends with the two foot forces (eed.observation.FRAME_FIELDS)
                 F_sup = np.abs(z["log_frame"][np.arange(x.shape[0]), 18 + z["log_support"].astype(int)])
         out.append(classify(theta_T, hip, reasons[trial], trial, band, phase,
                             x[:, layout.index("psi_swg")] + theta_T, F_sup))

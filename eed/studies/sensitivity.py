@@ -1,7 +1,7 @@
 """Control sensitivity of a learned transition model against the simulator's: ``d x_{t+1} / d u_t``.
 
 The planner of Eq. (2) chooses controls through the model's response to them. A model can predict
-the next state well on the data (small one-step error, :mod:`eed.learning.diagnose`) and still get
+the next state well on the data (small one-step error, :mod:`eed.studies.diagnose`) and still get
 this response wrong: in closed-loop data the control is almost a function of the state
 (``u = u*(x) + a small plan or exploration part``), so a flexible model may explain a change by
 either, and only its *derivative along u at fixed x* tells them apart. That derivative is what the
@@ -67,10 +67,10 @@ def restore_state(env, snap) -> None:
 def simulator_jacobian(env, agent, frame, u, eps: float) -> np.ndarray:
     """``d x_{t+1} / d u`` (D, U) of the replica at its current state by central differences: each
     perturbed step starts from the same copy of the MuJoCo state, which is restored afterwards."""
-    last = agent._last
-    gp = agent.tracker.state
+    step = agent.acted.step
+    gp = step.gait_phase
     snap = snapshot_state(env)
-    J = np.zeros((last["x"].size, u.size))
+    J = np.zeros((step.x.size, u.size))
     try:
         for j in range(u.size):
             out = []
@@ -79,7 +79,7 @@ def simulator_jacobian(env, agent, frame, u, eps: float) -> np.ndarray:
                 up[j] += sign * eps
                 command = controller.control(frame, gp, up, robot=agent.robot, gait=agent.gait)
                 nxt = env.step(command)
-                out.append(agent.state_vector(measure(nxt, last["support"], agent.robot)))
+                out.append(agent.state_vector(measure(nxt, step.support, agent.robot)))
                 restore_state(env, snap)
             J[:, j] = (out[0] - out[1]) / (2.0 * eps)
     finally:
@@ -102,11 +102,13 @@ def model_jacobian(model, x, u, eps: float) -> np.ndarray:
 def probe(config, models: dict, options: SensitivityOptions = SensitivityOptions()) -> dict:
     """Pairs ``{phase: (J_true (n, D, U), J_model (n, D, U))}`` along one u*-driven trial."""
     from eed.learning.agent import WalkingAgent
-    from eed.learning.mbrl import make_env, reset_kwargs, trial_seed
+    from eed.learning.controls import TheoreticalControls
+    from eed.learning.mbrl import make_env
+    from eed.learning.starts import reset_kwargs, trial_seed
 
     cfg = dataclasses.replace(config, control_space="none")
     env = make_env(cfg)
-    agent = WalkingAgent(cfg, {}, explore=False)
+    agent = WalkingAgent(cfg, {}, explore=False, controls=TheoreticalControls())
     seed = trial_seed(cfg, EVAL_TRIAL)
     frame = env.reset(seed=seed, **reset_kwargs(cfg, seed))
     agent.begin_trial(frame, EVAL_TRIAL)
@@ -114,11 +116,11 @@ def probe(config, models: dict, options: SensitivityOptions = SensitivityOptions
     count = {DS: 0, SS: 0}
     for _ in range(options.steps):
         command = agent.act(frame)
-        last = agent._last
-        ph = last["phase"]
+        step, u = agent.acted.step, agent.acted.command.u
+        ph = step.phase
         if ph in models and count[ph] % options.every == 0:
-            Jt = simulator_jacobian(env, agent, frame, last["u"].copy(), options.eps)
-            Jm = model_jacobian(models[ph], last["x"], last["u"], options.model_eps)
+            Jt = simulator_jacobian(env, agent, frame, u.copy(), options.eps)
+            Jm = model_jacobian(models[ph], step.x, u, options.model_eps)
             pairs[ph].append((Jt, Jm))
         count[ph] += 1
         frame = env.step(command)
@@ -151,19 +153,19 @@ CONTROL_NAMES = {DS: ["phi_sup_dot"], SS: ["phi_swg_dot", "psi_swg_dot"]}
 
 def control_sensitivity(run_dir, options: SensitivityOptions = SensitivityOptions()) -> dict:
     """The sensitivity report of a saved run's final models: ``{phase: [rows]}``."""
-    from eed.learning.cli_evaluate import load_models
+    from eed.learning.mbrl import load_models
     from eed.learning.rundir import RunDir
+    from eed.options import controls
     from eed.states import STATE_FORMULATIONS
 
     rd = RunDir(run_dir)
     config = rd.config()
-    models = load_models(rd)
+    models = load_models(rd, controls(config))
     if not models:
         raise FileNotFoundError(f"{run_dir}: no saved models (a 'No pMPC' run learns none)")
     names = STATE_FORMULATIONS[config.state].names()
     pairs = probe(config, models, options)
-    controls = {**CONTROL_NAMES, SS: CONTROL_NAMES[SS] + (["psi_sup_dot"] if config.ss_torso_control else [])}
-    return {ph: summarise(Jt, Jm, names, controls[ph]) for ph, (Jt, Jm) in pairs.items()}
+    return {ph: summarise(Jt, Jm, names, CONTROL_NAMES[ph]) for ph, (Jt, Jm) in pairs.items()}
 
 
 def format_sensitivity(report: dict) -> str:

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from eed.model.lookahead import DS_CODE, LookaheadModel, lookahead_samples
+from eed.options.lookahead import DS_CODE, LookaheadModel, lookahead_samples
 
 
 def _log(T=8, D=3, seed=0):
@@ -85,27 +85,6 @@ def test_choose_rejects_bad_boxes_and_states(bowl):
         bowl.choose(np.zeros(3), 0.0, 1.0)
     with pytest.raises(ValueError):
         LookaheadModel(candidates=1)
-
-
-def test_a_risk_averse_choice_scores_mean_plus_kappa_std_and_stays_near_the_data():
-    """Deviation L15: kicks were only sampled in [-1.5, 0]; beyond, the prediction is uncertain."""
-    rng = np.random.default_rng(3)
-    X = rng.uniform(-1, 1, size=(500, 1))
-    U = rng.uniform(-1.5, 0.0, size=500)
-    Y = (-0.5 - 0.3 * np.sin(3.0 * U))[:, None] + 0.01 * rng.normal(size=(500, 1))
-    model = LookaheadModel(n_frequencies=60, seed=0, candidates=41).fit(np.column_stack([X, U]), Y)
-    x, lo, hi = np.array([0.1]), -1.5, 2.5
-    u = np.linspace(lo, hi, 41)
-    mean, var = model.predict(x, u)
-    assert np.sqrt(var[-1, 0]) > 3 * np.sqrt(var[0, 0])  # far from the data the model is unsure
-    for kappa in (0.0, 1.0, 4.0):
-        expected = u[np.argmin(mean.sum(axis=1) + kappa * np.sqrt(var.sum(axis=1)))]
-        assert model.choose(x, lo, hi, kappa) == pytest.approx(expected)
-    assert model.choose(x, lo, hi, 0.0) == model.choose(x, lo, hi)
-    assert model.choose(x, lo, hi, 4.0) <= 0.2  # the pessimist keeps to kicks it has seen
-    for bad in (-1.0, np.nan, np.inf):
-        with pytest.raises(ValueError):
-            model.choose(x, lo, hi, bad)
 
 
 def test_round_trip_predicts_the_same(bowl):

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from eed.learning.config import LearnConfig
+from eed.learning.mbrl import F_CONTROL
 from eed.learning.rundir import RunDir
 from eed.model.transition import TARGETS, TransitionModel
 from eed.params import param
@@ -354,7 +355,7 @@ def diagnose_phase(data: PhaseData, train_trials: list[int], test_trials: list[i
         used = training_prefix(train_trials, counts, frac)
         train = data.subset(np.isin(data.trial, used))
         row = {"fraction": frac, "trials": len(used), "n_train": len(train),
-               "train_s": sum(counts[t] for t in used) / 40.0}
+               "train_s": sum(counts[t] for t in used) / F_CONTROL}
         if len(train) < 2 or (not options.include_crossed and int((~train.crossed).sum()) < 2):
             row.update(one_step_out=None, one_step_out_noncrossed=None, one_step_in=None,
                        h_step_out=None, h_windows=0, loss_quantities_out={})
@@ -384,8 +385,8 @@ def diagnose(run: RunData, options: DiagnoseOptions = DiagnoseOptions()) -> dict
         "options": {**dataclasses.asdict(options), "n_frequencies": M, "seed": seed},
         "split": {"train_trials": len(train_trials), "test_trials": len(test_trials),
                   "first_test_trial": test_trials[0],
-                  "train_s": sum(counts[t] for t in train_trials) / 40.0,
-                  "test_s": sum(counts[t] for t in test_trials) / 40.0},
+                  "train_s": sum(counts[t] for t in train_trials) / F_CONTROL,
+                  "test_s": sum(counts[t] for t in test_trials) / F_CONTROL},
         "phases": {ph: diagnose_phase(run.phases[ph], train_trials, test_trials, counts, options, M, seed,
                                       run.names) for ph in PHASES},
         "planner": planner_bound_stats(run.logs),
@@ -415,7 +416,7 @@ def load_run(path) -> RunData:
                             else np.full(n, -1))
                 parts[ph].append(cols)
             logs.append({k: z[k] for k in ("log_phase", "log_source", "log_plan_hit_bound") if k in z.files})
-    D, U = layout.dim(), {"DS": 1, "SS": 3 if config.ss_torso_control else 2}
+    D, U = layout.dim(), {"DS": 1, "SS": 2}
     phases = {}
     for ph in PHASES:
         cols = list(zip(*parts[ph]))

@@ -1,12 +1,12 @@
 """How much could a perfect model help? A planner that uses the replica itself as its model.
 
 Learning adds value only if planning *with a good model* beats the theoretical controls u*. Before
-blaming the learned models (model_quality.md section 7) or the planner, this measures that:
+blaming the learned models or the planner, this measures that:
 an **oracle** that, at every DS step of a u*-driven ("No pMPC") trial, tries ``K`` kicks spread over
 the state-aware box of Eq. (29) (``[u* - delta, u* + delta]``, the box the learned planner searches)
 and applies the one whose *simulated* outcome minimises the Eq. (21) loss summed over the next H
 steps, ``sum_k -exp(-|E* - 1^T E_k|)``. Each candidate is simulated on a copy of the MuJoCo state
-(``mj_getState`` / ``mj_setState``, as :mod:`eed.learning.sensitivity`), with u* in the steps after
+(``mj_getState`` / ``mj_setState``, as :mod:`eed.studies.sensitivity`), with u* in the steps after
 the first and the energies measured with the start's support leg, as the learned DS model predicts
 them. With ``--phases ss`` or ``both`` the swing controls are chosen the same way from a K x K grid
 over the box of Eq. (30), by the Eq. (23) loss with this step's references (deviation G5). It has no
@@ -14,7 +14,7 @@ model error, no ahead delay and no noise: an estimate of what planning with Eq. 
 the state-aware boxes can do here with a perfect model (only the applied first control is searched,
 on a grid; the later steps follow u*), not a method.
 
-``python -m eed.learning.oracle --terrain rough15 --seeds 10`` walks the evaluation starts of
+``python -m eed.studies.oracle --terrain rough15 --seeds 10`` walks the evaluation starts of
 ``eed reproduce value`` (trials 10 000-10 002 of seeds 0..N-1) twice, with u* and with the oracle, and
 prints the paired success counts (JSON with ``--json``).
 """
@@ -30,12 +30,15 @@ import sys
 import numpy as np
 
 from eed.gait import controller
+from eed.gait.problem import step_problem
 from eed.gait.losses import evaluate
 from eed.gait.phases import DS, SS
 from eed.gait.reference import ds_reference
+from eed.learning.mbrl import F_CONTROL
 from eed.learning.agent import WalkingAgent
 from eed.learning.config import TERRAINS, LearnConfig
-from eed.learning.sensitivity import restore_state, snapshot_state
+from eed.learning.controls import TheoreticalControls
+from eed.studies.sensitivity import restore_state, snapshot_state
 from eed.params import PlannerParams
 from eed.states import measure
 
@@ -98,7 +101,8 @@ class OracleAgent(AgentWrapper):
 
     def __init__(self, config: LearnConfig, env, candidates: int = 7, H: int = 3,
                  phases: tuple[str, ...] = (DS,), follow_support: bool = False):
-        self.inner = WalkingAgent(dataclasses.replace(config, control_space="none"), {}, explore=False)
+        self.inner = WalkingAgent(dataclasses.replace(config, control_space="none"), {}, explore=False,
+                     controls=TheoreticalControls())
         self.env, self.candidates, self.H, self.phases = env, candidates, H, tuple(phases)
         self.follow_support = follow_support
         self.chosen_offsets: list[float] = []
@@ -111,10 +115,11 @@ class OracleAgent(AgentWrapper):
         gp = ag.tracker.state
         if gp.phase not in self.phases:
             return command
-        _, x, rate, phi_act = ag.measured(frame, gp)
-        problem = ag._problem(gp.phase, x, rate, "state-aware", self.H, phi_act)
+        s = ag.acted.step
+        problem = step_problem(gp.phase, s.x, ag.layout, s.rate, H=self.H, mode="state-aware", delta=ag.delta,
+                               robot=ag.robot, gait=s.gait, planner=ag.planner_params, phi_sup_act=s.phi_sup_act)
         lo, hi = problem.box.lo[0], problem.box.hi[0]
-        u_star = np.asarray(ag._last["u"], dtype=float)
+        u_star = np.asarray(ag.acted.command.u, dtype=float)
         axes = [np.unique(np.r_[np.linspace(lo[i], hi[i], self.candidates), np.clip(u_star[i], lo[i], hi[i])])
                 for i in range(lo.size)]
         grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, lo.size)
@@ -129,8 +134,10 @@ class OracleAgent(AgentWrapper):
                       for u in grid]
         best = grid[int(np.argmin(losses))]
         self.chosen_offsets.append(float(np.max(np.abs(best - u_star))))
-        ag._last["u"] = best.copy()
-        return controller.control(frame, gp, best, robot=ag.robot, gait=ag.gait)
+        # the transition records the oracle's control, as it was commanded
+        ag.acted = dataclasses.replace(ag.acted, command=controller.command(frame, gp, best, robot=ag.robot,
+                                                                            gait=ag.gait))
+        return ag.acted.command.actuators
 
 
 OracleDSAgent = OracleAgent
@@ -140,15 +147,16 @@ OracleDSAgent = OracleAgent
 def walk(config: LearnConfig, env, trial: int, oracle: bool, candidates: int = 7,
          phases: tuple[str, ...] = (DS,), H: int = 3, follow_support: bool = False) -> dict:
     """One evaluation walk from the start of ``trial`` with u* or with the oracle."""
-    from eed.learning.mbrl import reset_kwargs, trial_seed
+    from eed.learning.starts import reset_kwargs, trial_seed
     from eed.learning.trial import run_trial
 
     agent = (OracleAgent(config, env, candidates, H=H, phases=phases, follow_support=follow_support)
              if oracle else
-             WalkingAgent(dataclasses.replace(config, control_space="none"), {}, explore=False))
+             WalkingAgent(dataclasses.replace(config, control_space="none"), {}, explore=False,
+                     controls=TheoreticalControls()))
     seed = trial_seed(config, trial)
     r = run_trial(env, agent, trial=trial, seed=seed, target_distance=config.target_distance,
-                  max_steps=int(config.max_trial_s * 40), reset_kwargs=reset_kwargs(config, seed))
+                  max_steps=int(config.max_trial_s * F_CONTROL), reset_kwargs=reset_kwargs(config, seed))
     out = {"success": r.success, "distance_m": round(r.distance_m, 3), "reason": r.reason}
     if oracle and agent.chosen_offsets:
         off = np.asarray(agent.chosen_offsets)
@@ -160,7 +168,7 @@ def walk(config: LearnConfig, env, trial: int, oracle: bool, candidates: int = 7
 def main(argv=None) -> int:
     from eed.learning.mbrl import make_env
 
-    p = argparse.ArgumentParser(prog="python -m eed.learning.oracle", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog="python -m eed.studies.oracle", description=__doc__.split("\n")[0])
     p.add_argument("--terrain", choices=TERRAINS, default="rough15")
     p.add_argument("--spring-damping", type=float, default=None)
     p.add_argument("--speed", default="0.4")

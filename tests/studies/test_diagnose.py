@@ -10,8 +10,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from eed.learning import cli_diagnose, cli_evaluate
-from eed.learning import diagnose as dg
+from eed.learning import cli_evaluate
+from eed.studies import cli_diagnose
+from eed.studies import diagnose as dg
 from eed.learning.config import LearnConfig
 from eed.learning.dataset import Dataset
 from eed.learning.rundir import RunDir
@@ -271,7 +272,9 @@ def test_cli_evaluate_runs_saved_models(tmp_path, capsys):
     data = rd.load_dataset(D)
     rd.save_models({ph.lower(): TransitionModel(n_frequencies=10).fit(*data.buffer(ph).arrays()).to_dict()
                     for ph in ("DS", "SS")})
-    assert set(cli_evaluate.load_models(rd)) == {"DS", "SS"}
+    from eed.learning.mbrl import load_models
+
+    assert set(load_models(rd)) == {"DS", "SS"}
     rc = cli_evaluate.run(_args(cli_evaluate, [str(rd.path), "--trials", "2", "--json"]))
     assert rc == 0
     out = json.loads(capsys.readouterr().out)
@@ -315,7 +318,7 @@ def test_trial_folds_partition_consecutive_trials(sizes, k):
 
 
 def test_pool_runs_keeps_trials_apart_and_cross_validation_shape(tmp_path):
-    from eed.learning.datagen import cross_validated_errors
+    from eed.studies.datagen import cross_validated_errors
 
     runs = [dg.load_run(write_synthetic_run(tmp_path / f"r{i}", n_trials=4, seed=i).path) for i in range(2)]
     pooled = dg.pool_runs(runs)

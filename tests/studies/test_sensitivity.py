@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from eed.gait.phases import SS
-from eed.learning import sensitivity as sn
+from eed.studies import sensitivity as sn
 from eed.learning.agent import WalkingAgent
 from eed.learning.config import LearnConfig
-from eed.learning.mbrl import make_env, reset_kwargs, trial_seed
+from eed.learning.mbrl import make_env
+from eed.learning.starts import reset_kwargs, trial_seed
 
 
 def _walk_to_ss(cfg, steps=80):
@@ -21,7 +22,7 @@ def _walk_to_ss(cfg, steps=80):
     agent.begin_trial(frame, 1)
     for _ in range(steps):
         command = agent.act(frame)
-        if agent._last["phase"] == SS and _ > 20:
+        if agent.acted.step.phase == SS and _ > 20:
             return env, agent, frame, command
         frame = env.step(command)
         agent.observe(frame)
@@ -32,7 +33,7 @@ def test_simulator_jacobian_restores_the_state_and_the_swing_leg_follows_its_com
     cfg = LearnConfig(control_space="none", samples_s=1.0)
     env, agent, frame, command = _walk_to_ss(cfg)
     before = (env.data.qpos.copy(), env.data.qvel.copy(), env.data.time, env.frame.theta_act.copy())
-    J = sn.simulator_jacobian(env, agent, frame, agent._last["u"].copy(), eps=0.05)
+    J = sn.simulator_jacobian(env, agent, frame, agent.acted.command.u.copy(), eps=0.05)
     after = (env.data.qpos, env.data.qvel, env.data.time, env.frame.theta_act)
     for b, a in zip(before, after):
         np.testing.assert_array_equal(b, a)

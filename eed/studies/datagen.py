@@ -13,8 +13,8 @@ Samples are taken by :class:`eed.learning.agent.WalkingAgent` itself (so phases,
 the realised control after the clamp and the ``crossed`` flag are exactly the loop's); a recorder
 measures each step's two sensor frames in every formulation with the support leg of step t.
 
-``python -m eed.learning.datagen --out DIR [--samples 160] [--damping C]`` writes ``DIR/eed``,
-``DIR/tde2``, ``DIR/standard`` (and ``DIR/datagen.json``); ``python -m eed.learning.datagen --quality
+``python -m eed.studies.datagen --out DIR [--samples 160] [--damping C]`` writes ``DIR/eed``,
+``DIR/tde2``, ``DIR/standard`` (and ``DIR/datagen.json``); ``python -m eed.studies.datagen --quality
 DIR`` then prints the model-quality tables of ``papers/kuo2023_eed/model_quality.md``.
 """
 
@@ -32,6 +32,7 @@ import numpy as np
 
 from eed.learning.config import STATES, LearnConfig
 from eed.learning.dataset import Dataset
+from eed.learning.mbrl import F_CONTROL
 from eed.learning.rundir import RunDir
 from eed.learning.trial import log_arrays, run_trial
 from eed.model.transition import TransitionModel
@@ -108,7 +109,8 @@ def generate(out, params: DatagenParams = DatagenParams(), states=STATES, env=No
     """Run exploration trials until ``params.samples_s`` seconds of samples; write one run directory
     per state formulation under ``out`` (same trajectories in each). Returns them by state name."""
     from eed.learning.agent import WalkingAgent
-    from eed.learning.mbrl import make_env, trial_seed
+    from eed.learning.mbrl import make_env
+    from eed.learning.starts import trial_seed
 
     out = Path(out)
     base = LearnConfig(samples_s=params.samples_s, seed=params.seed, max_trial_s=params.max_trial_s,
@@ -118,8 +120,8 @@ def generate(out, params: DatagenParams = DatagenParams(), states=STATES, env=No
         rd.create(dataclasses.replace(base, state=s))
     env = env if env is not None else make_env(base)
     agent = RecordingAgent(WalkingAgent(base, delta=params.delta, explore=True), states)
-    steps_target = int(round(params.samples_s * 40))
-    max_steps = int(round(params.max_trial_s * 40))
+    steps_target = int(round(params.samples_s * F_CONTROL))
+    max_steps = int(round(params.max_trial_s * F_CONTROL))
     trial, t0 = 0, time.perf_counter()
     while len(agent.inner.dataset) < steps_target:
         starts = {s: (len(d.ds), len(d.ss)) for s, d in agent.datasets.items()}
@@ -132,13 +134,13 @@ def generate(out, params: DatagenParams = DatagenParams(), states=STATES, env=No
         for s, rd in dirs.items():
             rd.save_trial(trial, _trial_arrays(agent.datasets[s], starts[s], log), metrics)
         if progress:
-            sys.stderr.write(f"\rtrial {trial}: {len(agent.inner.dataset) / 40:6.1f}/{params.samples_s:.0f} s "
+            sys.stderr.write(f"\rtrial {trial}: {len(agent.inner.dataset) / F_CONTROL:6.1f}/{params.samples_s:.0f} s "
                              f"samples, last {r.distance_m:5.2f} m ({r.reason}) {time.perf_counter() - t0:5.0f} s wall ")
         trial += 1
     if progress:
         sys.stderr.write("\n")
     info = {"params": dataclasses.asdict(params), "trials": trial,
-            "samples_s": len(agent.inner.dataset) / 40.0, "wall_s": round(time.perf_counter() - t0, 1)}
+            "samples_s": len(agent.inner.dataset) / F_CONTROL, "wall_s": round(time.perf_counter() - t0, 1)}
     (out / "datagen.json").write_text(json.dumps(info, indent=2))
     return dirs
 
@@ -191,7 +193,7 @@ FALL_TAIL_STEPS = 20
 
 
 def _variant_model(name: str, base: "DiagnoseOptions", reasons: dict | None = None):
-    from eed.learning import diagnose as dg
+    from eed.studies import diagnose as dg
 
     opts = dict(M=100, seed=0, target="delta", max_search_iterations=base.max_search_iterations,
                 n_search=base.n_search, include_crossed=True, lengthscale_bounds=(0.05, 100.0))
@@ -235,7 +237,7 @@ def variant_errors(run, variants, test_fraction: float = 0.25) -> dict:
     split (100 % of the training trials): ``{phase: {variant: {"all": [...], "noncrossed": [...],
     "walking": [...], "in": [...], "fit_s": s}}}`` ("walking": test samples of trials with >=
     ``WALKING_TRIAL_S`` of samples, i.e. without the short fall transients)."""
-    from eed.learning import diagnose as dg
+    from eed.studies import diagnose as dg
 
     counts = dg.samples_per_trial(run.phases)
     train_trials, test_trials = dg.leave_trials_out(counts, test_fraction)
@@ -245,7 +247,7 @@ def variant_errors(run, variants, test_fraction: float = 0.25) -> dict:
         data = run.phases[ph]
         train = data.subset(np.isin(data.trial, train_trials))
         test = data.subset(np.isin(data.trial, test_trials))
-        walking = [t for t in test_trials if counts[t] >= WALKING_TRIAL_S * 40]
+        walking = [t for t in test_trials if counts[t] >= WALKING_TRIAL_S * F_CONTROL]
         test_walk = test.subset(np.isin(test.trial, walking))
         res = {}
         for v in variants:
@@ -268,7 +270,7 @@ def cross_validated_errors(run, variants, folds: int = 4) -> dict:
     is predicted by a model fitted on all other folds; the errors are computed over all samples pooled
     (per dimension, and for the loss quantities). ``{phase: {variant: {"all": [...], "walking": [...],
     "loss_quantities": {...}, "loss_quantities_walking": {...}}}}``."""
-    from eed.learning import diagnose as dg
+    from eed.studies import diagnose as dg
 
     counts = dg.samples_per_trial(run.phases)
     fold_trials = dg.trial_folds(counts, folds)
@@ -289,7 +291,7 @@ def cross_validated_errors(run, variants, folds: int = 4) -> dict:
             test = dg.PhaseData(*(np.concatenate([getattr(p, a) for p in parts])
                                   for a in ("X", "U", "Xn", "crossed", "trial")))
             pred = np.concatenate(preds)
-            walk = np.array([counts[int(t)] >= WALKING_TRIAL_S * 40 for t in test.trial])
+            walk = np.array([counts[int(t)] >= WALKING_TRIAL_S * F_CONTROL for t in test.trial])
             res[v] = {"all": dg.normalised_rmse(test.Xn - test.X, pred - test.X).tolist(),
                       "walking": dg.normalised_rmse((test.Xn - test.X)[walk], (pred - test.X)[walk]).tolist(),
                       "loss_quantities": dg.loss_quantity_error_arrays(test.X, test.Xn, pred, run.names),
@@ -301,7 +303,7 @@ def cross_validated_errors(run, variants, folds: int = 4) -> dict:
 
 def cv_tables(roots, variants, folds: int = 4, states=STATES) -> str:
     """Markdown tables of :func:`cross_validated_errors` on the pooled data sets ``roots``."""
-    from eed.learning import diagnose as dg
+    from eed.studies import diagnose as dg
 
     rows, lq, per_dim = [], [], []
     for s in states:
@@ -341,7 +343,7 @@ def _md_table(header: list[str], rows: list[list]) -> list[str]:
 def quality_tables(root, quick: bool = False, states=STATES, variants=None) -> str:
     """Markdown tables of the model-quality measurements on a data set written by :func:`generate`
     (one directory per state formulation under ``root``)."""
-    from eed.learning import diagnose as dg
+    from eed.studies import diagnose as dg
 
     root = Path(root)
     variants = list(variants or (["M40", "M100", "M200"] if quick else VARIANTS))

@@ -1,12 +1,8 @@
-"""Deviation L14 (option): a learned model of the Eq. (21) loss over H steps after a DS kick, and the kick it picks.
+"""Option L14: a learned model of the Eq. (21) loss over H steps after a DS kick, and the kick it picks.
 
-Why. The paper plans each DS kick with the one-step DS model over H = 3 steps and the Eq. (21) loss
-on the start's support leg. A planner with a *perfect* model (the replica itself,
-:mod:`eed.learning.oracle`) gains nothing that way, but beats the theoretical kick u* by +30 to +40
-points of success when it scores each kick by Eq. (21) over 16 steps (400 ms) *across the lift-off*,
-each step measured on the leg that supports it (results.md, "Session 3"). A chain of the DS and SS
-one-step models cannot predict that: the 9-D state of one leg does not give the other leg's energy
-after the role swap. So this option learns the quantity directly:
+The paper plans each DS kick with the one-step DS model over H = 3 steps. This option learns the
+loss of each of the next H_L steps after the kick directly, each step measured on the leg that
+supports it (why, and what it measured: deviations.md row L14):
 
     l_{t,k} = -exp(-|E*_t - 1^T E_{t+k}|) ,  k = 1..H,
 
@@ -21,8 +17,8 @@ kick is
 and the kick is the best of ``K`` candidates spread over the state-aware box [u* - delta, u* + delta]
 (Eq. 29): a one-control search needs no gradient. The model learns the *loss*, not the energy error
 ``E* - 1^T E``: that error is heavy-tailed (a fall or an impact gives tens to hundreds of J) and a
-least-squares fit of it did not predict out of sample (normalised RMSE 0.9-1.4 across seeds, against
-0.6-0.8 for the loss, model_quality.md section 9). What it is, honestly: a learned model of the
+least-squares fit of it did not predict out of sample. What
+it is, honestly: a learned model of the
 *outcome* under the policy that ran after the kick in the data (on-policy, like a learned multi-step
 prediction), not a one-step dynamics model rolled out by Eq. (1).
 
@@ -34,10 +30,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from eed.gait.phases import DS
+from eed.learning.controls import Choice, theoretical
 from eed.model.lgmff import LGMFF
+from eed.options import Wrapper
 
 DS_CODE = 0
 """The step log's ``phase`` value of a DS step (:meth:`eed.learning.agent.WalkingAgent.observe`)."""
+
+LOOK = "LOOK"
+"""The lookahead model's key among a run's models, beside "DS" and "SS"."""
 
 
 def lookahead_samples(x, u, phase, E, E_star, H: int, target: str = "loss") -> tuple[np.ndarray, np.ndarray]:
@@ -107,22 +109,14 @@ class LookaheadModel:
         """Expected Eq. (21) loss summed over the H steps, for each kick in ``u`` (N,)."""
         return np.sum(self.predict(x, u)[0], axis=1)
 
-    def choose(self, x, lo: float, hi: float, risk: float = 0.0) -> float:
+    def choose(self, x, lo: float, hi: float) -> float:
         """The kick with the smallest expected loss among ``candidates`` evenly spread over [lo, hi]
-        (the first of equal ones); always inside [lo, hi]. ``risk`` = kappa > 0 (deviation L15)
-        scores each kick by ``sum_k m_k + kappa sqrt(sum_k v_k)`` instead: a pessimistic choice that
-        prefers kicks the data has seen (the predictive variance grows away from them)."""
-        lo, hi, risk = float(lo), float(hi), float(risk)
+        (the first of equal ones); always inside [lo, hi]."""
+        lo, hi = float(lo), float(hi)
         if not (np.isfinite(lo) and np.isfinite(hi)) or hi < lo:
             raise ValueError(f"need a finite box lo <= hi, got [{lo}, {hi}]")
-        if not (np.isfinite(risk) and risk >= 0.0):
-            raise ValueError(f"risk must be finite and >= 0, got {risk}")
         u = np.linspace(lo, hi, self.candidates)
-        if risk > 0.0:
-            mean, var = self.predict(x, u)
-            cost = np.sum(mean, axis=1) + risk * np.sqrt(np.sum(var, axis=1))
-        else:
-            cost = self.loss(x, u)
+        cost = self.loss(x, u)
         if not np.all(np.isfinite(cost)):
             raise FloatingPointError("the lookahead loss is not finite")
         return float(np.clip(u[int(np.argmin(cost))], lo, hi))
@@ -138,3 +132,59 @@ class LookaheadModel:
         model = cls(candidates=int(d["candidates"]))
         model.lgmff = LGMFF.from_dict({k[len("lgmff/"):]: v for k, v in d.items() if k.startswith("lgmff/")})
         return model
+
+
+def lookahead_data(run, H: int, target: str = "loss", cache: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The lookahead samples (:func:`lookahead_samples`) of every saved trial of a run directory
+    (:class:`eed.learning.rundir.RunDir`), from the trial logs. ``cache`` (a dict the caller keeps)
+    holds each saved trial's samples, so that a refit after every trial reads only the new trial's file."""
+    cache = {} if cache is None else cache
+    Zs, Ys = [], []
+    for path in run.trial_files():
+        key = (path.name, H, target)
+        if key not in cache:  # trial files are written once (atomically) and never change
+            with np.load(path, allow_pickle=False) as d:
+                cache[key] = (lookahead_samples(d["log_x"], d["log_u"], d["log_phase"], d["log_E"],
+                                                d["log_E_star"], H, target)
+                              if "log_x" in d.files else None)
+        if cache[key] is not None:
+            Zs.append(cache[key][0])
+            Ys.append(cache[key][1])
+    if not Zs:
+        return np.zeros((0, 0)), np.zeros((0, H))
+    return np.vstack(Zs), np.vstack(Ys)
+
+
+class LookaheadKick(Wrapper):
+    """The DS kick chosen by the lookahead model from the measured state (no ahead step: a 25-row
+    prediction takes well under a millisecond); before the model exists, a learning trial explores
+    the box; u* if the prediction fails. SS: the inner source."""
+
+    model_kinds = {"look": LookaheadModel}
+
+    def __init__(self, inner, H: int, n_frequencies: int, seed: int):
+        super().__init__(inner)
+        self.H, self.n_frequencies, self.seed = int(H), int(n_frequencies), int(seed)
+
+    def choose(self, s, ctx):
+        if s.phase != DS:
+            return self.inner.choose(s, ctx)
+        model = ctx.models.get(LOOK)
+        if model is None:
+            return Choice(ctx.rng.uniform(s.lo, s.hi), "explore", s.lo, s.hi) if ctx.explore else theoretical(s)
+        try:
+            return Choice(np.array([model.choose(s.x, float(s.lo[0]), float(s.hi[0]))]), "plan", s.lo, s.hi)
+        except (ValueError, FloatingPointError, np.linalg.LinAlgError):
+            return theoretical(s)
+
+    def plans(self, s) -> bool:
+        return s.phase != DS and self.inner.plans(s)
+
+    def fit_own(self, run, config, cache: dict) -> dict:
+        from eed.learning.mbrl import MIN_SAMPLES_TO_FIT
+
+        own = self.inner.fit_own(run, config, cache)
+        Z, Y = lookahead_data(run, self.H, cache=cache)
+        if len(Z) >= MIN_SAMPLES_TO_FIT:
+            own[LOOK] = LookaheadModel(n_frequencies=self.n_frequencies, seed=self.seed).fit(Z, Y)
+        return own

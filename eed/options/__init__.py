@@ -1,0 +1,59 @@
+"""Options beyond the paper, as control sources that wrap the paper's (:mod:`eed.learning.controls`).
+
+Each option is one small module and one row of ``papers/kuo2023_eed/deviations.md`` (why it exists,
+what it measured). :func:`controls` builds the control source of a config, in this one place:
+
+| row | option | module | config field |
+|---|---|---|---|
+| L8 | plan in one phase only, u* in the other | :mod:`eed.options.phases` | ``plan_phases`` |
+| L11 | dither the learning trials' planned controls | :mod:`eed.options.dither` | ``explore_noise`` |
+| L14 | the DS kick from a learned model of the loss over H_L steps | :mod:`eed.options.lookahead` | ``ds_lookahead`` |
+| L16 | "No pMPC" with a fixed kick offset u* + c delta (ablation) | :mod:`eed.options.kick_offset` | ``ustar_kick_offset`` |
+
+The paper path (``eed/learning``, ``eed/gait``, ``eed/planner``, ``eed/model``) imports none of
+these (``tests/test_architecture.py``).
+"""
+
+from __future__ import annotations
+
+from eed.learning.config import LearnConfig
+from eed.learning.controls import ControlSource, paper_controls
+
+
+class Wrapper:
+    """A control source that changes another (``inner``) and hands on what it does not change."""
+
+    def __init__(self, inner: ControlSource):
+        self.inner = inner
+
+    @property
+    def model_kinds(self) -> dict:
+        return self.inner.model_kinds
+
+    def choose(self, s, ctx):
+        return self.inner.choose(s, ctx)
+
+    def plans(self, s) -> bool:
+        return self.inner.plans(s)
+
+    def fit_own(self, run, config, cache: dict) -> dict:
+        return self.inner.fit_own(run, config, cache)
+
+
+def controls(config: LearnConfig) -> ControlSource:
+    """The control source of ``config``: the paper's, wrapped by the options it turns on."""
+    from eed.options.dither import Dither
+    from eed.options.kick_offset import KickOffset
+    from eed.options.lookahead import LookaheadKick
+    from eed.options.phases import PlannedPhases
+
+    source = paper_controls(config.control_space)
+    if config.control_space == "none":  # nothing is planned: only the ablation of u* applies
+        return KickOffset(source, config.ustar_kick_offset) if config.ustar_kick_offset else source
+    if config.ds_lookahead:
+        source = LookaheadKick(source, config.ds_lookahead, config.n_frequencies, config.seed)
+    if config.explore_noise:
+        source = Dither(source, config.explore_noise)
+    if config.plan_phases != "both":
+        source = PlannedPhases(source, config.planned_phases())
+    return source
