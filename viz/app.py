@@ -1,6 +1,11 @@
-"""The viser app: the walker in 3D (:mod:`viz.scene`) beside its energy exchange (:mod:`viz.plots`),
+"""The viser app: the walker in 3D (:mod:`viz.scene`) beside its energy exchange (:mod:`viz.plots`:
+Eq. 18 against E* of Eq. 19, and Fig. 6), the learning curve (Fig. 7), the control space (Eq. 24-30)
+and the gait on the walker (swing reference Eq. 12-13, the plan of Eq. 1-2; :mod:`viz.teaching`),
 fed by a :class:`viz.sources.Source`, with start / pause / reset, source, gait speed and camera
 follow controls.
+
+Layout: left, the controls above the learning panel; right, the control-space panel above the
+energy plots; the 3D view between.
 
 The gait-speed slider sets ``v_p`` and so the target ``E* = m |g| L_stan + 0.5 m v_p**2`` (Eq. 19,
 ``eed.energy.target_energy``); a producer learns about it through the ``on_gait_speed`` callback.
@@ -35,6 +40,7 @@ from viz.estop import EStop, estop_markdown
 from viz.plots import EnergyPlots
 from viz.scene import MujocoScene
 from viz.sources import ReplaySource, Source, ViewFrame
+from viz.teaching import TeachingPanels
 
 CAMERA_OFFSET = np.array([0.35, -1.6, 0.35])
 """Side view: camera position relative to the point it looks at (m)."""
@@ -42,6 +48,8 @@ CAMERA_TARGET_Z = 0.3
 FOLLOW_STEP = 0.05
 """Camera follow moves the camera when the CoM has moved this far in x (m): each move is a separate
 message batch per client, so moving it every frame doubled the batches the browser handled."""
+LEFT_WIDTH, RIGHT_WIDTH = 330, 440
+"""px: the docked columns (the 3D view gets the rest)."""
 LOOPBACK_NAMES = ("localhost", "localhost.localdomain", "ip6-localhost")
 
 
@@ -251,12 +259,20 @@ class ViewerApp:
         self._configure_scrub()
         self.gui_status = gui.add_markdown(EnergyPlots.status_markdown(None))
         gui.main_panel.dock_left()
-        gui.main_panel.set_width(330)
+        gui.main_panel.set_width(LEFT_WIDTH)
+        self.learning_panel = gui.add_panel()
+        self.learning_panel.dock_below(gui.main_panel)
+        self.control_panel = gui.add_panel()
+        self.control_panel.dock_right()
+        self.control_panel.set_width(RIGHT_WIDTH)
         self.plot_panel = gui.add_panel()
-        with self.plot_panel.add_tab("Energy"):
-            self.plots = EnergyPlots(gui, window=self.window)
-        self.plot_panel.dock_right()
-        self.plot_panel.set_width(440)
+        self.plot_panel.dock_below(self.control_panel)
+        with self.plot_panel.add_tab("Energy (Eq. 18-19, Fig. 6)"):
+            self.plots = EnergyPlots(gui, window=self.window, height=190)
+        self.teaching = TeachingPanels(gui, self.scene,
+                                       self.learning_panel.add_tab("Learning (Fig. 7)"),
+                                       self.control_panel.add_tab("Control space (Eq. 24-30)"))
+        self.teaching.use_source(self.source)
 
     def _state_text(self) -> str:
         state = "paused" if self.source.paused else "running"
@@ -280,6 +296,7 @@ class ViewerApp:
             self.source_name = self.gui_source.value
             self._configure_scrub()
             self._clear()
+            self.teaching.use_source(self.source)
         self.gui_state.content = self._state_text()
 
     def _on_control(self, event) -> None:
@@ -333,6 +350,7 @@ class ViewerApp:
     def _clear(self) -> None:
         with self._view_lock:
             self.plots.clear()
+            self.teaching.clear()
             self.scene.clear_trails()
             self._plot_dirty = True
 
@@ -368,6 +386,7 @@ class ViewerApp:
                 if prev is not None and (frame.trial != prev.trial or frame.t < prev.t):
                     self.scene.clear_trails()
                 self.plots.push(frame)
+                self.teaching.push(frame)
                 prev = frame
             self.frames_received += len(frames)
             self._show(frames[-1])
@@ -383,6 +402,7 @@ class ViewerApp:
                 last = self.errors[-1].strip().splitlines()[-1]
                 extra += f"  \n**{len(self.errors)} viewer error(s)**, last: `{last[:120]}`"
             self.plots.refresh()
+            self.teaching.refresh(now)
             self.gui_status.content = EnergyPlots.status_markdown(self.last_frame, extra)
             self._last_plot = now
             self._plot_dirty = False
@@ -393,6 +413,8 @@ class ViewerApp:
         self.last_frame = frame
         if frame.qpos is not None:
             com = self.scene.show_qpos(frame.qpos, frame.mocap_pos)
+            with self.server.atomic():
+                self.teaching.show(frame)
         elif frame.body_xpos is not None:
             com = self.scene.show_poses(frame.body_xpos, frame.body_xquat)
         else:

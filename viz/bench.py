@@ -182,6 +182,7 @@ def time_learner(variant: str, samples_s: float, run_dir, options: dict | None =
     from eed.learning.config import LearnConfig
     from eed.learning.mbrl import Learner
     from eed.learning.rundir import RunDir
+    from eed.options import controls
     from viz.headless import canvas_size, client_meter, flow_windows, page_clock
     from viz.live import start_live_view
 
@@ -210,7 +211,7 @@ def time_learner(variant: str, samples_s: float, run_dir, options: dict | None =
                 push_s.append(time.perf_counter() - t0)
 
         learner = Learner(config, RunDir(run_dir), env=view.env if view else None, progress=False,
-                          on_step=on_step)
+                          on_step=on_step, controls=controls(config))
         t_start = time.perf_counter()
         while learner.samples_s < config.samples_s:
             learner.run_one()

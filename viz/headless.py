@@ -130,8 +130,12 @@ class HeadlessBrowser:
             self._tmp.cleanup()
 
 
-CANVAS_DIGEST_JS = """(index) => {
-  const c = document.querySelectorAll('.uplot canvas')[index];
+CANVAS_DIGEST_JS = """(which) => {
+  // which: the plot's index on the page, or the start of its title
+  const c = typeof which === 'number' ? document.querySelectorAll('.uplot canvas')[which]
+    : [...document.querySelectorAll('.uplot')].filter(
+        (u) => (u.querySelector('.u-title')?.textContent || '').startsWith(which))
+      .map((u) => u.querySelector('canvas'))[0];
   if (!c) return null;
   if (!c.width || !c.height) return {hash: 0, ink: 0, width: c.width, height: c.height};
   const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
@@ -142,7 +146,7 @@ CANVAS_DIGEST_JS = """(index) => {
   }
   return {hash: hash, ink: ink, width: c.width, height: c.height};
 }"""
-"""Page function: a hash of uPlot canvas ``index``'s pixels and how many are drawn (not white)."""
+"""Page function: a hash of a uPlot canvas's pixels and how many are drawn (not white)."""
 
 
 CLIENT_METER_JS = """(() => {
@@ -280,9 +284,10 @@ def page_clock(page) -> float:
     return float(page.evaluate("performance.now()"))
 
 
-def uplot_digest(page, index: int = 0) -> dict | None:
-    """``{hash, ink, width, height}`` of the ``index``-th uPlot canvas on the page."""
-    return page.evaluate(CANVAS_DIGEST_JS, index)
+def uplot_digest(page, which: int | str = 0) -> dict | None:
+    """``{hash, ink, width, height}`` of a uPlot canvas on the page: the ``which``-th, or the first
+    whose title starts with ``which``; None if there is none."""
+    return page.evaluate(CANVAS_DIGEST_JS, which)
 
 
 def close_notifications(page) -> int:
@@ -320,11 +325,11 @@ def screenshot_demo(path: str, seconds: float = 2.5) -> str:
     return path
 
 
-def screenshot_url(url: str, path: str, seconds: float = 10.0) -> str:
+def screenshot_url(url: str, path: str, seconds: float = 10.0, viewport: dict | None = None) -> str:
     """Open a running viewer (e.g. ``eed learn --view``) for ``seconds``, save a screenshot."""
     import time
 
-    with HeadlessBrowser() as browser:
+    with HeadlessBrowser(viewport=viewport) as browser:
         page = browser.open(url)
         time.sleep(seconds)
         close_notifications(page)
@@ -335,11 +340,12 @@ def screenshot_url(url: str, path: str, seconds: float = 10.0) -> str:
 
 if __name__ == "__main__":
     # python -m viz.headless docs/img/viewer.png              (the toy demo)
-    # python -m viz.headless docs/img/learn.png URL [SECONDS]  (a running viewer)
+    # python -m viz.headless docs/img/learn.png URL [SECONDS [WxH]]  (a running viewer)
     import sys
 
     out = sys.argv[1] if len(sys.argv) > 1 else "viewer.png"
     if len(sys.argv) > 2:
-        print(screenshot_url(sys.argv[2], out, float(sys.argv[3]) if len(sys.argv) > 3 else 10.0))
+        print(screenshot_url(sys.argv[2], out, float(sys.argv[3]) if len(sys.argv) > 3 else 10.0,
+                             parse_viewport(sys.argv[4]) if len(sys.argv) > 4 else None))
     else:
         print(screenshot_demo(out))

@@ -24,6 +24,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 from viz.sources import PHASES, QueueSource, ViewFrame, energies_dict
+from viz.steps import record_fields
 
 
 def _optional(record: Mapping, key: str, shape: tuple[int, ...]) -> np.ndarray | None:
@@ -42,7 +43,9 @@ def frame_from_record(record: Mapping, *, samples_s: float = 0.0) -> ViewFrame:
     ``t`` (s), ``E`` (4: Eq. 18), ``E_star`` (J), ``phase`` (0 = DS, 1 = SS, or the string),
     ``trial``, ``distance`` (m), optional ``qpos``, optional ``samples_s`` (s; else the caller's
     count), and optional ``pred_E_mean`` / ``pred_E_std`` (4: the model's prediction of *this*
-    record's ``E``, made one step earlier; NaN = none)."""
+    record's ``E``, made one step earlier; NaN = none), and the teaching keys of :mod:`viz.steps`
+    (``support``, ``source``, ``u``, ``u_star``, ``box_lo/hi``, ``swing_ref``, ``plan_means/vars``,
+    ``evaluation``) where present."""
     phase = record.get("phase", 0)
     phase = phase if isinstance(phase, str) else PHASES[int(phase)]
     qpos = record.get("qpos")
@@ -51,7 +54,7 @@ def frame_from_record(record: Mapping, *, samples_s: float = 0.0) -> ViewFrame:
         phase=phase, trial=int(record.get("trial", 0)), distance=float(record.get("distance", 0.0)),
         samples_s=float(record.get("samples_s", samples_s)), qpos=None if qpos is None else np.asarray(qpos, dtype=float),
         E_pred_mean=_optional(record, "pred_E_mean", (4,)),
-        E_pred_std=_optional(record, "pred_E_std", (4,)),
+        E_pred_std=_optional(record, "pred_E_std", (4,)), **record_fields(record),
     )
 
 

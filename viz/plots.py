@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from eed.observation import LEG_NAMES
 from viz.sources import ENERGY_KEYS, ViewFrame
+from viz.steps import SOURCES, trial_label
 
 COLORS = {"E_g": "#1f77b4", "E_R": "#ff7f0e", "E_T_signed": "#2ca02c", "E_S": "#d62728",
           "sum": "#111111", "E_star": "#7f7f7f"}
@@ -217,6 +219,42 @@ class EnergyPlots:
         if frame is None:
             return "**waiting for frames** " + extra
         E = frame.E
-        return (f"**{frame.phase}** &nbsp; trial **{frame.trial}** &nbsp; t {frame.t:6.2f} s  \n"
+        support = "" if frame.support is None else f" on the {LEG_NAMES[frame.support]} leg"
+        source = "" if frame.source is None else f" &nbsp; u from **{SOURCES[frame.source]}**"
+        return (f"**{frame.phase}**{support} &nbsp; **{trial_label(frame)}** &nbsp; "
+                f"t {frame.t:6.2f} s{source}  \n"
                 f"distance **{frame.distance:.3f} m** &nbsp; samples **{frame.samples_s:.1f} s**  \n"
                 f"1^T E = {E.sum():.2f} J &nbsp; E* = {frame.E_star:.2f} J  \n{extra}")
+
+
+class SteadyRange:
+    """A y range for a uPlot scale that is set by hand, because viser's uPlot cannot range a scale
+    whose data hold NaN (a gap): it draws the axis without a tick and no point (seen in headless
+    chromium). The range follows the finite data with ``pad`` (a fraction) on a ``step`` grid and
+    moves only when the data leave it or fill less than ``1 / slack`` of it: each move rebuilds the
+    plot in the page, so it should be rare."""
+
+    def __init__(self, step: float, pad: float = 0.1, slack: float = 4.0,
+                 floor: tuple[float, float] | None = None) -> None:
+        self.step, self.pad, self.slack, self.floor = step, pad, slack, floor
+        self.range: tuple[float, float] | None = None
+
+    def update(self, *columns) -> bool:
+        """Fit the range to the finite values of ``columns``; True if it changed."""
+        values = np.concatenate([np.ravel(c) for c in columns]) if columns else np.zeros(0)
+        values = values[np.isfinite(values)]
+        if self.floor is not None:
+            values = np.concatenate([values, self.floor])
+        if not len(values):
+            return False
+        lo, hi = float(values.min()), float(values.max())
+        if self.range is not None:
+            a, b = self.range
+            inside = a <= lo and hi <= b
+            if inside and (hi - lo) * self.slack >= (b - a):
+                return False
+        span = max(hi - lo, self.step)
+        a = self.step * np.floor((lo - self.pad * span) / self.step)
+        b = self.step * np.ceil((hi + self.pad * span) / self.step)
+        self.range = (float(a), float(b))
+        return True

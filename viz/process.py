@@ -12,8 +12,9 @@ pays for pickling a small batch of records into a socket.
 Parent (the control loop's process)                     Child (``_viewer_main``)
 ----------------------------------------------------    ----------------------------------------
 ``push(record)``: the record's viewer keys into a       the main thread turns records into
-batch; every ``batch_period`` s (or when the listener   :class:`viz.sources.ViewFrame` s for a
-finds it stale) the batch is pickled and sent as one    :class:`viz.app.ViewerApp` (its own thread
+batch (:mod:`viz.wire`: one float row per record);     :class:`viz.sources.ViewFrame` s for a
+every ``batch_period`` s (or when the listener finds    :class:`viz.app.ViewerApp` (its own thread
+it stale) the batch is pickled and sent as one
 datagram on a non-blocking Unix socket pair (a full     poses the scene ~30/s, plots ~10/s)
 socket drops the batch, counted in ``dropped``; no
 feeder thread: a ``multiprocessing.Queue``'s feeder
@@ -30,6 +31,7 @@ mirrors its state back                                   (so a keyboard e-stop s
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import pickle
 import queue
 import socket
@@ -37,14 +39,12 @@ import threading
 import time
 import traceback
 
+from viz.steps import STEP_KEYS
+from viz.wire import Packer, unpack
+
 RECORD_KEYS = ("t", "E", "E_star", "phase", "trial", "distance", "samples_s", "qpos",
-               "pred_E_mean", "pred_E_std")
+               "pred_E_mean", "pred_E_std", *STEP_KEYS)
 """The keys of a learning-loop step record the viewer uses (:func:`viz.live.frame_from_record`)."""
-
-
-def viewer_record(record) -> dict:
-    """The part of a step record the viewer needs (small to pickle)."""
-    return {k: record[k] for k in RECORD_KEYS if k in record}
 
 
 class _SharedEStopView:
@@ -71,13 +71,18 @@ class _SharedEStopView:
 
 
 MAX_DATAGRAM = 1 << 20
+VIEWER_NICENESS = 10
+"""Added to the viewer process's niceness: when the CPU is short, the page's frames wait, not the
+control loop's steps (``eed bench view``: on the 2-core machine the viewer process at the loop's
+priority cost it more than the browser did; viz/README.md)."""
 
 
 def _viewer_main(model_bytes, host, port, verbose, dt, frames, events, engaged, reason,
                  halts_loop) -> None:
     """The viewer process: serve the page until a ``None`` batch (or EOF) arrives on the ``frames``
-    socket."""
+    socket. It runs at :data:`VIEWER_NICENESS`: the control loop comes first."""
     try:
+        os.nice(VIEWER_NICENESS)
         from viz.app import ViewerApp
         from viz.live import frame_from_record
         from viz.sources import QueueSource
@@ -100,7 +105,7 @@ def _viewer_main(model_bytes, host, port, verbose, dt, frames, events, engaged, 
             batch = pickle.loads(data) if data else None
             if batch is None:
                 break
-            for record in batch:
+            for record in unpack(*batch):
                 try:
                     source.push(frame_from_record(record, samples_s=pushed * dt))
                     pushed += 1
@@ -140,7 +145,7 @@ class ProcessLiveView:
         self.pushed = 0
         self.dropped = 0
         self.batch_period = float(batch_period)
-        self._batch: list[dict] = []
+        self._batch = Packer(RECORD_KEYS)
         self._batch_t0 = 0.0
         self._batch_lock = threading.Lock()
         self.bad_records = 0
@@ -226,30 +231,32 @@ class ProcessLiveView:
         if self.expired or self._stopped:
             return
         try:
-            small = viewer_record(record)
+            with self._batch_lock:
+                if not self._batch:
+                    self._batch_t0 = time.perf_counter()
+                fitted = self._batch.add(record)
+            if not fitted:  # another layout (a key came or went): send what waits, start anew
+                self._send_batch()
+                self.push(record)
+                return
         except Exception:
             self.bad_records += 1
             if len(self.errors) < 5:
                 self.errors.append(traceback.format_exc())
             return
-        with self._batch_lock:
-            if not self._batch:
-                self._batch_t0 = time.perf_counter()
-            self._batch.append(small)
-            due = time.perf_counter() - self._batch_t0 >= self.batch_period
-        if due:
+        if time.perf_counter() - self._batch_t0 >= self.batch_period:
             self._send_batch()
 
     def _send_batch(self) -> None:
         with self._batch_lock:
-            batch, self._batch = self._batch, []
-        if not batch:
+            batch = self._batch.take()
+        if batch is None:
             return
         try:
             self._frames.send(pickle.dumps(batch, protocol=pickle.HIGHEST_PROTOCOL))
-            self.pushed += len(batch)
+            self.pushed += len(batch[1])
         except OSError:  # full (BlockingIOError), too big, or the viewer is gone
-            self.dropped += len(batch)
+            self.dropped += len(batch[1])
 
     def hold(self) -> bool:
         """As :meth:`viz.live.LiveView.hold`: a simulation e-stop halts the caller (the control

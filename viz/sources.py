@@ -46,6 +46,8 @@ A run directory ``DIR`` holds
   ``E_pred_std`` (N, 4)      optional: its standard deviation, J
   ``F_foot``     (N, 2)      optional: ground reaction force per foot (left, right), N
   ``mocap_pos``  (N, k, 3)   optional: MuJoCo ``mocap_pos`` (e.g. the replica's terrain tiles), m
+  ``support`` .. (N, ...)    optional: the teaching keys of :mod:`viz.steps` (control space, swing
+                             reference, plan), one row per step
   ============== =========== ====================================================================
 
   Rollout point ``k`` (0-based) of step ``i`` predicts time ``t[i] + (k + 1) * pred_dt``.
@@ -65,6 +67,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from viz.steps import MATRIX_KEYS, VECTOR_KEYS, row_fields, stack_fields, step_arrays
+
+STEP_ARRAYS = (*VECTOR_KEYS, *MATRIX_KEYS)
 ENERGY_KEYS = ("E_g", "E_R", "E_T_signed", "E_S")
 """The energy-state entries of Eq. (18), in order."""
 PHASES = ("DS", "SS")
@@ -111,6 +116,26 @@ class ViewFrame:
     mocap_pos: np.ndarray | None = None
     """MuJoCo ``mocap_pos`` (nmocap, 3), m: bodies moved outside qpos, e.g. the replica's terrain
     tiles (optional; with ``qpos`` only)."""
+    support: int | None = None
+    """Support leg, 0 left / 1 right (:mod:`viz.steps`, like every field below; None: not logged)."""
+    source: int | None = None
+    """Where the applied control came from: index into ``eed.learning.controls.SOURCES``."""
+    evaluation: bool | None = None
+    """An evaluation trial (final models, no learning)."""
+    u: np.ndarray | None = None
+    """Applied task-space control (2,), rad/s: DS ``[phi_sup_dot, pad]`` (Eq. 20), SS
+    ``[phi_swg_dot, psi_swg_dot]`` (Eq. 22)."""
+    u_star: np.ndarray | None = None
+    """The theoretical control u* (2,): Eq. (25)-(26) in DS, (27)-(28) in SS; NaN-padded."""
+    box_lo: np.ndarray | None = None
+    """Lower bounds (2,) the control was clipped into (Eq. 24, 29-30; see :mod:`viz.steps`)."""
+    box_hi: np.ndarray | None = None
+    swing_ref: np.ndarray | None = None
+    """SS: the swing leg's reference ``(phi*_swg, psi*^w_swg)`` (Eq. 12-13), rad; None in DS."""
+    plan_means: np.ndarray | None = None
+    """Predicted state means (H+1, D) of the plan behind this step's control (Eq. 1-2)."""
+    plan_vars: np.ndarray | None = None
+    """Their variances (H+1, D)."""
     extras: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -122,7 +147,7 @@ class ViewFrame:
         if self.phase not in PHASES:
             raise ValueError(f"ViewFrame.phase must be one of {PHASES}, got {self.phase!r}")
         for name in ("qpos", "body_xpos", "body_xquat", "pred_mean", "pred_std", "E_pred_mean",
-                     "E_pred_std", "F_foot", "mocap_pos"):
+                     "E_pred_std", "F_foot", "mocap_pos", *STEP_ARRAYS):
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, np.array(value, dtype=float))  # a private copy
@@ -317,6 +342,9 @@ class Trial:
     mocap_pos: np.ndarray | None = None
     E_pred_mean: np.ndarray | None = None
     E_pred_std: np.ndarray | None = None
+    steps: Mapping[str, np.ndarray] = field(default_factory=dict)
+    """Per-step teaching keys of :mod:`viz.steps` (``support``, ``u``, ``plan_means`` ...), those
+    the file has."""
 
     def __len__(self) -> int:
         return len(self.t)
@@ -332,6 +360,7 @@ class Trial:
             pred_dt=self.pred_dt, F_foot=None if self.F_foot is None else self.F_foot[i],
             mocap_pos=None if self.mocap_pos is None else self.mocap_pos[i],
             E_pred_mean=_finite_row(self.E_pred_mean, i), E_pred_std=_finite_row(self.E_pred_std, i),
+            **row_fields(self.steps, i),
         )
 
 
@@ -370,7 +399,7 @@ def load_trial(path: str | Path, dt: float = 0.025) -> Trial:
         qpos=arrays.get("qpos"), pred_mean=arrays.get("pred_mean"), pred_std=arrays.get("pred_std"),
         pred_dt=float(arrays.get("pred_dt", dt)), F_foot=arrays.get("F_foot"),
         mocap_pos=arrays.get("mocap_pos"), E_pred_mean=arrays.get("E_pred_mean"),
-        E_pred_std=arrays.get("E_pred_std"),
+        E_pred_std=arrays.get("E_pred_std"), steps=step_arrays(arrays, n, path),
     )
 
 
@@ -432,6 +461,7 @@ class ReplayWriter:
             if any(getattr(f, key) is not None for f in frames):
                 out[key] = np.stack([np.full(4, np.nan) if getattr(f, key) is None
                                      else getattr(f, key) for f in frames])
+        out.update(stack_fields(frames))
         path = self.run_dir / f"trial_{frames[0].trial:04d}.npz"
         np.savez_compressed(path, **out)
         return path
@@ -463,7 +493,8 @@ def learning_run_trials(run_dir: str | Path, dt: float = 0.025) -> list[Trial]:
             E=log["E"].astype(float), E_star=log["E_star"].astype(float),
             phase=np.asarray(PHASES)[log["phase"].astype(int)], distance=log["distance"].astype(float),
             samples_s=(samples + np.arange(n)) * dt, qpos=log.get("qpos"),
-            E_pred_mean=log.get("pred_E_mean"), E_pred_std=log.get("pred_E_std")))
+            E_pred_mean=log.get("pred_E_mean"), E_pred_std=log.get("pred_E_std"),
+            steps=step_arrays(log, n, path)))
         samples += n
     return trials
 

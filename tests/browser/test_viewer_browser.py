@@ -14,6 +14,9 @@ import pytest
 from viz.headless import (HeadlessBrowser, chromium_available, client_meter, close_notifications,
                           install_client_meter, page_clock, uplot_digest, wait_for)
 
+ENERGY, FIG6 = "Energy exchange", "Actual vs predicted"
+"""The energy plots' titles (the page has other plots too: learning, control space)."""
+
 pytestmark = [
     pytest.mark.browser,
     pytest.mark.skipif(not chromium_available(),
@@ -78,25 +81,25 @@ def test_client_meter_counts_what_the_page_receives_and_draws(viewer):
 
 def test_energy_plot_changes_while_running_and_freezes_while_paused(viewer):
     page, app, source = viewer["page"], viewer["app"], viewer["source"]
-    first = wait_for(lambda: (d := uplot_digest(page, 0)) and d["ink"] > 500 and d)
+    first = wait_for(lambda: (d := uplot_digest(page, ENERGY)) and d["ink"] > 500 and d)
     assert first, "the energy plot has no lines"
     time.sleep(0.6)
-    second = uplot_digest(page, 0)
+    second = uplot_digest(page, ENERGY)
     assert second["hash"] != first["hash"], "the plot did not change while running"
-    pred = uplot_digest(page, 1)
+    pred = uplot_digest(page, FIG6)
     assert pred["ink"] > 500, "the Fig. 6 plot (actual vs predicted) is empty"
 
     page.get_by_role("button", name="Pause", exact=True).click()
     assert wait_for(lambda: source.paused, timeout=5), "the Pause click did not reach the server"
     time.sleep(0.6)  # let a refresh already in flight land
-    frozen = uplot_digest(page, 0)
+    frozen = uplot_digest(page, ENERGY)
     time.sleep(0.8)
-    assert uplot_digest(page, 0)["hash"] == frozen["hash"], "the plot changed while paused"
+    assert uplot_digest(page, ENERGY)["hash"] == frozen["hash"], "the plot changed while paused"
     assert "paused" in app.gui_state.content
 
     page.get_by_role("button", name="Start", exact=True).click()
     assert wait_for(lambda: not source.paused, timeout=5)
-    assert wait_for(lambda: uplot_digest(page, 0)["hash"] != frozen["hash"], timeout=5)
+    assert wait_for(lambda: uplot_digest(page, ENERGY)["hash"] != frozen["hash"], timeout=5)
 
 
 def test_speed_input_reaches_the_producer(viewer):

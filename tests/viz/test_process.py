@@ -10,7 +10,8 @@ import pytest
 from hardware.safety import EStopSwitch
 from viz.estop import SimEStop, SwitchEStop
 from viz.headless import wait_for
-from viz.process import ProcessLiveView, _SharedEStopView, viewer_record
+from viz.process import RECORD_KEYS, ProcessLiveView, _SharedEStopView
+from viz.wire import Packer, unpack
 from viz.toy import toy_model
 
 
@@ -20,11 +21,22 @@ def record(i, model):
             "plan_ms": 3.0, "u": np.zeros(4)}
 
 
-def test_viewer_record_keeps_only_what_the_viewer_draws():
-    rec = record(3, toy_model())
-    small = viewer_record(rec)
-    assert set(small) == {"t", "E", "E_star", "phase", "trial", "distance", "qpos"}
-    assert small["t"] == pytest.approx(0.075)
+def test_records_cross_the_wire_as_one_array_and_come_back_equal():
+    model = toy_model()
+    packer = Packer(RECORD_KEYS)
+    recs = [{**record(i, model), "plan_means": np.full((4, 9), float(i)), "support": i % 2}
+            for i in range(3)]
+    assert all(packer.add(r) for r in recs)
+    assert not packer.add(record(3, model))        # another layout (no plan): a new batch
+    layout, rows = packer.take()
+    assert rows.shape[0] == 3 and rows.dtype == np.float64 and len(packer) == 0
+    assert "plan_ms" not in dict(layout)           # not a viewer key: not sent
+    back = unpack(layout, rows)
+    for r, b in zip(recs, back):
+        assert set(b) == {"t", "E", "E_star", "phase", "trial", "distance", "qpos", "u",
+                          "plan_means", "support"}
+        for key in b:
+            np.testing.assert_array_equal(b[key], np.asarray(r[key], dtype=float))
 
 
 @pytest.fixture(scope="module")
