@@ -35,6 +35,9 @@ def add_arguments(parser) -> None:
                      help="keep the normal scheduling (and CPU affinity)")
     emu.add_argument("--cpus", default="auto",
                      help="CPUs to pin the emulator to, e.g. '1' or '0,1' (default auto: the last CPU; '' = no pinning)")
+    emu.add_argument("--latency", type=float, default=0.0, metavar="MS",
+                     help="the servo side's command latency, ms, on top of the link's: the previous command "
+                          "acts for the first MS of each period (eed.sim.robot.ReplicaParams.command_latency)")
     emu.add_argument("--stand-in", action="store_true",
                      help="use the labelled stand-in dynamics even if eed.sim exists")
     probe = sub.add_parser("probe", help="check the link to a robot (sends zero commands only)")
@@ -70,7 +73,7 @@ def _emulate(args) -> int:
     except ValueError as exc:
         print(f"eed hardware emulate: {exc}", file=sys.stderr)
         return 2
-    emulator = Emulator(make_replica(stand_in=args.stand_in), seed=args.seed)
+    emulator = Emulator(make_replica(stand_in=args.stand_in, command_latency=args.latency), seed=args.seed)
     realtime = (enter_realtime(RealtimeParams().robot_priority, cpus).as_dict() if args.realtime else None)
 
     def ready(port: int) -> None:

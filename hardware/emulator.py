@@ -162,21 +162,24 @@ def terrain_height_range(name: str) -> float:
 
 class SimReplica:
     """The MuJoCo replica (:class:`eed.sim.env.WalkerEnv`) behind the emulator; one compiled env per
-    terrain, chosen by each RESET."""
+    terrain, chosen by each RESET. ``command_latency`` (ms): the servo side's own delay
+    (``eed.sim.robot.ReplicaParams.command_latency``), on top of the link's."""
 
     is_stand_in = False
 
-    def __init__(self, robot: RobotParams = RobotParams()) -> None:
+    def __init__(self, robot: RobotParams = RobotParams(), command_latency: float = 0.0) -> None:
         self.robot = robot
+        self.command_latency = float(command_latency)
         self._envs: dict[str, object] = {}
         self.env = self._get("flat")
 
     def _get(self, terrain: str):
         if terrain not in self._envs:
             from eed.sim.env import WalkerEnv
+            from eed.sim.robot import ReplicaParams
             from eed.sim.terrain import TerrainParams
 
-            self._envs[terrain] = WalkerEnv(robot=self.robot,
+            self._envs[terrain] = WalkerEnv(robot=self.robot, replica=ReplicaParams(command_latency=self.command_latency),
                                             terrain=TerrainParams(h_max=terrain_height_range(terrain)))
         return self._envs[terrain]
 
@@ -188,12 +191,12 @@ class SimReplica:
         return self.env.step(u)
 
 
-def make_replica(stand_in: bool = False, robot: RobotParams = RobotParams()):
-    """The MuJoCo replica (:class:`SimReplica`), or :class:`StandInDynamics` when asked for or when
-    ``eed.sim`` cannot be imported."""
+def make_replica(stand_in: bool = False, robot: RobotParams = RobotParams(), command_latency: float = 0.0):
+    """The MuJoCo replica (:class:`SimReplica`, with the servo-side ``command_latency`` in ms), or
+    :class:`StandInDynamics` when asked for or when ``eed.sim`` cannot be imported."""
     if not stand_in:
         try:
-            return SimReplica(robot)
+            return SimReplica(robot, command_latency)
         except ImportError:
             pass
     return StandInDynamics(robot)

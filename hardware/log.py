@@ -273,6 +273,32 @@ class LogContents:
         return [frame_from_record(r) for r in self.of_kind("sensor")]
 
 
+def command_arrival(sensor_records: list[dict], period: float = RobotParams().dt) -> np.ndarray:
+    """Seconds from each frame's sampling to the arrival at the robot of the command that answered it
+    (robot clock): the next frame of the trial reports its last command's age ``cmd_age``, so that
+    command arrived at ``stamp_{k+1} - cmd_age_{k+1}``; it answered frame k when it arrived after
+    frame k was sampled and within one period after frame k+1 was. The servo's own delay after
+    arrival is the robot's (the emulator's ``--latency``) and adds to it."""
+    out = []
+    for a, b in zip(sensor_records, sensor_records[1:]):
+        if a.get("trial") != b.get("trial") or not np.isfinite(b.get("cmd_age", np.inf)):
+            continue
+        arrived = b["stamp"] - b["cmd_age"]
+        if a["stamp"] <= arrived <= b["stamp"] + period:
+            out.append(arrived - a["stamp"])
+    return np.array(out)
+
+
+LATENCY_REGIMES = ((5.0, "u* alone walks (up to ~5 ms)"),
+                   (15.0, "u* needs a prediction of the state when its command acts (10-15 ms)"),
+                   (math.inf, "beyond a hand predictor: a learned model is needed (20 ms and more)"))
+"""(upper bound in ms, condition) of a command latency on the replica (papers/kuo2023_eed/results.md#latency)."""
+
+
+def latency_regime(latency_ms: float) -> str:
+    return next(text for bound, text in LATENCY_REGIMES if latency_ms <= bound + 1e-9)
+
+
 def summary(contents: LogContents, deadline: float = RobotParams().dt, stalls=None) -> dict:
     """Numbers of a controller-side log (written by :class:`hardware.learning.HardwareEnv`):
     steps, trials and how they ended; control-step compute time (frame read -> command sent) and
@@ -323,6 +349,11 @@ def summary(contents: LogContents, deadline: float = RobotParams().dt, stalls=No
         if np.isfinite(runs).any():  # how long the late plans waited to start and ran, ms
             out.update(late_plan_wait_ms_median=float(np.nanmedian(waits)),
                        late_plan_ms_median=float(np.nanmedian(runs)), late_plan_ms_max=float(np.nanmax(runs)))
+    arrival_ms = 1e3 * command_arrival(contents.of_kind("sensor"))
+    if arrival_ms.size:  # frame sampled -> its command at the robot, the servo's own delay not included
+        out.update(command_arrival_ms_median=float(np.median(arrival_ms)),
+                   command_arrival_ms_p99=float(np.percentile(arrival_ms, 99)),
+                   command_latency_regime=latency_regime(float(np.median(arrival_ms))))
     if compute_ms.size:
         out.update(compute_ms_median=float(np.median(compute_ms)),
                    compute_ms_p99=float(np.percentile(compute_ms, 99)), compute_ms_max=float(compute_ms.max()))

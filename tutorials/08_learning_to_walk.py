@@ -28,7 +28,8 @@
 #    the energy state against $E^*$ with the model's one-step predictions (Fig. 6), and the planning time
 #    against the 25 ms control period;
 # 4. how options beyond the paper plug in, without touching the method;
-# 5. how to watch a run live in the browser (viser).
+# 5. what a command latency does to u*, and how a prediction answers it;
+# 6. how to watch a run live in the browser (viser).
 #
 # This is a short run (seconds of samples, not the paper's 480 s): it shows the machinery and the
 # numbers to look at, not the paper's success rates.
@@ -219,7 +220,31 @@ fig.tight_layout()
 save(fig, "tutorial_08_learning")
 
 # %% [markdown]
-# ## 5. Watching it live
+# ## 5. The loop's timing: a command that acts late
+#
+# The replica applies a command at the start of the period whose frame it was computed from; a real
+# servo chain acts later. With a command latency $d$ (`--latency MS`,
+# `ReplicaParams.command_latency`) the previous command goes on acting for the first $d$ ms of each
+# period. The theoretical controls $u^*$ are a dead-beat rule (α = 40/s = 1/dt): late, they ring.
+# Computed from the frame *extrapolated* by $d$ at its measured rates ("u* + predictor", nothing
+# learned), they walk again, up to about 15 ms. The learner makes every command for the period in which
+# it acts (deviation L18): what it learns at 15 ms, and where the hand predictor stops (20 ms and
+# more), is in `papers/kuo2023_eed/results.md#latency`. Three starts each, at d = 15 ms:
+
+# %%
+from eed.learning.mbrl import evaluate_models, make_env
+
+walk = 5.0 if FAST else 20.0
+for predict in ("none", "constant-rate"):
+    late = LearnConfig(control_space="none", command_latency=15.0, predict=predict, target_distance=walk)
+    r = evaluate_models(late, {}, make_env(late), n=3, controls=controls(late))
+    print(f"u* at d = 15 ms, predict={predict:13s}: walks {walk:g} m in {r['success_rate']:.0%} of 3 starts, "
+          f"distances {r['distances_m']} m")
+    if predict == "none":
+        assert r["success_rate"] < 1.0   # late u* falls (0/10 starts of 20 m at 15 ms)
+
+# %% [markdown]
+# ## 6. Watching it live
 #
 # `eed learn --view` starts a viser server on 127.0.0.1:8080 and streams every step: the replica in 3-D,
 # the energy state against $E^*$ with the predictions, the phase, the distance. Open the printed address

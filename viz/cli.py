@@ -39,6 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         choices=("toy", "replica-stand", "replica-scripted"),
                         help="--demo: the toy of viz.toy, or the MuJoCo replica (eed.sim) standing "
                              "or running the No-pMPC theoretical controls (Sec. V-A2); default %(default)s")
+    parser.add_argument("--latency", type=float, default=0.0, metavar="MS",
+                        help="--demo with the replica: command latency d, ms (the command computed from a frame "
+                             "acts d later; u* walks up to ~5 ms and falls from ~10 ms)")
     parser.add_argument("--speed", type=float, default=1.0, help="replay speed (x real time)")
     parser.add_argument("--loop", action="store_true", help="replay: start over at the end")
     add_server_arguments(parser)
@@ -84,7 +87,7 @@ def run_demo(args: argparse.Namespace) -> int:
     else:
         from viz.replica import ReplicaWalker
         mode = args.walker.split("-", 1)[1]
-        walker, name = ReplicaWalker(mode), f"demo (replica, {mode})"
+        walker, name = ReplicaWalker(mode, command_latency=args.latency), f"demo (replica, {mode}, d = {args.latency:g} ms)"
     demo = start_demo(host=args.host, port=args.port, verbose=True, walker=walker, name=name)
     try:
         code = demo.app.run(args.max_seconds)

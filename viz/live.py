@@ -23,7 +23,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from viz.sources import PHASES, QueueSource, ViewFrame, energies_dict
+from viz.sources import DT, PHASES, QueueSource, ViewFrame, energies_dict
 from viz.steps import record_fields
 
 
@@ -94,7 +94,7 @@ class LiveView:
 
     def __init__(self, env=None, *, host: str = "127.0.0.1", port: int = 8080,
                  max_seconds: float | None = None,
-                 on_gait_speed: Callable[[float], None] | None = None, dt: float = 0.025,
+                 on_gait_speed: Callable[[float], None] | None = None, dt: float = DT,
                  maxlen: int = 256, verbose: bool = True, estop=None) -> None:
         from viz.app import ViewerApp
 

@@ -39,6 +39,7 @@ import threading
 import time
 import traceback
 
+from viz.sources import DT
 from viz.steps import STEP_KEYS
 from viz.wire import Packer, unpack
 
@@ -128,7 +129,7 @@ class ProcessLiveView:
     ``batch_period`` s; at most ~1 MB of them wait for the child (the socket's buffer)."""
 
     def __init__(self, env=None, *, host: str = "127.0.0.1", port: int = 8080,
-                 max_seconds: float | None = None, dt: float = 0.025,
+                 max_seconds: float | None = None, dt: float = DT,
                  batch_period: float = 1.0 / 60.0, verbose: bool = True, estop=None,
                  start_timeout: float = 60.0) -> None:
         from viz.live import view_setup

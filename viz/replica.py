@@ -28,13 +28,15 @@ class ReplicaWalker:
     """``step()`` / ``frame()`` / ``dt`` / ``model`` like :class:`viz.toy.ToyWalker`."""
 
     def __init__(self, mode: str = "stand", *, initial_speed: float = 0.3, max_trial_s: float = 10.0,
-                 robot: RobotParams = RobotParams(), gait: GaitParams = GaitParams()) -> None:
+                 robot: RobotParams = RobotParams(), gait: GaitParams = GaitParams(),
+                 command_latency: float = 0.0) -> None:
         from eed.sim import WalkerEnv
+        from eed.sim.robot import ReplicaParams
 
         if mode not in ("stand", "scripted"):
             raise ValueError(f"mode must be 'stand' or 'scripted', got {mode!r}")
         self.mode = mode
-        self.env = WalkerEnv(robot)
+        self.env = WalkerEnv(robot, replica=ReplicaParams(command_latency=command_latency))
         self.model = self.env.model
         self.robot, self.gait = robot, gait
         self.dt = robot.dt

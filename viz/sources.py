@@ -67,7 +67,11 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from eed.params import RobotParams
 from viz.steps import MATRIX_KEYS, VECTOR_KEYS, row_fields, stack_fields, step_arrays
+
+DT = RobotParams().dt
+"""s: the control period (Sec. IV-A1: 40 Hz), the default step of a replay."""
 
 STEP_ARRAYS = (*VECTOR_KEYS, *MATRIX_KEYS)
 ENERGY_KEYS = ("E_g", "E_R", "E_T_signed", "E_S")
@@ -104,7 +108,7 @@ class ViewFrame:
     """pMPC rollout mean of the energy-state, (H, 4) J; point k predicts ``t + (k+1) pred_dt``."""
     pred_std: np.ndarray | None = None
     """Its standard deviation, (H, 4) J."""
-    pred_dt: float = 0.025
+    pred_dt: float = DT
     E_pred_mean: np.ndarray | None = None
     """The model's prediction of *this* step's E (4,), made one step earlier (Fig. 6), J. Give it
     when the producer has it aligned; otherwise the viewer aligns ``pred_mean[0]`` of the previous
@@ -337,7 +341,7 @@ class Trial:
     qpos: np.ndarray | None = None
     pred_mean: np.ndarray | None = None
     pred_std: np.ndarray | None = None
-    pred_dt: float = 0.025
+    pred_dt: float = DT
     F_foot: np.ndarray | None = None
     mocap_pos: np.ndarray | None = None
     E_pred_mean: np.ndarray | None = None
@@ -371,7 +375,7 @@ def _finite_row(arr: np.ndarray | None, i: int) -> np.ndarray | None:
     return arr[i]
 
 
-def load_trial(path: str | Path, dt: float = 0.025) -> Trial:
+def load_trial(path: str | Path, dt: float = DT) -> Trial:
     """Read and check one ``trial_NNNN.npz`` (format in the module docstring)."""
     path = Path(path)
     with np.load(path, allow_pickle=False) as z:
@@ -406,7 +410,7 @@ def load_trial(path: str | Path, dt: float = 0.025) -> Trial:
 def read_run_meta(run_dir: str | Path) -> dict:
     """``run.json`` of a replay directory (defaults if it is absent)."""
     path = Path(run_dir) / "run.json"
-    meta = {"format": REPLAY_FORMAT, "dt": 0.025, "model": None, "prediction": ""}
+    meta = {"format": REPLAY_FORMAT, "dt": DT, "model": None, "prediction": ""}
     if path.exists():
         meta.update(json.loads(path.read_text()))
         if meta["format"] != REPLAY_FORMAT:
@@ -419,7 +423,7 @@ class ReplayWriter:
     after each trial (writes ``trial_NNNN.npz``). The learning loop can push the same
     :class:`ViewFrame` to a :class:`QueueSource` and to this writer."""
 
-    def __init__(self, run_dir: str | Path, *, dt: float = 0.025, model_xml: str | None = None,
+    def __init__(self, run_dir: str | Path, *, dt: float = DT, model_xml: str | None = None,
                  prediction: str = "") -> None:
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -476,7 +480,7 @@ def is_learning_run(run_dir: str | Path) -> bool:
     return (run_dir / "config.json").exists() and (run_dir / "trials").is_dir()
 
 
-def learning_run_trials(run_dir: str | Path, dt: float = 0.025) -> list[Trial]:
+def learning_run_trials(run_dir: str | Path, dt: float = DT) -> list[Trial]:
     """The finished trials of an ``eed learn`` run, read from their per-step ``log_*`` arrays
     (``log_t, log_E, log_E_star, log_phase`` 0/1, ``log_distance``, optional ``log_qpos``,
     ``log_pred_E_mean/std``); ``samples_s`` counts the steps of the run so far."""
@@ -516,7 +520,7 @@ class ReplaySource:
                  name: str | None = None) -> None:
         self.run_dir = Path(run_dir)
         if is_learning_run(self.run_dir) and not (self.run_dir / "run.json").exists():
-            self.meta = {"format": LEARN_RUN_FORMAT, "dt": 0.025, "model": None,
+            self.meta = {"format": LEARN_RUN_FORMAT, "dt": DT, "model": None,
                          "prediction": "LGM-FF one step ahead (eed learn)"}
             self.trials = learning_run_trials(self.run_dir, self.meta["dt"])
         else:

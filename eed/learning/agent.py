@@ -18,6 +18,7 @@ measured with the *same* support leg as x_t (interpretation L5), and returns the
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,7 @@ from eed.learning.config import LearnConfig
 from eed.learning.controls import SOURCES, Choice, Context, ControlSource, paper_controls
 from eed.learning.dataset import Dataset
 from eed.learning.step import ControlStep, control_step
+from eed.learning.timing import extrapolate, interpolate
 from eed.observation import SensorFrame, frame_vector
 from eed.params import GaitParams, PlannerParams, RobotParams
 from eed.planner.pmpc import PMPC, PMPCOptions
@@ -47,6 +49,8 @@ class Acted:
     plan: Plan | None
     """The ahead plan offered to this step (made at t-1), if any."""
     late: object | None
+    measured: SensorFrame
+    """The frame of step t as read (the step's own frame may be extrapolated to when it acts)."""
 
 
 def _padded(v, n: int = 2) -> np.ndarray:
@@ -95,6 +99,10 @@ class WalkingAgent:
         self.acted: Acted | None = None
         self._observed: tuple[SensorFrame, int, Measurements] | None = None
         self.distance = 0.0
+        self.lead = config.command_latency * 1e-3
+        """s from a frame to the moment the command computed from it starts acting (the latency d)."""
+        self._started: tuple[ControlStep, np.ndarray, np.ndarray] | None = None
+        """With a latency: the last command's step, its task control, and the state when it started acting."""
 
     # --- models and the plan's thread ------------------------------------------------------------
 
@@ -113,6 +121,9 @@ class WalkingAgent:
 
     @plan_in_background.setter
     def plan_in_background(self, on: bool) -> None:
+        if on and self.lead:
+            raise ValueError("with a command latency the plan for step t+1 starts once frame t+1 is in "
+                             "(deviation L18) and is needed at once: plan inline (plan_in_background off)")
         if bool(on) != self.ahead.background:
             self.ahead.close()
             self.ahead = ThreadedAhead() if on else InlineAhead()
@@ -151,7 +162,7 @@ class WalkingAgent:
             self.tracker = PhaseTracker(GaitPhase(SS, loaded), self.gait)
         self._rng = np.random.default_rng([self.config.seed, trial])
         self.ahead.wait()
-        self.acted = self._observed = None
+        self.acted = self._observed = self._started = None
         self._trial = trial
         self.distance = 0.0
         for p in self.planners.values():
@@ -187,21 +198,32 @@ class WalkingAgent:
     def act(self, frame: SensorFrame) -> np.ndarray:
         assert self.tracker is not None, "begin_trial() first"
         self.tracker.update(frame.F_foot)                                   # 1. phase and state
-        s = self.step_of(frame, self.tracker.state)
+        s = self.step_of(self.acting_frame(frame), self.tracker.state)
         plan, late = self.ahead.take()
         ctx = Context(self.models, self.explore, self._rng, self.delta, plan, self.box)
         choice = self.controls.choose(s, ctx)                               # 2. the control
-        command = controller.command(frame, s.gait_phase, choice.u, robot=self.robot, gait=s.gait,
+        command = controller.command(s.frame, s.gait_phase, choice.u, robot=self.robot, gait=s.gait,
                                      measured=s.m)                          # 3. controller, clamp
         if self.on_command is not None:
             self.on_command(command.actuators)  # the ahead scheme: it can go out before the next plan
-        if self.models.get(s.phase) is not None and self.controls.plans(s):  # 4. the ahead plan
+        self.acted = Acted(s, choice, command, plan, late, frame)
+        if not self.lead:                                                   # 4. the ahead plan
+            self._plan_ahead(s, command.u)
+        return command.actuators
+
+    def acting_frame(self, frame: SensorFrame) -> SensorFrame:
+        """The frame u*, the holds and the box are computed from: the latest, or with ``predict =
+        "constant-rate"`` the frame extrapolated to the moment the command acts (:mod:`eed.learning.timing`)."""
+        # Deviation: L19 (option): the frame extrapolated to the moment the command acts
+        return extrapolate(frame, self.lead) if self.config.predict == "constant-rate" else frame
+
+    def _plan_ahead(self, s: ControlStep, u) -> None:
+        """Sec. III-D: plan the next step from ``p(f(s.x, u))``, ``u`` the control acting from ``s.x``."""
+        if self.models.get(s.phase) is not None and self.controls.plans(s):
             until = self.plan_until() if self.plan_until is not None else None
             planner = self.planners[s.phase]
             self.ahead.start(lambda submitted=None: plan_ahead(
-                planner, s, command.u, lambda mu: self._horizon_problem(s, mu), until, submitted))
-        self.acted = Acted(s, choice, command, plan, late)
-        return command.actuators
+                planner, s, u, lambda mu: self._horizon_problem(s, mu), until, submitted))
 
     def _horizon_problem(self, s: ControlStep, mu):
         """The plan's loss and boxes over the horizon from the predicted state ``mu`` (Eq. 21 / 23,
@@ -217,10 +239,29 @@ class WalkingAgent:
         s = a.step
         m_next = measure(next_frame, s.support, self.robot)
         self._observed = (next_frame, s.support, m_next)
-        x_next = self.state_vector(m_next)
-        crossed = transition(self.tracker.state, next_frame.F_foot, s.gait)[0] != s.gait_phase
-        self.dataset.buffer(s.phase).add(s.x, a.command.u, x_next, crossed, self._trial)
+        if self.lead:
+            self._observe_late(a, next_frame)
+        else:
+            x_next = self.state_vector(m_next)
+            crossed = transition(self.tracker.state, next_frame.F_foot, s.gait)[0] != s.gait_phase
+            self.dataset.buffer(s.phase).add(s.x, a.command.u, x_next, crossed, self._trial)
         return self._record(a, m_next)
+
+    def _observe_late(self, a: Acted, next_frame: SensorFrame) -> None:
+        """With a latency d, deviation L18: the state x(t + d) at which step t's command starts acting,
+        in hindsight between frames t and t+1, ends the previous command's transition and starts
+        this one's; the ahead plan for step t+1 starts from ``p(f(x(t + d), u_t))``."""
+        s, f = a.step, self.lead / self.robot.dt
+        # Deviation: L18 -- the sample runs from when its command starts acting to when it stops
+        at = interpolate(a.measured, next_frame, f)
+        x_at = self.state_vector(measure(at, s.support, self.robot))
+        started = self._started
+        if started is not None:
+            prev, u_prev, x_prev = started
+            x_end = x_at if prev.support == s.support else self.state_vector(measure(at, prev.support, self.robot))
+            self.dataset.buffer(prev.phase).add(x_prev, u_prev, x_end, prev.gait_phase != s.gait_phase, self._trial)
+        self._started = (s, a.command.u, x_at)
+        self._plan_ahead(dataclasses.replace(s, x=x_at), a.command.u)
 
     def com_from_support(self, frame: SensorFrame) -> tuple[float, float]:
         """``(P_z, P_x_dot)`` of the CoM from the current support leg (Table I), for Sec. III-D."""
@@ -239,7 +280,7 @@ class WalkingAgent:
                "source": SOURCES.index(a.choice.source), "u_star": _padded(s.u_star),
                "box_lo": _padded(a.choice.lo), "box_hi": _padded(a.choice.hi),
                "swing_ref": _padded(s.problem.reference if s.problem.reference is not None else []),
-               "evaluation": not self.explore, "frame": frame_vector(s.frame),
+               "evaluation": not self.explore, "frame": frame_vector(a.measured),
                "plan_ms": np.nan, "plan_evals": 0, "plan_hit_bound": False,
                "pred_E_mean": np.full(4, np.nan), "pred_E_std": np.full(4, np.nan),
                "pred_x_mean": np.full(D, np.nan), "pred_x_var": np.full(D, np.nan),

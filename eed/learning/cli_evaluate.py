@@ -3,6 +3,7 @@ final DS and SS models, under the run's config (state, control space, terrain, s
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 
@@ -13,6 +14,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--seed-offset", type=int, default=10_000,
                         help="trial index of the first evaluation trial (its seed; default 10000, "
                              "the one eed learn's closing evaluation uses)")
+    parser.add_argument("--latency", type=float, default=None, metavar="MS",
+                        help="command latency d, ms, of the evaluation (default: the run's)")
+    parser.add_argument("--predict", choices=("none", "constant-rate"), default=None,
+                        help="u*, holds and box from the latest or the extrapolated frame (default: the run's)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
@@ -27,6 +32,10 @@ def run(args) -> int:
     rd = RunDir(args.dir)
     try:
         config = rd.config()
+        if args.latency is not None:
+            config = dataclasses.replace(config, command_latency=args.latency)
+        if args.predict is not None:
+            config = dataclasses.replace(config, predict=args.predict)
         source = controls(config)
         models = load_models(rd, source)
     except (ValueError, FileNotFoundError, KeyError) as exc:

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import argparse
 
-from eed.learning.config import CONTROL_SPACES, PLAN_PHASES, RETIRED, STATES, TERRAINS, LearnConfig, retired_message
+from eed.learning.config import (CONTROL_SPACES, PLAN_PHASES, PREDICTORS, RETIRED, STATES, TERRAINS, LearnConfig,
+                                 retired_message)
 
 
 class StopRequested(Exception):
@@ -38,6 +39,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--ustar-kick-offset", type=float, default=0.0, metavar="C",
                         help="ablation L16, with --control-space none: the DS kick is u* + C delta in the "
                              "state-aware box (default 0: the paper's No pMPC)")
+    parser.add_argument("--explore-width", type=float, default=1.0, metavar="W",
+                        help="option L20: the first trial's draws shrunk toward u* by W (default 1: uniform "
+                             "over the state-aware box, the paper)")
+    parser.add_argument("--latency", type=float, default=0.0, metavar="MS",
+                        help="command latency d, ms (0-25): the command computed from frame t acts from t + d "
+                             "(default 0: the idealised replica)")
+    parser.add_argument("--predict", choices=PREDICTORS, default="none",
+                        help="constant-rate: u*, holds and box from the frame extrapolated by the latency "
+                             "('u* + predictor' with --control-space none); none: from the latest frame")
     parser.add_argument("--spring-damping", type=float, default=None,
                         help="override the replica's spring damping, N m s/rad (harder conditions)")
     parser.add_argument("--initial-speed", type=float, default=None,
@@ -77,7 +87,9 @@ def config_from_args(args) -> LearnConfig:
                        n_frequencies=args.frequencies, target_distance=args.target_distance,
                        spring_damping=args.spring_damping, initial_speed=args.initial_speed,
                        plan_phases=args.plan_phases, explore_noise=args.explore_noise,
-                       ds_lookahead=args.ds_lookahead, ustar_kick_offset=args.ustar_kick_offset)
+                       ds_lookahead=args.ds_lookahead, ustar_kick_offset=args.ustar_kick_offset,
+                       command_latency=args.latency, predict=args.predict,
+                       explore_width=args.explore_width)
 
 
 def run(args) -> int:

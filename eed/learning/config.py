@@ -11,11 +11,12 @@ import dataclasses
 import json
 from dataclasses import dataclass
 
-from eed.params import param
+from eed.params import RobotParams, param
 
 STATES = ("eed", "tde2", "standard")
 CONTROL_SPACES = ("state-aware", "full", "none")
 PLAN_PHASES = ("both", "ss", "ds")
+PREDICTORS = ("none", "constant-rate")
 TERRAINS = ("flat", "rough10", "rough15")
 
 
@@ -59,10 +60,25 @@ class LearnConfig:
         "learning (ablation L16)")
     spring_damping: float | None = param(
         None, "c", "N m s/rad", "replica default when None (eed.sim.robot.ReplicaParams); set for the harder condition")
+    explore_width: float = param(
+        1.0, "w", "-",
+        "1 = the paper's first trial (uniform draws over the state-aware box, interpretation L4); < 1: "
+        "the draws shrunk toward u* by w (option L20)")
+    command_latency: float = param(
+        0.0, "d", "ms",
+        "the loop's command latency: a command computed from frame t acts from t + d "
+        "(eed.sim.robot.ReplicaParams.command_latency on the replica; on a robot, what `eed hardware "
+        "report` measures). The agent computes each command for the period in which it acts. 0 = the "
+        "idealised loop, with its published numbers")
+    predict: str = param(
+        "none", "-", "-",
+        "'constant-rate': u*, the holds and the box from the frame extrapolated by the latency at its "
+        "measured rates (with control_space 'none': the 'u* + predictor' baseline; option L19 with the "
+        "learners); 'none': from the latest frame, as the paper")
 
     def __post_init__(self) -> None:
         for name, allowed in (("state", STATES), ("control_space", CONTROL_SPACES),
-                              ("terrain", TERRAINS), ("plan_phases", PLAN_PHASES)):
+                              ("terrain", TERRAINS), ("plan_phases", PLAN_PHASES), ("predict", PREDICTORS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if self.speed != "alternating":
@@ -84,6 +100,11 @@ class LearnConfig:
             raise ValueError(f"ustar_kick_offset must lie in [-5, 5] (a multiple of delta), got {self.ustar_kick_offset}")
         if self.ustar_kick_offset and self.control_space != "none":
             raise ValueError("ustar_kick_offset shifts the applied u*: it needs control_space 'none'")
+        if not (0.0 <= self.command_latency <= 1e3 * RobotParams().dt):
+            raise ValueError(f"command_latency must lie in [0, {1e3 * RobotParams().dt:g}] ms (one control "
+                             f"period), got {self.command_latency!r}")
+        if not 0.0 < self.explore_width <= 1.0:
+            raise ValueError(f"explore_width must lie in (0, 1], got {self.explore_width!r}")
         if self.n_frequencies < 1:
             raise ValueError(f"n_frequencies must be >= 1, got {self.n_frequencies}")
 
@@ -120,7 +141,7 @@ class LearnConfig:
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(LearnConfig)}
 
 OPTIONS = (("L8", "plan_phases"), ("L11", "explore_noise"), ("L14", "ds_lookahead"),
-           ("L16", "ustar_kick_offset"))
+           ("L16", "ustar_kick_offset"), ("L19", "predict"), ("L20", "explore_width"))
 """The options beyond the paper (deviation row, field): each is a control source in ``eed/options``."""
 
 RETIRED = {

@@ -42,12 +42,12 @@ F_CONTROL = RobotParams().f_control
 
 
 def make_env(config: LearnConfig):
-    """The MuJoCo replica for a config (terrain, spring damping)."""
+    """The MuJoCo replica for a config (terrain, spring damping, command latency)."""
     from eed.sim.env import WalkerEnv
     from eed.sim.robot import ReplicaParams
     from eed.sim.terrain import TerrainParams
 
-    replica = ReplicaParams()
+    replica = ReplicaParams(command_latency=config.command_latency)
     if config.spring_damping is not None:
         replica = dataclasses.replace(replica, spring_damping=config.spring_damping)
     h_max = {"flat": 0.0, "rough10": 0.010, "rough15": 0.015}[config.terrain]
@@ -67,8 +67,11 @@ def agent_for(config: LearnConfig, env, models: dict | None = None, *, controls:
 def fit_models(dataset: Dataset, config: LearnConfig, controls: ControlSource | None = None,
                run: RunDir | None = None, cache: dict | None = None) -> dict:
     """DS and SS models on every sample so far (Sec. III-D: "updated using samples collected from
-    all previous trials"), and the control source's own models from the saved trials of ``run``."""
+    all previous trials"), and the control source's own models from the saved trials of ``run``;
+    none for "No pMPC", which never plans."""
     models = controls.fit_own(run, config, {} if cache is None else cache) if controls and run else {}
+    if config.control_space == "none":  # "No pMPC" plans nothing: its runs fit no phase model
+        return models
     for phase in ("DS", "SS"):
         X, U, Xn = dataset.buffer(phase).arrays()
         if len(X) >= MIN_SAMPLES_TO_FIT:

@@ -9,6 +9,8 @@ what it measured). :func:`controls` builds the control source of a config, in th
 | L11 | dither the learning trials' planned controls | :mod:`eed.options.dither` | ``explore_noise`` |
 | L14 | the DS kick from a learned model of the loss over H_L steps | :mod:`eed.options.lookahead` | ``ds_lookahead`` |
 | L16 | "No pMPC" with a fixed kick offset u* + c delta (ablation) | :mod:`eed.options.kick_offset` | ``ustar_kick_offset`` |
+| L19 | u*, holds and box from the frame extrapolated by the latency | :mod:`eed.learning.timing` (the agent's frame) | ``predict`` |
+| L20 | the first trial explores near u* | :mod:`eed.options.first_trial` | ``explore_width`` |
 
 The paper path (``eed/learning``, ``eed/gait``, ``eed/planner``, ``eed/model``) imports none of
 these (``tests/test_architecture.py``).
@@ -43,6 +45,7 @@ class Wrapper:
 def controls(config: LearnConfig) -> ControlSource:
     """The control source of ``config``: the paper's, wrapped by the options it turns on."""
     from eed.options.dither import Dither
+    from eed.options.first_trial import ExploreNear
     from eed.options.kick_offset import KickOffset
     from eed.options.lookahead import LookaheadKick
     from eed.options.phases import PlannedPhases
@@ -50,6 +53,8 @@ def controls(config: LearnConfig) -> ControlSource:
     source = paper_controls(config.control_space)
     if config.control_space == "none":  # nothing is planned: only the ablation of u* applies
         return KickOffset(source, config.ustar_kick_offset) if config.ustar_kick_offset else source
+    if config.explore_width != 1.0:
+        source = ExploreNear(source, config.explore_width)
     if config.ds_lookahead:
         source = LookaheadKick(source, config.ds_lookahead, config.n_frequencies, config.seed)
     if config.explore_noise:

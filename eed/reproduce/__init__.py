@@ -24,7 +24,7 @@ import shlex
 import sys
 from pathlib import Path
 
-TARGETS = ("table2", "fig5", "fig6", "fig7", "fig8", "fig9", "fig10", "value")
+TARGETS = ("table2", "fig5", "fig6", "fig7", "fig8", "fig9", "fig10", "value", "latency")
 
 
 def add_arguments(parser) -> None:
@@ -54,6 +54,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--analyse-only", action="store_true",
                         help="start no attempt: analyse the finished run directories that exist (the rows of the "
                              "out directory's earlier CSV whose run directories are gone are kept)")
+    parser.add_argument("--latency", type=float, default=None, metavar="MS",
+                        help="command latency d, ms, of every attempt (default: the experiment's; 0 for the "
+                             "paper's figures); the default --out gets a -dMS suffix")
     parser.add_argument("--quick", action="store_true",
                         help="smoke run: 2 attempts x 4 s of samples, 1 m walks (not a measurement)")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")

@@ -146,13 +146,32 @@ VALUE_TRIALS = 3
 evaluation trials 10 001, 10 002; their starts are drawn from the attempt's seed, so the variants of
 one seed walk from the same starts."""
 
+# Value against command latency (issue: the paper's control loop). Methods and their expected success
+# at 15 ms, registered before the sweep: No pMPC 0 % (0/10 starts measured), u* + predictor ~100 %
+# (10/10 starts), standard pMPC <= 10 %, ours (timing-aware, paper-faithful) <= 20 % (0 of 2 seeds),
+# ours with the predictor frame and a first trial near u* (L19, L20) 30-60 % at 120 s (1 of 2 seeds).
+LATENCY_METHODS = (
+    ("nopmpc", "No pMPC (u* from the latest frame)", {"control_space": "none"}),
+    ("predictor", "u* + predictor (frame extrapolated by the latency, nothing learned)",
+     {"control_space": "none", "predict": "constant-rate"}),
+    ("standard-pmpc", "Standard pMPC (full actuator range)", {"control_space": "full"}),
+    ("ours", "Ours (timing-aware, paper-faithful)", {}),
+    ("ours-pred", "Ours + predictor frame + first trial near u* (L19, L20)",
+     {"predict": "constant-rate", "explore_width": 0.25}),
+)
+"""(name, label, LearnConfig fields) of each method of the latency figure."""
+LATENCIES_MS = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0)
+LATENCY = Experiment("latency", "Success against command latency (flat ground, 20 m)", tuple(
+    Variant(f"{m}-d{d:g}", f"{label}; d = {d:g} ms", {**mo, "command_latency": d})
+    for d in LATENCIES_MS for m, label, mo in LATENCY_METHODS), checkpoints=(120.0, 480.0))
+
 FIG6_8_VARIANT = Variant("ours", "Ours (energy state, state-aware)", {})
 """Figs. 6 and 8 show runs of our approach (the same runs as Fig. 7's "ours" when --runs points there)."""
 
 EXPERIMENTS = {"fig5": FIG5, "fig7": FIG7, "fig9": FIG9, "fig10": FIG10,
                "fig6": Experiment("fig6", "Fig. 6: actual vs predicted energy state", (FIG6_8_VARIANT,)),
                "fig8": Experiment("fig8", "Fig. 8: swing-leg trajectories early vs late", (FIG6_8_VARIANT,)),
-               "value": VALUE}
+               "value": VALUE, "latency": LATENCY}
 
 
 @dataclass(frozen=True)
@@ -175,11 +194,14 @@ def base_config(experiment: Experiment, samples_s: float, quick: bool) -> dict:
 
 
 def attempts(experiment: Experiment, runs: Path, n: int, samples_s: float, quick: bool = False,
-             variants: tuple[Variant, ...] | None = None) -> list[Attempt]:
-    """Seeds ``0..n-1`` of every variant, seed-major (so an interrupted sweep has as many seeds of each)."""
+             variants: tuple[Variant, ...] | None = None, latency: float | None = None) -> list[Attempt]:
+    """Seeds ``0..n-1`` of every variant, seed-major (so an interrupted sweep has as many seeds of each);
+    ``latency`` (ms) sets every attempt's command latency."""
     if n < 1:
         raise ValueError(f"--attempts must be >= 1, got {n}")
     kw = base_config(experiment, samples_s, quick)
+    if latency is not None:
+        kw["command_latency"] = float(latency)
     asked = [v for v in variants or () if v.retired]
     if asked:
         from eed.learning.config import RETIRED_AT

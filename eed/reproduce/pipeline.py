@@ -19,7 +19,11 @@ def run_target(args, command: str, executor=None, learn_fn=None, evaluate_fn=Non
     """``executor``, ``learn_fn``, ``evaluate_fn`` replace the defaults (tests)."""
     from eed.reproduce import default_out
 
-    out = Path(args.out) if args.out else default_out(args.target, args.quick)
+    latency = getattr(args, "latency", None)
+    if latency is not None and args.target in ("table2", "latency"):
+        raise ValueError(f"--latency does not apply to {args.target} (the latency figure sets its own)")
+    name = args.target if latency is None else f"{args.target}-d{latency:g}"
+    out = Path(args.out) if args.out else default_out(name, args.quick)
     out.mkdir(parents=True, exist_ok=True)
     if args.target == "table2":
         return _table2(args, out, command)
@@ -27,7 +31,7 @@ def run_target(args, command: str, executor=None, learn_fn=None, evaluate_fn=Non
     n = args.attempts if args.attempts is not None else (ex.QUICK["attempts"] if args.quick else 30)
     samples = args.samples if args.samples is not None else ex.PAPER_SAMPLES_S
     runs = Path(args.runs) if args.runs else out / "runs"
-    atts = ex.attempts(exp, runs, n, samples, quick=args.quick)
+    atts = ex.attempts(exp, runs, n, samples, quick=args.quick, latency=latency)
     budget = atts[0].config.samples_s
     if executor is None:
         executor = make_executor(args.executor, args.address, args.workers)
@@ -49,9 +53,11 @@ def run_target(args, command: str, executor=None, learn_fn=None, evaluate_fn=Non
     evals, eval_failed = _evaluations(args, exp, done, checkpoints, executor, evaluate_fn or ex.evaluate_task,
                                       chosen)
     failed += eval_failed
+    from eed.reproduce.latency import latency_figure
     from eed.reproduce.value import value_figure
 
-    handler = {"fig6": _fig6, "fig8": _fig8, "value": value_figure}.get(args.target, _success_figure)
+    handler = {"fig6": _fig6, "fig8": _fig8, "value": value_figure, "latency": latency_figure}.get(
+        args.target, _success_figure)
     result = handler(args, exp, atts, done, checkpoints, evals, out, command)
     result["failed"] = failed
     result["attempts"] = {"planned": len(atts), "finished": len(done)}
@@ -142,12 +148,15 @@ def _evaluations(args, exp, done, checkpoints, executor, evaluate_fn, chosen=Non
         summary = ex.read_summary(a.run_dir)
         for d in checkpoints:
             k = ex.checkpoint_trial(metrics, d)
+            if d >= a.config.samples_s - 1e-9 or k == len(metrics) - 1:
+                # the closing evaluation: the final models (the trials' own sample counts may pass the
+                # budget before the last trial when a latency leaves each trial's last step unpaired)
+                evals[(a.run_dir, d)] = summary["evaluation"]
+                continue
             if k is None:
                 continue
-            if k == len(metrics) - 1:
-                evals[(a.run_dir, d)] = summary["evaluation"]  # the closing evaluation: same models
             elif ex.has_trial_models(a.run_dir, k) and (
-                    exp.name in ("fig5", "fig7", "fig9", "fig10")
+                    exp.name in ("fig5", "fig7", "fig9", "fig10", "latency")
                     or (exp.name == "value" and args.checkpoints and (chosen is None or a.variant in chosen))):
                 if args.analyse_only and not (Path(a.run_dir) / "reproduce" / f"eval_trial{k:04d}.json").exists():
                     continue

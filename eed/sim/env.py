@@ -40,6 +40,7 @@ from eed.actuation import CommandError, clamp_actuator_velocities
 from eed.kinematics import foot_position_world, local_from_task
 from eed.observation import LEG_NAMES, SensorFrame
 from eed.params import DEG, RobotParams, TerminationParams
+from eed.sim.latency import CommandLatency
 from eed.sim.robot import ReplicaParams, replica_mjcf
 from eed.sim.terrain import FLAT, TerrainParams, TerrainWindow, ball_centre_height, sample_heights, terrain_mjcf
 
@@ -159,6 +160,8 @@ class WalkerEnv:
         self.ix = _resolve(self.model)
         self.window = TerrainWindow(self.model, terrain)
         self.n_substeps = replica.n_substeps(robot)
+        self.latency = CommandLatency(replica.latency_substeps(), self.n_substeps)
+        """The commands in flight (``ReplicaParams.command_latency``)."""
         self._gain = self.model.actuator_gainprm.copy()
         self._bias = self.model.actuator_biasprm.copy()
         self._heights = np.zeros(terrain.n_tiles)
@@ -259,6 +262,7 @@ class WalkerEnv:
         mujoco.mj_forward(m, d)
         self._t0 = float(d.time)
         self._x0 = float(d.site_xpos[self.ix.hip_site, 0])
+        self.latency.reset()
         self.frame = self._frame()
         return self.frame
 
@@ -269,14 +273,18 @@ class WalkerEnv:
 
         The command is clamped by :func:`eed.actuation.clamp_actuator_velocities` (the one clamp:
         +-6 rad/s, not further beyond a joint limit) given the current joint angles; NaN or infinite
-        commands raise :class:`CommandError`."""
+        commands raise :class:`CommandError`. With a command latency d
+        (``ReplicaParams.command_latency``) the commands issued before act for the first d ms
+        (:class:`eed.sim.latency.CommandLatency`)."""
         if self.frame is None:
             raise RuntimeError("call reset() before step()")
         u = clamp_actuator_velocities(u_act, self._theta, self.robot)
         m, d = self.model, self.data
-        d.ctrl[:] = u
         self.window.place(d, self._heights, float(d.qpos[self.ROOT_X]))
-        mujoco.mj_step(m, d, nstep=self.n_substeps)
+        # Deviation: R11 -- a command latency: the commands in flight act first
+        for n, acting in self.latency.segments(u):
+            d.ctrl[:] = acting
+            mujoco.mj_step(m, d, nstep=n)
         mujoco.mj_forward(m, d)
         if not np.all(np.isfinite(d.qpos)):
             raise FloatingPointError("the simulation diverged (non-finite qpos)")

@@ -73,10 +73,8 @@ SPRING_DAMPING_RATIO = 0.2
 The paper gives no value ("friction and damping in all joints to mimic the real robot", Sec. IV-A2).
 0.2 is chosen as a moderate ratio for a geared series-elastic leg (viscous gear and bearing loss plus
 spring hysteresis), before and independently of any walking result. It is *not* tuned for walking.
-For reference, the scratch prototype of ``walking-notes.md`` measured, with its scripted controller:
-0.3 N m s/rad (zeta ~0.04) -> 0/20 walks; 1.0 (zeta ~0.14) -> 0/20; 1.5 (zeta ~0.21) -> 17/20 with
-modified PD gains; 3.0 (zeta ~0.43) -> 0/20 with the paper's gains, 16-20/20 with modified gains;
-10 -> Euler at 1 ms diverges. The default (1.41 N m s/rad) sits at that transition: any walking
+The scratch prototype of ``walking-notes.md`` walked only in a band of damping ratios (about
+0.2-0.4) with its scripted controller, and at 10 N m s/rad Euler at 1 ms diverges. The default (1.41 N m s/rad) sits at that transition: any walking
 result on this replica must be reported together with this value, and ablations over it.
 Measured on the replica (``tests/sim/test_sim_env.py``): the standing double-support bounce is a
 6.9 Hz mode with damping ratio 0.26 (Coulomb friction off; knee and rotor damping add to the
@@ -175,6 +173,13 @@ class ReplicaParams:
         "the work-energy balance (mujoco-model.md); 25 substeps per 25 ms control step")
     integrator: str = param(
         "Euler", "-", "-", "chosen here: see timestep; implicitfast/discrete were less accurate")
+    command_latency: float = param(
+        0.0, "d", "ms",
+        "chosen here: the time from the frame a command is computed from to the command acting on the "
+        "servos; the previous command acts for the first d ms of each period (d >= one period: the "
+        "commands queue). 0 is the idealised loop, each command acting at the start of its frame's "
+        "period; the paper's ahead scheme applies a command one period (25 ms) after its frame "
+        "(Sec. III-D). At substep resolution (a multiple of the timestep)")
     settle_time: float = param(
         0.5, "-", "s", "chosen here: the robot settles on the ground before the first step "
         "(walking-notes: posed 1 mm above ground both feet read 0 N at t = 0)")
@@ -198,6 +203,12 @@ class ReplicaParams:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"ReplicaParams.{name} must be finite and >= 0, got {v!r}")
+        if not (math.isfinite(self.command_latency) and self.command_latency >= 0.0):
+            raise ValueError(f"ReplicaParams.command_latency must be finite and >= 0 ms, got {self.command_latency!r}")
+        steps = self.command_latency * 1e-3 / self.timestep
+        if abs(steps - round(steps)) > 1e-6:
+            raise ValueError(f"command_latency {self.command_latency} ms is not a multiple of the "
+                             f"{self.timestep * 1e3:g} ms timestep")
         if self.linkage not in ("massless", "explicit"):
             raise ValueError(f"linkage must be 'massless' or 'explicit', got {self.linkage!r}")
         if self.integrator not in ("Euler", "implicitfast", "implicit", "RK4"):
@@ -209,6 +220,10 @@ class ReplicaParams:
         if abs(n * self.timestep - robot.dt) > 1e-9:
             raise ValueError(f"control period {robot.dt} s is not a multiple of timestep {self.timestep} s")
         return n
+
+    def latency_substeps(self) -> int:
+        """The command latency in physics steps: ``round(d / h)``."""
+        return round(self.command_latency * 1e-3 / self.timestep)
 
     def torso_mass(self, robot: RobotParams = RobotParams()) -> float:
         """Torso mass so that the whole model weighs m: ``m - 2 (m_thigh + m_shin + 2 m_rotor)``

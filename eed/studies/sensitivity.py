@@ -54,14 +54,15 @@ def snapshot_state(env):
     mujoco.mj_getState(m, d, state, spec)
     # the terrain window's first tile lives in Python: a probe that moves the window must not leave
     # it pointing at tiles the restored mocap bodies no longer show
-    return state, copy.deepcopy(env.frame), env._theta.copy(), env.window.k0
+    return state, copy.deepcopy(env.frame), env._theta.copy(), env.window.k0, copy.deepcopy(env.latency)
 
 
 def restore_state(env, snap) -> None:
-    state, frame, theta, k0 = snap
+    state, frame, theta, k0, latency = snap
     mujoco.mj_setState(env.model, env.data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
     mujoco.mj_forward(env.model, env.data)
     env.frame, env._theta, env.window.k0 = copy.deepcopy(frame), theta.copy(), k0
+    env.latency = copy.deepcopy(latency)  # the commands in flight
 
 
 def simulator_jacobian(env, agent, frame, u, eps: float) -> np.ndarray:

@@ -230,3 +230,28 @@ def test_deferred_records_are_snapshots_encoded_later_in_order(tmp_path):
     recs = read_log(tmp_path / "d.eedlog").records
     assert [r["kind"] for r in recs] == ["tick", "tick", "timing", "planner", "tick", "sensor"]
     assert recs[1]["u"].tolist() == [1.0, 2.0] and recs[5]["seq"] == 5
+
+
+def test_command_arrival_is_frame_sampling_to_the_answering_commands_arrival():
+    from hardware.log import command_arrival, latency_regime
+
+    dt = 0.025
+    records = []
+    for k in range(6):                 # commands arrive 4 ms after their frame, the next frame reports
+        stamp = k * dt                 # the last command's age: dt - 4 ms
+        records.append({"trial": 0, "stamp": stamp, "cmd_age": (dt - 0.004) if k else float("inf")})
+    records.append({"trial": 1, "stamp": 10.0, "cmd_age": 0.021})   # a new trial: no pair across it
+    records.append({"trial": 1, "stamp": 10.025, "cmd_age": 0.2})    # stale: answered no frame of the pair
+    got = command_arrival(records)
+    np.testing.assert_allclose(got, np.full(5, 0.004), atol=1e-12)
+    assert latency_regime(4.0).startswith("u* alone") and latency_regime(15.0).startswith("u* needs")
+    assert latency_regime(25.0).startswith("beyond")
+
+
+def test_the_emulators_replica_carries_the_servo_latency():
+    from hardware.emulator import make_replica
+
+    replica = make_replica(command_latency=10.0)
+    if replica.is_stand_in:
+        pytest.skip("eed.sim is not importable here")
+    assert replica.env.latency.n_latency == 10 and replica._get("rough10").latency.n_latency == 10
