@@ -142,7 +142,8 @@ _DEFAULTS = {f.name: f.default for f in dataclasses.fields(LearnConfig)}
 
 OPTIONS = (("L8", "plan_phases"), ("L11", "explore_noise"), ("L14", "ds_lookahead"),
            ("L16", "ustar_kick_offset"), ("L19", "predict"), ("L20", "explore_width"))
-"""The options beyond the paper (deviation row, field): each is a control source in ``eed/options``."""
+"""The options beyond the paper (deviation row, field): each is a control source in ``eed/options``,
+but L19, the frame a step is measured from (``WalkingAgent.acting_frame``)."""
 
 RETIRED = {
     "fit": ("nlml", "L7", "--fit"),
