@@ -16,6 +16,13 @@ Every series is drawn as points (a DS control has no value on SS steps, and a so
 others' steps: NaN there): a step is one column of dots -- bounds (grey), u* (black), applied
 (coloured). NaN breaks uPlot's own ranging, so each plot's y range is set here
 (:class:`viz.plots.SteadyRange`).
+
+The x axis is the time before the latest step, on a range pinned to ``[-window, 0]``: viser's uPlot
+component (1.1.1) keeps an auto x scale where it was *relative to the data's extent* across data
+pushes, re-read from the chart after each push; when a push lands before the chart has applied the
+previous one (a busy page, or a chart rebuilt for a new y range) it reads a stale or empty scale and
+from then on shows a window beside the data (a plot that stays blank while its note updates). A
+pinned x range (``auto: false``) is applied once per chart and never re-read.
 """
 
 from __future__ import annotations
@@ -25,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from viz.plots import RingBuffer, SteadyRange
-from viz.sources import ViewFrame
+from viz.sources import DT, ViewFrame
 from viz.steps import SOURCES
 
 
@@ -161,14 +168,27 @@ def stats_markdown(history: ControlHistory, control: Control) -> str:
     return f"{control.key}: {box}; {srcs}"
 
 
+def relative_window(data: tuple[np.ndarray, ...], window_s: float) -> tuple[np.ndarray, ...]:
+    """``data`` (``t`` first) with ``t`` made the time before the last step, s, and cut to the steps
+    of the last ``window_s`` s (the plot's pinned x range ``[-window_s, 0]``)."""
+    t = data[0]
+    if not len(t):
+        return data
+    x = t - t[-1]
+    keep = x >= -window_s - 1e-9
+    return (x[keep], *(col[keep] for col in data[1:]))
+
+
 class ControlPanel:
     """Three point plots (one per control) and a line of numbers under each, added to the current
     viser GUI container; :meth:`refresh` sends the window (the app calls it ~10 times a second)."""
 
-    def __init__(self, gui, history: ControlHistory, height: int = 130) -> None:
+    def __init__(self, gui, history: ControlHistory, height: int = 130, dt: float = DT) -> None:
         from viser import uplot
 
         self.history = history
+        self.window_s = history.rows.capacity * dt
+        """s: the x range of every plot, ``[-window_s, 0]`` before the latest step."""
         no_line = "rgba(0,0,0,0)"
 
         def dots(label, color, size):
@@ -191,7 +211,7 @@ class ControlPanel:
             self.plots[c.key] = gui.add_uplot(
                 data=placeholder, series=series, visible=False, height=height, aspect=2.4,
                 title=f"{c.label}, {c.equation}", scales=self._scales(c),
-                axes=(uplot.Axis(label="t in trial (s)"), uplot.Axis(label="rad/s")),
+                axes=(uplot.Axis(label="s before the latest step"), uplot.Axis(label="rad/s")),
                 legend=uplot.Legend(show=False))
             self.notes[c.key] = gui.add_markdown(f"*{c.key}: waiting for steps*")
         self._drawn_version = -1
@@ -200,7 +220,7 @@ class ControlPanel:
     def _scales(self, control: Control) -> dict:
         from viser import uplot
 
-        return {"x": uplot.Scale(time=False, auto=True),
+        return {"x": uplot.Scale(time=False, auto=False, range=(-self.window_s, 0.0)),
                 "y": uplot.Scale(auto=False, range=self.ranges[control.key].range)}
 
     def refresh(self) -> None:
@@ -208,7 +228,7 @@ class ControlPanel:
             return
         self._drawn_version = self.history.version
         for c in CONTROLS:
-            data = self.history.control_data(c)
+            data = relative_window(self.history.control_data(c), self.window_s)
             values = np.stack(data[1:]) if len(data[0]) else np.zeros((0, 0))
             if len(data[0]) >= 2 and np.isfinite(values).sum() >= 2:
                 if self.ranges[c.key].update(values):

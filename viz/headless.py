@@ -290,6 +290,40 @@ def uplot_digest(page, which: int | str = 0) -> dict | None:
     return page.evaluate(CANVAS_DIGEST_JS, which)
 
 
+UPLOT_STATE_JS = """(title) => {
+  // viser registers each inline uPlot chart under window.__viserTestpoints.uplots
+  const reg = window.__viserTestpoints?.uplots || {};
+  for (const tp of Object.values(reg)) {
+    const c = tp.chart;
+    if (!(c.root.querySelector('.u-title')?.textContent || '').startsWith(title)) continue;
+    const x = c.scales[Object.keys(c.scales)[0]];
+    return {x_min: x.min ?? null, x_max: x.max ?? null,
+            data: c.data.map((s) => Array.from(s, (v) => (Number.isFinite(v) ? v : null)))};
+  }
+  return null;
+}"""
+"""Page function: the x scale the chart shows and the data it holds (NaN as null)."""
+
+
+def uplot_state(page, title: str) -> dict | None:
+    """``{x_min, x_max, data}`` of the uPlot chart whose title starts with ``title``, as the page
+    holds it: the x scale's shown range and the series (``None`` for NaN); None if there is none."""
+    return page.evaluate(UPLOT_STATE_JS, title)
+
+
+def shows_its_data(state: dict | None, window: float = 4.0) -> bool:
+    """A chart's :func:`uplot_state` shows its newest point and at least half its data's x extent,
+    on an x range no wider than 1.25 x ``max(extent, window)`` (not a window beside the data, nor
+    one stretched far beyond it)."""
+    if state is None or state["x_min"] is None or state["x_max"] is None or not state["data"][0]:
+        return False
+    x = [v for v in state["data"][0] if v is not None]
+    lo, hi = state["x_min"], state["x_max"]
+    extent = x[-1] - x[0]
+    overlap = min(hi, x[-1]) - max(lo, x[0])
+    return lo <= x[-1] <= hi and overlap >= 0.5 * extent and hi - lo <= 1.25 * max(extent, window)
+
+
 def close_notifications(page) -> int:
     """Close viser's notifications (the "software WebGL" notice covers part of the 3D view)."""
     buttons = page.locator(".mantine-Notification-closeButton")

@@ -14,7 +14,8 @@ from urllib.parse import urlparse
 import numpy as np
 import pytest
 
-from viz.headless import HeadlessBrowser, chromium_available, close_notifications, uplot_digest, wait_for
+from viz.headless import (HeadlessBrowser, chromium_available, close_notifications, shows_its_data,
+                          uplot_digest, uplot_state, wait_for)
 
 pytestmark = [
     pytest.mark.browser,
@@ -84,6 +85,11 @@ def test_live_control_space_panel_draws_and_changes(run):
     for title in CONTROLS:
         first, changed = drawn_and_changing(page, title)
         assert changed, f"{title}: the plot did not change while the run went on"
+    # the DS plot (rarer steps, a y range that moves) keeps its data in view while the run goes on
+    for _ in range(8):
+        state = uplot_state(page, CONTROLS[0])
+        assert shows_its_data(state), f"{CONTROLS[0]}: x window {state and (state['x_min'], state['x_max'])}"
+        time.sleep(0.3)
     # the numbers under each plot: the fraction on a bound and the sources, from the run's records
     assert wait_for(lambda: "on a bound" in app.teaching.control_panel.notes["phi_swg_dot"].content)
     assert page.get_by_text("on a bound", exact=False).count() >= 1

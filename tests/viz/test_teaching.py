@@ -11,7 +11,7 @@ import pytest
 from eed.learning.controls import SOURCES
 from eed.observation import LEG_NAMES
 from eed.states import EnergyState, StandardState, measure
-from viz.control_panel import CONTROLS, ControlHistory, on_bound, stats_markdown
+from viz.control_panel import CONTROLS, ControlHistory, on_bound, relative_window, stats_markdown
 from viz.gait_view import faded, leg_offset, plan_path, swing_target
 from viz.learning_panel import LearningHistory, run_outcomes
 from viz.live import frame_from_record
@@ -124,6 +124,47 @@ def test_control_history_fraction_on_a_bound_and_sources():
     ds = next(c for c in CONTROLS if c.phase == "DS")
     assert "no DS step" in stats_markdown(h, ds)        # every step was SS
     assert "on a bound **30 %**" in stats_markdown(h, phi_swg)
+
+
+def test_relative_window_ends_at_zero_and_cuts_to_the_window():
+    t = np.arange(0.0, 6.0, 0.5)
+    x, y = relative_window((t, 10 * t), window_s=4.0)
+    assert x[-1] == 0.0 and x[0] == -4.0 and len(x) == 9
+    np.testing.assert_allclose(y, 10 * (x + 5.5))
+
+
+def test_control_plots_send_time_before_now_on_a_pinned_x_range():
+    # viser's uPlot re-derives an auto x scale from the chart after each data push (viz/README.md,
+    # "Known problems"): the control plots pin x to [-window, 0] and send the time before the latest
+    # step, through trial restarts and y-range moves
+    from viz.app import ViewerApp
+    from viz.headless import wait_for
+    from viz.sources import QueueSource
+    from viz.toy import toy_model
+
+    source = QueueSource("manual")
+    app = ViewerApp(toy_model(), source, port=0, verbose=False).start()
+    try:
+        panel = app.teaching.control_panel
+        pinned = {c.key: dict(panel.plots[c.key].scales["x"]) for c in CONTROLS}
+        for c in CONTROLS:
+            assert pinned[c.key]["auto"] is False
+            assert tuple(pinned[c.key]["range"]) == (-panel.window_s, 0.0) == (-4.0, 0.0)
+        steps = [(trial, i, size) for trial, size in ((0, 1.0), (1, 8.0)) for i in range(200)]
+        for trial, i, size in steps:   # trial 1 restarts t at 0 with DS controls 8x larger
+            source.push(frame_from_record(agent_record(0.025 * i, trial=trial, phase=int(i % 8 > 1),
+                                                       u=(-size, 0.2), lo=(-size - 1, -1.5),
+                                                       hi=(-size + 1, 1.5))))
+        assert wait_for(lambda: app.frames_received == len(steps) and app.teaching.controls.version
+                        and panel._drawn_version == app.teaching.controls.version, timeout=10)
+        for c in CONTROLS:
+            x = np.asarray(panel.plots[c.key].data[0])
+            assert x[-1] == 0.0 and x[0] >= -panel.window_s - 1e-9 and np.all(np.diff(x) > 0)
+            assert dict(panel.plots[c.key].scales["x"]) == pinned[c.key]
+        assert panel.ranges["phi_sup_dot"].range[0] <= -9.0   # the y range followed the DS controls
+        assert app.errors == []
+    finally:
+        app.stop()
 
 
 def test_no_pmpc_shows_no_box():
