@@ -11,8 +11,9 @@ The gait-speed slider sets ``v_p`` and so the target ``E* = m |g| L_stan + 0.5 m
 ``eed.energy.target_energy``); a producer learns about it through the ``on_gait_speed`` callback.
 
 Threads: producers push frames into a source and never wait; one viewer thread pulls them
-(:meth:`ViewerApp._tick`), poses the scene ~30 times a second and refreshes the plots ~10 times a
-second. GUI callbacks run on viser's thread pool; their exceptions (which viser only prints) are
+(:meth:`ViewerApp._tick`), poses the scene up to :data:`SCENE_HZ` times a second, sends the plots'
+data :data:`PLOT_HZ` times a second and the text lines (status, the control-space notes)
+:data:`TEXT_HZ` times a second, each refresh as one message batch. GUI callbacks run on viser's thread pool; their exceptions (which viser only prints) are
 captured in :attr:`ViewerApp.errors`.
 
 A red E-STOP button heads the controls when the app is given an ``estop`` (:mod:`viz.estop`): it
@@ -51,6 +52,17 @@ message batch per client, so moving it every frame doubled the batches the brows
 LEFT_WIDTH, RIGHT_WIDTH = 330, 440
 """px: the docked columns (the 3D view gets the rest)."""
 LOOPBACK_NAMES = ("localhost", "localhost.localdomain", "ip6-localhost")
+SCENE_HZ = 20.0
+"""Scene (pose) updates per second at most. viser's page renders continuously while poses arrive
+more than 4 times a second (it keeps drawing 250 ms after each), so this sets the poses the page
+handles, not how often it draws."""
+PLOT_HZ = 5.0
+"""Plot data sent per second (energy and control-space plots; the learning panel:
+:data:`viz.teaching.LEARNING_HZ`). Each plot update is a redraw of its canvas in the page's main
+thread; in chromium without a GPU the plots cost as much CPU as the 3D view (viz/README.md)."""
+TEXT_HZ = 2.0
+"""Updates per second of the text lines (status, the control-space notes): each is a markdown
+re-render and re-layout in the page."""
 
 
 def is_loopback(host: str) -> bool:
@@ -99,7 +111,8 @@ class ViewerApp:
 
     def __init__(self, model, source: Source | Mapping[str, Source], *, host: str = "127.0.0.1",
                  port: int = 8080, on_gait_speed: Callable[[float], None] | None = None,
-                 v_p: float = GaitParams().v_p, scene_hz: float = 30.0, plot_hz: float = 10.0,
+                 v_p: float = GaitParams().v_p, scene_hz: float = SCENE_HZ, plot_hz: float = PLOT_HZ,
+                 text_hz: float = TEXT_HZ,
                  follow: bool = True, window: int = 400, verbose: bool = True,
                  estop: EStop | None = None) -> None:
         self.model = model
@@ -111,7 +124,7 @@ class ViewerApp:
         self.host, self.requested_port = host, port
         self.on_gait_speed = on_gait_speed
         self.v_p = float(v_p)
-        self.scene_hz, self.plot_hz = scene_hz, plot_hz
+        self.scene_hz, self.plot_hz, self.text_hz = scene_hz, plot_hz, text_hz
         self.follow = follow
         self.window = window
         self.verbose = verbose
@@ -139,6 +152,8 @@ class ViewerApp:
         self._follow_x: float | None = None
         self._plot_dirty = True
         self._last_plot = 0.0
+        self._text_dirty = True
+        self._last_text = 0.0
 
     # -- lifecycle -----------------------------------------------------------------------------
     @property
@@ -219,7 +234,7 @@ class ViewerApp:
     def _record_error(self, where: str) -> None:
         text = f"{where}: {traceback.format_exc()}"
         self.errors.append(text)
-        self._plot_dirty = True  # the status line shows it at the next refresh
+        self._text_dirty = True  # the status line shows it at the next refresh
         print(f"eed viewer: error in {text}", file=sys.stderr)
 
     def _guard(self, where: str, fn: Callable) -> Callable:
@@ -352,7 +367,7 @@ class ViewerApp:
             self.plots.clear()
             self.teaching.clear()
             self.scene.clear_trails()
-            self._plot_dirty = True
+            self._plot_dirty = self._text_dirty = True
 
     # -- the viewer thread ---------------------------------------------------------------------
     def _loop(self) -> None:
@@ -390,22 +405,33 @@ class ViewerApp:
                 prev = frame
             self.frames_received += len(frames)
             self._show(frames[-1])
-            self._plot_dirty = True
+            self._plot_dirty = self._text_dirty = True
         now = time.monotonic()
-        if self._plot_dirty and now - self._last_plot >= 1.0 / self.plot_hz:
-            src = self.source
-            extra = ""
-            if isinstance(src, ReplaySource):
-                extra = f"replay step {src.position}/{src.n_steps}"
-                self.gui_scrub.value = min(src.position, src.n_steps - 1)
-            if self.errors:
-                last = self.errors[-1].strip().splitlines()[-1]
-                extra += f"  \n**{len(self.errors)} viewer error(s)**, last: `{last[:120]}`"
-            self.plots.refresh()
-            self.teaching.refresh(now)
-            self.gui_status.content = EnergyPlots.status_markdown(self.last_frame, extra)
-            self._last_plot = now
-            self._plot_dirty = False
+        plots = self._plot_dirty and now - self._last_plot >= 1.0 / self.plot_hz
+        text = self._text_dirty and now - self._last_text >= 1.0 / self.text_hz
+        if plots or text:
+            with self.server.atomic():  # one message batch: one pass of the page's React and layout
+                if plots:
+                    src = self.source
+                    if isinstance(src, ReplaySource):
+                        self.gui_scrub.value = min(src.position, src.n_steps - 1)
+                    self.plots.refresh()
+                    self._last_plot, self._plot_dirty = now, False
+                self.teaching.refresh(now, plots=plots, text=text)
+                if text:
+                    self.gui_status.content = EnergyPlots.status_markdown(self.last_frame,
+                                                                          self._status_extra())
+                    self._last_text, self._text_dirty = now, False
+
+    def _status_extra(self) -> str:
+        src = self.source
+        extra = ""
+        if isinstance(src, ReplaySource):
+            extra = f"replay step {src.position}/{src.n_steps}"
+        if self.errors:
+            last = self.errors[-1].strip().splitlines()[-1]
+            extra += f"  \n**{len(self.errors)} viewer error(s)**, last: `{last[:120]}`"
+        return extra
 
     def _show(self, frame: ViewFrame | None) -> None:
         if frame is None:

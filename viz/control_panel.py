@@ -181,7 +181,8 @@ def relative_window(data: tuple[np.ndarray, ...], window_s: float) -> tuple[np.n
 
 class ControlPanel:
     """Three point plots (one per control) and a line of numbers under each, added to the current
-    viser GUI container; :meth:`refresh` sends the window (the app calls it ~10 times a second)."""
+    viser GUI container; :meth:`refresh` sends the window (the app calls it at its plot rate,
+    :data:`viz.app.PLOT_HZ`, the notes at its text rate)."""
 
     def __init__(self, gui, history: ControlHistory, height: int = 130, dt: float = DT) -> None:
         from viser import uplot
@@ -214,7 +215,7 @@ class ControlPanel:
                 axes=(uplot.Axis(label="s before the latest step"), uplot.Axis(label="rad/s")),
                 legend=uplot.Legend(show=False))
             self.notes[c.key] = gui.add_markdown(f"*{c.key}: waiting for steps*")
-        self._drawn_version = -1
+        self._drawn_version = self._noted_version = -1
         self.refreshes = 0
 
     def _scales(self, control: Control) -> dict:
@@ -223,20 +224,25 @@ class ControlPanel:
         return {"x": uplot.Scale(time=False, auto=False, range=(-self.window_s, 0.0)),
                 "y": uplot.Scale(auto=False, range=self.ranges[control.key].range)}
 
-    def refresh(self) -> None:
-        if self.history.version == self._drawn_version:
-            return
-        self._drawn_version = self.history.version
-        for c in CONTROLS:
-            data = relative_window(self.history.control_data(c), self.window_s)
-            values = np.stack(data[1:]) if len(data[0]) else np.zeros((0, 0))
-            if len(data[0]) >= 2 and np.isfinite(values).sum() >= 2:
-                if self.ranges[c.key].update(values):
-                    self.plots[c.key].scales = self._scales(c)
-                self.plots[c.key].data = data
-                self.plots[c.key].visible = True
-            note = (stats_markdown(self.history, c) if self.history.has_u
-                    else f"*{c.key}: the applied control is not in this log*")
-            if self.notes[c.key].content != note:
-                self.notes[c.key].content = note
-        self.refreshes += 1
+    def refresh(self, plots: bool = True, notes: bool = True) -> None:
+        """Send each plot's window (if ``plots``) and the line under it (if ``notes``), each only
+        if a step came since it was last sent."""
+        version = self.history.version
+        if plots and version != self._drawn_version:
+            self._drawn_version = version
+            for c in CONTROLS:
+                data = relative_window(self.history.control_data(c), self.window_s)
+                values = np.stack(data[1:]) if len(data[0]) else np.zeros((0, 0))
+                if len(data[0]) >= 2 and np.isfinite(values).sum() >= 2:
+                    if self.ranges[c.key].update(values):
+                        self.plots[c.key].scales = self._scales(c)
+                    self.plots[c.key].data = data
+                    self.plots[c.key].visible = True
+            self.refreshes += 1
+        if notes and version != self._noted_version:
+            self._noted_version = version
+            for c in CONTROLS:
+                note = (stats_markdown(self.history, c) if self.history.has_u
+                        else f"*{c.key}: the applied control is not in this log*")
+                if self.notes[c.key].content != note:
+                    self.notes[c.key].content = note

@@ -9,7 +9,8 @@ and the pMPC's predicted energy beside the actual one, as in the paper's Fig. 6.
   Eq. 1's moment-matched Gaussian), along the rolling window.
 
 Cost: :meth:`EnergyPlots.push` writes one row into numpy ring buffers (no allocation);
-:meth:`EnergyPlots.refresh` builds the arrays and sends them (the app calls it ~10 times a second).
+:meth:`EnergyPlots.refresh` builds the arrays and sends them (the app calls it at
+:data:`viz.app.PLOT_HZ`).
 ``E_g`` (~50 J) sits on the left axis with the sum and E*; the small entries on the right axis.
 """
 

@@ -4,8 +4,9 @@ and the gait on the walker (support leg and phase, swing reference Eq. 12-13, th
 :mod:`viz.gait_view`), fed frame by frame by :class:`viz.app.ViewerApp`'s thread.
 
 Rates: frames are pushed into numpy histories as they arrive (no message is sent); the control
-plots are sent at the app's plot rate (~10 Hz), the learning panel at :data:`LEARNING_HZ` (its points
-change once a trial; only the trial in progress moves), and the gait with each scene update.
+plots are sent at the app's plot rate (:data:`viz.app.PLOT_HZ`), their notes at its text rate
+(:data:`viz.app.TEXT_HZ`), the learning panel at :data:`LEARNING_HZ` (its points change once a
+trial; only the trial in progress moves), and the gait with each scene update.
 """
 
 from __future__ import annotations
@@ -52,9 +53,10 @@ class TeachingPanels:
         """With the scene's update of ``frame``'s pose."""
         self.gait.show(frame)
 
-    def refresh(self, now: float) -> None:
-        """At the app's plot rate (``now``: ``time.monotonic()``)."""
-        self.control_panel.refresh()
+    def refresh(self, now: float, plots: bool = True, text: bool = True) -> None:
+        """At the app's plot and text rates (``now``: ``time.monotonic()``): the control plots if
+        ``plots``, their notes if ``text``; the learning panel at :data:`LEARNING_HZ`."""
+        self.control_panel.refresh(plots=plots, notes=text)
         if now - self._last_learning >= 1.0 / LEARNING_HZ:
             self.learning_panel.refresh()
             self._last_learning = now
