@@ -15,7 +15,7 @@ Parent (the control loop's process)                     Child (``_viewer_main``)
 batch (:mod:`viz.wire`: one float row per record);     :class:`viz.sources.ViewFrame` s for a
 every ``batch_period`` s (or when the listener finds    :class:`viz.app.ViewerApp` (its own thread
 it stale) the batch is pickled and sent as one
-datagram on a non-blocking Unix socket pair (a full     poses the scene ~30/s, plots ~10/s)
+datagram on a non-blocking Unix socket pair (a full     poses the scene <= 20/s, plots 5/s)
 socket drops the batch, counted in ``dropped``; no
 feeder thread: a ``multiprocessing.Queue``'s feeder
 thread needed this process's GIL at every hand-over

@@ -7,7 +7,8 @@ those quantities: producers (the learning loop, the hardware driver) compute the
 in a :class:`ViewFrame`.
 
 The viewer *pulls*: a producer never waits for it. The app's thread calls :meth:`Source.poll`
-about 30 times a second and gets every frame that arrived since the last call.
+up to 20 times a second (:data:`viz.app.SCENE_HZ`) and gets every frame that arrived since the
+last call.
 
 Sources
 -------
