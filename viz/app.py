@@ -13,8 +13,8 @@ The gait-speed slider sets ``v_p`` and so the target ``E* = m |g| L_stan + 0.5 m
 Threads: producers push frames into a source and never wait; one viewer thread pulls them
 (:meth:`ViewerApp._tick`), poses the scene up to :data:`SCENE_HZ` times a second, sends the plots'
 data :data:`PLOT_HZ` times a second and the text lines (status, the control-space notes)
-:data:`TEXT_HZ` times a second, each refresh as one message batch. GUI callbacks run on viser's thread pool; their exceptions (which viser only prints) are
-captured in :attr:`ViewerApp.errors`.
+:data:`TEXT_HZ` times a second, each refresh as one message batch. GUI callbacks run on viser's
+thread pool; their exceptions (which viser only prints) are captured in :attr:`ViewerApp.errors`.
 
 A red E-STOP button heads the controls when the app is given an ``estop`` (:mod:`viz.estop`): it
 engages the producer's e-stop (the safety layer's switch on a robot, a halt in the simulation), the
@@ -59,7 +59,8 @@ handles, not how often it draws."""
 PLOT_HZ = 5.0
 """Plot data sent per second (energy and control-space plots; the learning panel:
 :data:`viz.teaching.LEARNING_HZ`). Each plot update is a redraw of its canvas in the page's main
-thread; in chromium without a GPU the plots cost as much CPU as the 3D view (viz/README.md)."""
+thread; in chromium without a GPU, plots and text together took about as much CPU as the 3D view
+(measured at load 2-3, viz/README.md)."""
 TEXT_HZ = 2.0
 """Updates per second of the text lines (status, the control-space notes): each is a markdown
 re-render and re-layout in the page."""
