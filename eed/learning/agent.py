@@ -14,6 +14,12 @@ Per step t, :meth:`WalkingAgent.act`
 
 After the robot has moved, :meth:`observe` stores the transition ``(x_t, u_t, x_{t+1})``, x_{t+1}
 measured with the *same* support leg as x_t (interpretation L5), and returns the step's record.
+
+With a command latency d (``LearnConfig.command_latency``) the samples follow ``config.transitions``:
+``at-action`` pairs the states when a command starts and stops acting, interpolated between frames,
+and plans once frame t+1 is in (:meth:`_observe_late`, deviation L18); ``in-flight`` pairs the frames
+with the command in flight as a model input, ``(x_t, [u_{t-1}, u_t], x_{t+1})``, and plans in step 4
+from ``p(f(x_t, [u_{t-1}, u_t]))`` (:meth:`_in_flight`, deviation L21).
 """
 
 from __future__ import annotations
@@ -51,6 +57,8 @@ class Acted:
     late: object | None
     measured: SensorFrame
     """The frame of step t as read (the step's own frame may be extrapolated to when it acts)."""
+    in_flight: np.ndarray | None = None
+    """The command in flight when step t's went out, in step t's controls (deviation L21)."""
 
 
 def _padded(v, n: int = 2) -> np.ndarray:
@@ -93,14 +101,21 @@ class WalkingAgent:
         self.plan_until = None
         """Returns the ``time.monotonic()`` by which the ahead plan must end, or None: a robot's
         (``HardwareEnv.plan_until``: before its next frame is due)."""
-        self.dataset = Dataset(self.layout.dim())
+        self.lead = config.command_latency * 1e-3
+        """s from a frame to the moment the command computed from it starts acting (the latency d)."""
+        self.window = min(self.lead + config.servo_lag * 1e-3, robot.dt)
+        """s from a frame to the start of its command's sample window (L18): the latency d, plus the
+        servo's lag tau with deviation L22; at most one period."""
+        self.in_flight = config.transitions == "in-flight"
+        """Deviation L21: the models take the command in flight as an input (:meth:`_in_flight`)."""
+        self.dataset = Dataset(self.layout.dim(), in_flight=self.in_flight)
         self.tracker: PhaseTracker | None = None
         self._rng = np.random.default_rng(config.seed)
         self.acted: Acted | None = None
         self._observed: tuple[SensorFrame, int, Measurements] | None = None
         self.distance = 0.0
-        self.lead = config.command_latency * 1e-3
-        """s from a frame to the moment the command computed from it starts acting (the latency d)."""
+        self._sent = np.zeros(4)
+        """The actuator commands sent last: in flight when the next one is issued (deviation L21)."""
         self._started: tuple[ControlStep, np.ndarray, np.ndarray] | None = None
         """With a latency: the last command's step, its task control, and the state when it started acting."""
 
@@ -115,13 +130,19 @@ class WalkingAgent:
                          if ph in (DS, SS)}
 
     @property
+    def unpaired_steps(self) -> int:
+        """Steps of a trial that yield no sample: 1 with L18's samples (the window of the trial's
+        last command has not ended when the trial does), else 0."""
+        return 1 if self.window and not self.in_flight else 0
+
+    @property
     def plan_in_background(self) -> bool:
         """Plan ahead on a helper thread, not waited for (a robot's choice, deviation H8)."""
         return self.ahead.background
 
     @plan_in_background.setter
     def plan_in_background(self, on: bool) -> None:
-        if on and self.lead:
+        if on and self.window and not self.in_flight:
             raise ValueError("with a command latency the plan for step t+1 starts once frame t+1 is in "
                              "(deviation L18) and is needed at once: plan inline (plan_in_background off)")
         if bool(on) != self.ahead.background:
@@ -163,6 +184,7 @@ class WalkingAgent:
         self._rng = np.random.default_rng([self.config.seed, trial])
         self.ahead.wait()
         self.acted = self._observed = self._started = None
+        self._sent = np.zeros(4)  # the replica's (and a resting robot's) command before the first
         self._trial = trial
         self.distance = 0.0
         for p in self.planners.values():
@@ -206,10 +228,27 @@ class WalkingAgent:
                                      measured=s.m)                          # 3. controller, clamp
         if self.on_command is not None:
             self.on_command(command.actuators)  # the ahead scheme: it can go out before the next plan
-        self.acted = Acted(s, choice, command, plan, late, frame)
-        if not self.lead:                                                   # 4. the ahead plan
+        in_flight = self._in_flight(s) if self.in_flight else None
+        self.acted = Acted(s, choice, command, plan, late, frame, in_flight)
+        self._sent = command.actuators
+        if self.in_flight:                                                  # 4. the ahead plan
+            self._plan_ahead(self._measured_step(s, frame), command.u, in_flight)
+        elif not self.window:
             self._plan_ahead(s, command.u)
         return command.actuators
+
+    def _in_flight(self, s: ControlStep) -> np.ndarray:
+        """Deviation L21: the command in flight when step ``s``'s goes out (it acts over the first
+        d ms of the period), as the task-space controls of step ``s``'s phase and support leg."""
+        # Deviation: L21 -- the command in flight is a model input
+        return controller.commanded_control(self._sent, s.gait_phase)
+
+    def _measured_step(self, s: ControlStep, frame: SensorFrame) -> ControlStep:
+        """Step ``s`` with the state of the frame as read (the model's input), where ``s`` was
+        measured from a frame extrapolated to when its command acts (L19)."""
+        if s.frame is frame:
+            return s
+        return dataclasses.replace(s, x=self.state_vector(measure(frame, s.support, self.robot)))
 
     def acting_frame(self, frame: SensorFrame) -> SensorFrame:
         """The frame u*, the holds and the box are computed from: the latest, or with ``predict =
@@ -217,13 +256,14 @@ class WalkingAgent:
         # Deviation: L19 (option): the frame extrapolated to the moment the command acts
         return extrapolate(frame, self.lead) if self.config.predict == "constant-rate" else frame
 
-    def _plan_ahead(self, s: ControlStep, u) -> None:
-        """Sec. III-D: plan the next step from ``p(f(s.x, u))``, ``u`` the control acting from ``s.x``."""
+    def _plan_ahead(self, s: ControlStep, u, in_flight=None) -> None:
+        """Sec. III-D: plan the next step from ``p(f(s.x, u))``, ``u`` the control acting from ``s.x``
+        (``p(f(s.x, [in_flight, u]))`` with the command in flight as a model input, L21)."""
         if self.models.get(s.phase) is not None and self.controls.plans(s):
             until = self.plan_until() if self.plan_until is not None else None
             planner = self.planners[s.phase]
             self.ahead.start(lambda submitted=None: plan_ahead(
-                planner, s, u, lambda mu: self._horizon_problem(s, mu), until, submitted))
+                planner, s, u, lambda mu: self._horizon_problem(s, mu), until, submitted, in_flight))
 
     def _horizon_problem(self, s: ControlStep, mu):
         """The plan's loss and boxes over the horizon from the predicted state ``mu`` (Eq. 21 / 23,
@@ -239,20 +279,27 @@ class WalkingAgent:
         s = a.step
         m_next = measure(next_frame, s.support, self.robot)
         self._observed = (next_frame, s.support, m_next)
-        if self.lead:
+        if self.window and not self.in_flight:
             self._observe_late(a, next_frame)
         else:
             x_next = self.state_vector(m_next)
             crossed = transition(self.tracker.state, next_frame.F_foot, s.gait)[0] != s.gait_phase
-            self.dataset.buffer(s.phase).add(s.x, a.command.u, x_next, crossed, self._trial)
+            if self.in_flight:  # L21: (x_t, [u_{t-1}, u_t], x_{t+1}) at the frames
+                x_t = self._measured_step(s, a.measured).x
+                self.dataset.buffer(s.phase).add(x_t, np.concatenate([a.in_flight, a.command.u]), x_next,
+                                                 crossed, self._trial)
+            else:
+                self.dataset.buffer(s.phase).add(s.x, a.command.u, x_next, crossed, self._trial)
         return self._record(a, m_next)
 
     def _observe_late(self, a: Acted, next_frame: SensorFrame) -> None:
-        """With a latency d, deviation L18: the state x(t + d) at which step t's command starts acting,
+        """With a latency d, deviation L18: the state x(t + d) at which step t's command starts acting
+        (x(t + d + tau) with the servo's lag tau, L22),
         in hindsight between frames t and t+1, ends the previous command's transition and starts
         this one's; the ahead plan for step t+1 starts from ``p(f(x(t + d), u_t))``."""
-        s, f = a.step, self.lead / self.robot.dt
+        s, f = a.step, self.window / self.robot.dt
         # Deviation: L18 -- the sample runs from when its command starts acting to when it stops
+        # Deviation: L22 -- "acting": when the servo answers it, d + tau (``window``)
         at = interpolate(a.measured, next_frame, f)
         x_at = self.state_vector(measure(at, s.support, self.robot))
         started = self._started

@@ -66,20 +66,25 @@ class Plan:
 
 
 def plan_ahead(planner: PMPC, s: ControlStep, u, problem_at: Callable, until: float | None = None,
-               submitted: float | None = None) -> Plan | None:
+               submitted: float | None = None, in_flight=None) -> Plan | None:
     """Sec. III-D from step ``s`` under its commanded control ``u``: ``problem_at(mu)`` gives the
     planning problem (loss and boxes over the horizon) from the predicted state ``mu``. Ends by
     ``until`` (``time.monotonic()``; None: the planner's own limits). None when the prediction
-    leaves the state's valid range (the next step then takes u*, interpretation L3)."""
+    leaves the state's valid range (the next step then takes u*, interpretation L3).
+    ``in_flight``: the command that acted before ``u`` over the first part of the period, for a
+    model that takes it as input (deviation L21): the prediction is ``f(x_t, [in_flight, u])`` and
+    ``u`` is in flight when the planned u_1 is issued."""
     t0 = time.perf_counter()
     D = s.x.size
+    first = u if in_flight is None else np.concatenate([in_flight, u])
     try:
-        mu1, S1 = planner.model.step(s.x, np.zeros((D, D)), u)
+        mu1, S1 = planner.model.step(s.x, np.zeros((D, D)), first)
         problem = problem_at(mu1)
     except (ValueError, KeyError, np.linalg.LinAlgError, FloatingPointError):
         return None
     loss = SaturatingLoss(problem.loss.weights, problem.loss.C, problem.loss.a)
-    plan = planner.plan(mu1, S1, loss, problem.box.lo, problem.box.hi, until=until)
+    plan = planner.plan(mu1, S1, loss, problem.box.lo, problem.box.hi, until=until,
+                        in_flight=None if in_flight is None else u)
     return Plan(phase=s.phase, support=s.support, u=plan.u[0].copy(), means=plan.means, covs=plan.covs,
                 hit_bound=bool(np.any(plan.hit_bound[0])), evaluations=plan.evaluations,
                 elapsed=time.perf_counter() - t0, waited=t0 - submitted if submitted is not None else 0.0)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import argparse
 
-from eed.learning.config import (CONTROL_SPACES, PLAN_PHASES, PREDICTORS, RETIRED, STATES, TERRAINS, LearnConfig,
+from eed.learning.config import (CONTROL_SPACES, PLAN_PHASES, PREDICTORS, RETIRED, STATES, TERRAINS, TRANSITIONS, LearnConfig,
                                  retired_message)
 
 
@@ -48,6 +48,14 @@ def add_arguments(parser) -> None:
     parser.add_argument("--predict", choices=PREDICTORS, default="none",
                         help="constant-rate: u*, holds and box from the frame extrapolated by the latency "
                              "('u* + predictor' with --control-space none); none: from the latest frame")
+    parser.add_argument("--servo-lag", type=float, default=0.0, metavar="MS",
+                        help="deviation L22: the at-action samples and the plan's start d + MS after the "
+                             "frame, MS the servo's lag (default 0: the paper; python -m eed.studies.servo_lag "
+                             "measures it)")
+    parser.add_argument("--transitions", choices=TRANSITIONS, default="at-action",
+                        help="with a latency, the models' samples: at-action: the states when a command "
+                             "starts and stops acting, interpolated (L18); in-flight: the frames, with the "
+                             "command in flight as a model input (L21)")
     parser.add_argument("--spring-damping", type=float, default=None,
                         help="override the replica's spring damping, N m s/rad (harder conditions)")
     parser.add_argument("--initial-speed", type=float, default=None,
@@ -89,7 +97,8 @@ def config_from_args(args) -> LearnConfig:
                        plan_phases=args.plan_phases, explore_noise=args.explore_noise,
                        ds_lookahead=args.ds_lookahead, ustar_kick_offset=args.ustar_kick_offset,
                        command_latency=args.latency, predict=args.predict,
-                       explore_width=args.explore_width)
+                       explore_width=args.explore_width, transitions=args.transitions,
+                       servo_lag=args.servo_lag)
 
 
 def run(args) -> int:

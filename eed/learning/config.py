@@ -17,6 +17,7 @@ STATES = ("eed", "tde2", "standard")
 CONTROL_SPACES = ("state-aware", "full", "none")
 PLAN_PHASES = ("both", "ss", "ds")
 PREDICTORS = ("none", "constant-rate")
+TRANSITIONS = ("at-action", "in-flight")
 TERRAINS = ("flat", "rough10", "rough15")
 
 
@@ -76,9 +77,22 @@ class LearnConfig:
         "measured rates (with control_space 'none': the 'u* + predictor' baseline; option L19 with the "
         "learners); 'none': from the latest frame, as the paper")
 
+    servo_lag: float = param(
+        0.0, "tau", "ms",
+        "0 = the paper; > 0: the at-action samples (L18) and the plan's start are taken d + tau after "
+        "the frame (at most one period), tau the servo's lag behind its command (deviation L22; "
+        "measured by `python -m eed.studies.servo_lag`: 8.5-9.4 ms on the replica)")
+    transitions: str = param(
+        "at-action", "-", "-",
+        "with a command latency, the samples the models learn: 'at-action' pairs the states at the "
+        "moments a command starts and stops acting, interpolated between frames (deviation L18); "
+        "'in-flight' pairs the frames, with the command in flight as a model input (deviation L21; at "
+        "0 ms it still adds the previous command, which the servo's lag carries into the period)")
+
     def __post_init__(self) -> None:
         for name, allowed in (("state", STATES), ("control_space", CONTROL_SPACES),
-                              ("terrain", TERRAINS), ("plan_phases", PLAN_PHASES), ("predict", PREDICTORS)):
+                              ("terrain", TERRAINS), ("plan_phases", PLAN_PHASES), ("predict", PREDICTORS),
+                              ("transitions", TRANSITIONS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
         if self.speed != "alternating":
@@ -103,6 +117,8 @@ class LearnConfig:
         if not (0.0 <= self.command_latency <= 1e3 * RobotParams().dt):
             raise ValueError(f"command_latency must lie in [0, {1e3 * RobotParams().dt:g}] ms (one control "
                              f"period), got {self.command_latency!r}")
+        if not 0.0 <= self.servo_lag <= 1e3 * RobotParams().dt:
+            raise ValueError(f"servo_lag must lie in [0, {1e3 * RobotParams().dt:g}] ms, got {self.servo_lag!r}")
         if not 0.0 < self.explore_width <= 1.0:
             raise ValueError(f"explore_width must lie in (0, 1], got {self.explore_width!r}")
         if self.n_frequencies < 1:
@@ -141,9 +157,12 @@ class LearnConfig:
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(LearnConfig)}
 
 OPTIONS = (("L8", "plan_phases"), ("L11", "explore_noise"), ("L14", "ds_lookahead"),
-           ("L16", "ustar_kick_offset"), ("L19", "predict"), ("L20", "explore_width"))
+           ("L16", "ustar_kick_offset"), ("L19", "predict"), ("L20", "explore_width"),
+           ("L21", "transitions"), ("L22", "servo_lag"))
 """The options beyond the paper (deviation row, field): each is a control source in ``eed/options``,
-but L19, the frame a step is measured from (``WalkingAgent.acting_frame``)."""
+but those the agent reads itself: L19, the frame a step is measured from
+(``WalkingAgent.acting_frame``), and L21 / L22, the samples its models learn from
+(``WalkingAgent.observe``)."""
 
 RETIRED = {
     "fit": ("nlml", "L7", "--fit"),

@@ -5,6 +5,10 @@ A sample is ``(x_t, u_t, x_{t+1})`` with ``x_{t+1}`` built with the *same* leg r
 jump of the state. The DS and SS models are "independently trained with samples collected in that
 phase" (Sec. IV-B): a sample belongs to the phase of step t. Samples whose step ended in a phase
 switch are flagged (``crossed``) so that experiments can include or exclude them.
+
+With the command in flight as a model input (deviation L21, ``Dataset(D, in_flight=True)``) a
+sample's control is ``[u_{t-1}, u_t]``: the command acting over the first d ms of the period and the
+new one, each in the phase's task-space controls; the buffers are then 2 and 4 controls wide.
 """
 
 from __future__ import annotations
@@ -69,10 +73,13 @@ class Dataset:
     D: int
     ds: PhaseBuffer = None  # type: ignore[assignment]
     ss: PhaseBuffer = None  # type: ignore[assignment]
+    in_flight: bool = False
+    """A sample's control is ``[u_{t-1}, u_t]`` (deviation L21)."""
 
     def __post_init__(self) -> None:
-        self.ds = self.ds or PhaseBuffer(self.D, 1)
-        self.ss = self.ss or PhaseBuffer(self.D, 2)
+        k = 2 if self.in_flight else 1
+        self.ds = self.ds or PhaseBuffer(self.D, k)
+        self.ss = self.ss or PhaseBuffer(self.D, 2 * k)
 
     def ends(self) -> tuple[int, int]:
         """The buffers' lengths (DS, SS): where the samples added next will start."""
@@ -80,7 +87,7 @@ class Dataset:
 
     def part(self, starts: tuple[int, int], ends: tuple[int, int] | None = None) -> "Dataset":
         """The samples from ``starts`` to ``ends`` (default: the end) of each buffer, as a new Dataset."""
-        out = Dataset(self.D)
+        out = Dataset(self.D, in_flight=self.in_flight)
         for buf, src, n0, n1 in ((out.ds, self.ds, starts[0], (ends or self.ends())[0]),
                                  (out.ss, self.ss, starts[1], (ends or self.ends())[1])):
             for i in range(n0, n1):

@@ -131,7 +131,7 @@ class Learner:
         from eed.planner import fast
         fast.warm_up()  # compile (or load from numba's cache) the planner kernels before trial 0
         self.agent = agent_for(config, self.env, controls=controls)
-        self.agent.dataset = out.load_dataset(self.agent.layout.dim())
+        self.agent.dataset = out.load_dataset(self.agent.layout.dim(), self.agent.dataset.in_flight)
         self.trials = out.metrics()
         self.progress = Progress(config.samples_s, progress)
         self._on_step = on_step
@@ -161,7 +161,7 @@ class Learner:
             part = self.agent.dataset.part(starts, ends)
             return {**part.ds.to_arrays("ds"), **part.ss.to_arrays("ss"), **log_arrays(log)}
 
-        remaining = math.ceil((self.config.samples_s - self.samples_s) * F_CONTROL)
+        remaining = math.ceil((self.config.samples_s - self.samples_s) * F_CONTROL) + self.agent.unpaired_steps
         seed = trial_seed(self.config, index)
         result = run_trial(self.env, self.agent, trial=index, seed=seed,
                            target_distance=self.config.target_distance,
@@ -170,6 +170,9 @@ class Learner:
                            on_flush=lambda log, final: self._flush(arrays, log, final))
         if result.reason == "timeout" and result.steps == remaining:
             result.reason = "budget"  # the sample budget ended the trial (interpretation L6)
+        if result.reason == "budget" and self.agent.dataset.ends() == starts:
+            raise RuntimeError(f"trial {index} was cut by the sample budget after {result.steps} steps and "
+                               "added no sample: the budget would never be reached")
         self.out.save_trial(index, arrays(result.log), result.metrics())
         self.trials.append({"trial": index, **result.metrics()})
         t0 = time.perf_counter()

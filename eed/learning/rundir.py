@@ -91,9 +91,9 @@ class RunDir:
                              "success": False, "reason": "interrupted"})
         return True
 
-    def load_dataset(self, D: int) -> Dataset:
-        """All samples of the finished trials, in order."""
-        ds = Dataset(D)
+    def load_dataset(self, D: int, in_flight: bool = False) -> Dataset:
+        """All samples of the finished trials, in order (``in_flight``: deviation L21's samples)."""
+        ds = Dataset(D, in_flight=in_flight)
         for f in self.trial_files():
             with np.load(f) as data:
                 ds.ds.extend_from(data, "ds")

@@ -11,6 +11,8 @@ what it measured). :func:`controls` builds the control source of a config, in th
 | L16 | "No pMPC" with a fixed kick offset u* + c delta (ablation) | :mod:`eed.options.kick_offset` | ``ustar_kick_offset`` |
 | L19 | u*, holds and box from the frame extrapolated by the latency | :mod:`eed.learning.timing` (the agent's frame) | ``predict`` |
 | L20 | the first trial explores near u* | :mod:`eed.options.first_trial` | ``explore_width`` |
+| L21 | the command in flight as a model input | :mod:`eed.learning.agent` (the agent's samples) | ``transitions`` |
+| L22 | samples from when the servo answers (latency + servo lag) | :mod:`eed.learning.agent` (the agent's samples) | ``servo_lag`` |
 
 The paper path (``eed/learning``, ``eed/gait``, ``eed/planner``, ``eed/model``) imports none of
 these (``tests/test_architecture.py``).

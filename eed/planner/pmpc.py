@@ -105,6 +105,25 @@ def objective_numpy(a: LGMFFArrays, delta: bool, mu0, S0, U_seq, loss: Saturatin
     return value, grad, np.array(means), np.array(covs)
 
 
+def in_flight_inputs(in_flight, U_seq) -> np.ndarray:
+    """The model inputs ``[u_{k-1}, u_k]`` (H, 2U) of a control sequence ``U_seq`` (H, U) issued
+    while ``in_flight`` (U,) acts (deviation L21: with a command latency the command in flight acts
+    over the first part of each period)."""
+    U_seq = np.asarray(U_seq, dtype=float)
+    prev = np.vstack([np.asarray(in_flight, dtype=float).reshape(1, -1), U_seq[:-1]])
+    return np.hstack([prev, U_seq])
+
+
+def in_flight_gradient(g_C) -> np.ndarray:
+    """dL/du (H, U) from dL/dc (H, 2U) of the inputs of :func:`in_flight_inputs`: u_k is the new
+    command of input k and the one in flight of input k+1."""
+    g_C = np.asarray(g_C)
+    U = g_C.shape[1] // 2
+    grad = g_C[:, U:].copy()
+    grad[:-1] += g_C[1:, :U]
+    return grad
+
+
 class _Stop(Exception):
     pass
 
@@ -149,14 +168,23 @@ class PMPC:
             self._fast_cache = (a, fast.pack(a, self.model.D))
         return self
 
-    def objective(self, mu, S, U_seq, loss):
-        """``(value, grad (H, U), means, covs)`` of L(u), by the fast or the readable path."""
+    def objective(self, mu, S, U_seq, loss, in_flight=None):
+        """``(value, grad (H, U), means, covs)`` of L(u), by the fast or the readable path.
+        ``in_flight``: for a model whose input is the command in flight and the new one
+        (deviation L21), the command acting when ``u_1`` is issued; the model's input at step k is
+        then ``[u_{k-1}, u_k]`` (``u_0 = in_flight``) and dL/du_k gathers both of its slots."""
+        C_seq = U_seq if in_flight is None else in_flight_inputs(in_flight, U_seq)
         a = self.model.arrays
         if self.options.fast:
             from eed.planner import fast
             self.prepare()
-            return fast.value_and_grad(self._fast_cache[1], self.model.delta, mu, S, U_seq, loss)
-        return objective_numpy(a, self.model.delta, mu, S, U_seq, loss)
+            out = fast.value_and_grad(self._fast_cache[1], self.model.delta, mu, S, C_seq, loss)
+        else:
+            out = objective_numpy(a, self.model.delta, mu, S, C_seq, loss)
+        if in_flight is None:
+            return out
+        value, g_C, means, covs = out
+        return value, in_flight_gradient(g_C), means, covs
 
     def warm_start(self, lo, hi) -> np.ndarray:
         """The previous solution shifted one step (last control repeated), clipped into [lo, hi];
@@ -168,13 +196,22 @@ class PMPC:
         u0 = np.where(np.isfinite(u0), u0, mid)
         return np.clip(u0, lo, hi)
 
-    def plan(self, mu, S, loss: SaturatingLoss, lo, hi, until: float | None = None) -> PlanResult:
+    def plan(self, mu, S, loss: SaturatingLoss, lo, hi, until: float | None = None,
+             in_flight=None) -> PlanResult:
         """Solve Eq. (2) from ``p(x_1) = N(mu, S)`` in the boxes ``lo <= u_k <= hi`` (each (H, U)).
         ``until``: a ``time.monotonic()`` by which the plan must end, besides ``options.deadline``
-        (a robot's: before its next frame is due, :meth:`hardware.learning.HardwareEnv.plan_until`)."""
+        (a robot's: before its next frame is due, :meth:`hardware.learning.HardwareEnv.plan_until`).
+        ``in_flight``: the command acting when u_1 is issued, for a model that takes it as input
+        (deviation L21, :meth:`objective`); the model's control input is then 2U wide."""
         t0 = time.perf_counter()
         opt = self.options
         D, U, H = self.model.D, self.model.U, opt.H
+        if in_flight is not None:
+            in_flight = np.asarray(in_flight, dtype=float).ravel()
+            if 2 * in_flight.size != U:
+                raise ValueError(f"in_flight has {in_flight.size} controls; a model with the command in "
+                                 f"flight as input takes 2 x {U // 2}")
+            U = in_flight.size
         mu, S = check_gaussian(mu, S, D)
         lo, hi = check_bounds(lo, hi, H, U)
         if loss.H != H or loss.D != D:
@@ -195,7 +232,7 @@ class PMPC:
             u = np.clip(x.reshape(H, U), lo, hi)
             best["n"] += 1
             t_eval = time.perf_counter()
-            value, grad, means, covs = self.objective(mu, S, u, loss)
+            value, grad, means, covs = self.objective(mu, S, u, loss, in_flight)
             best["eval_s"] = time.perf_counter() - t_eval
             if not (np.isfinite(value) and np.all(np.isfinite(grad))):
                 return _BAD_VALUE, np.zeros(H * U)
@@ -220,17 +257,17 @@ class PMPC:
         u = np.clip(np.where(np.isfinite(best["u"]), best["u"], 0.5 * (lo + hi)), lo, hi)
         self.previous = u.copy()
         same_u = best["rollout"] is not None and np.array_equal(u, best["u"])
-        means, covs = self._rollout(mu, S, u, loss, best["rollout"] if same_u else None)
+        means, covs = self._rollout(mu, S, u, loss, best["rollout"] if same_u else None, in_flight)
         span = np.maximum(hi - lo, 1.0)
         hit = (u - lo <= 1e-9 * span) | (hi - u <= 1e-9 * span)
         return PlanResult(u=u, value=best["value"], evaluations=best["n"], means=means, covs=covs,
                           hit_bound=hit, elapsed=time.perf_counter() - t0, status=status)
 
-    def _rollout(self, mu, S, u, loss, computed=None):
+    def _rollout(self, mu, S, u, loss, computed=None, in_flight=None):
         """The predicted ``(means, covs)`` under ``u`` (``computed``: those of an evaluation at ``u``
         already made), NaN beyond the start where they are not finite."""
         try:
-            means, covs = computed if computed is not None else self.objective(mu, S, u, loss)[2:]
+            means, covs = computed if computed is not None else self.objective(mu, S, u, loss, in_flight)[2:]
         except (FloatingPointError, ValueError, np.linalg.LinAlgError):
             means = covs = None
         H, D = u.shape[0], mu.shape[0]

@@ -158,6 +158,17 @@ LATENCY_METHODS = (
     ("ours", "Ours (timing-aware, paper-faithful)", {}),
     ("ours-pred", "Ours + predictor frame + first trial near u* (L19, L20)",
      {"predict": "constant-rate", "explore_width": 0.25}),
+    ("ours-fl", "Ours, command in flight as a model input (L21)", {"transitions": "in-flight"}),
+    ("ours-fl-pred", "Ours, command in flight as a model input + L19, L20",
+     {"transitions": "in-flight", "predict": "constant-rate", "explore_width": 0.25}),
+    ("ours-lag", "Ours, samples from when the servo answers (L22, tau = 9 ms)", {"servo_lag": 9.0}),
+    ("ours-lag-pred", "Ours + L19, L20, L22 (tau = 9 ms)",
+     {"servo_lag": 9.0, "predict": "constant-rate", "explore_width": 0.25}),
+    ("best-pred", "Ours with the 0 ms best option set (L14 H_L = 16, L8 ds, L11 0.5) + L19, L20",
+     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
+      "explore_width": 0.25}),
+    ("ours-fl-dither", "Ours, command in flight as a model input + L19, L20, L11 (dither 0.25)",
+     {"transitions": "in-flight", "predict": "constant-rate", "explore_width": 0.25, "explore_noise": 0.25}),
 )
 """(name, label, LearnConfig fields) of each method of the latency figure."""
 LATENCIES_MS = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0)

@@ -39,27 +39,33 @@ def by_method(rates: dict, checkpoints: list[float]) -> dict:
     return out
 
 
+FULL_BATCH = 10
+"""Seeds a cell needs to be drawn in the figure (the issue's batch); cells of fewer seeds, levers
+measured on a few, are in the table only."""
+
+
 def plot(path: Path, title: str, table: dict, checkpoints: list[float]) -> None:
     plt = figures._plt()
-    fig, axes = plt.subplots(1, len(checkpoints), figsize=(7.0 * len(checkpoints), 4.4), squeeze=False)
+    fig, axes = plt.subplots(1, len(checkpoints), figsize=(6.0 * len(checkpoints) + 4.5, 4.6), squeeze=False)
     labels = {m: label for m, label, _ in ex.LATENCY_METHODS}
+    drawn = [m for m, per_d in table.items()
+             if any(kn[c][1] >= FULL_BATCH for kn in per_d.values() for c in checkpoints)]
     for ax, c in zip(axes[0], checkpoints):
-        for i, (m, per_d) in enumerate(table.items()):
-            pts = [(d, k, n) for d, kn in sorted(per_d.items()) for k, n in [kn[c]] if n]
+        for i, m in enumerate(drawn):
+            pts = [(d, k, n) for d, kn in sorted(table[m].items()) for k, n in [kn[c]] if n >= FULL_BATCH]
             if not pts:
                 continue
-            d = [p[0] + 0.3 * (i - 2) for p in pts]
+            d = [p[0] + 0.35 * (i - (len(drawn) - 1) / 2) for p in pts]
             rate = [100 * k / n for _, k, n in pts]
             lo, hi = zip(*(wilson(k, n) for _, k, n in pts))
             err = [[max(0.0, r - 100 * a) for r, a in zip(rate, lo)], [max(0.0, 100 * b - r) for r, b in zip(rate, hi)]]
-            ax.errorbar(d, rate, yerr=err,
-                        marker="o", capsize=3, label=labels[m])
+            ax.errorbar(d, rate, yerr=err, marker="o", capsize=3, label=labels[m])
         ax.set_xlabel("command latency d (ms)")
         ax.set_ylabel("walks 20 m (% of attempts)")
-        ax.set_title(f"after {c:g} s of samples", fontsize=9)
+        ax.set_title(f"after {c:g} s of samples (cells of >= {FULL_BATCH} seeds)", fontsize=9)
         ax.set_ylim(-5, 105)
         ax.set_xticks(list(ex.LATENCIES_MS))
-    axes[0][0].legend(fontsize=7)
+    axes[0][-1].legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
     figures._save(fig, path, title)
 
 

@@ -49,6 +49,14 @@ def test_interpolation_is_linear_and_exact_at_its_ends(jv_a, jv_b, rates, f):
         interpolate(a, b, 1.5)
 
 
+def test_servo_lag_is_validated():
+    with pytest.raises(ValueError, match="servo_lag"):
+        LearnConfig(servo_lag=-1.0)
+    with pytest.raises(ValueError, match="servo_lag"):
+        LearnConfig(servo_lag=30.0)
+    assert LearnConfig(servo_lag=9.0).servo_lag == 9.0
+
+
 def test_latency_is_validated_and_reaches_the_replica():
     from eed.learning.mbrl import make_env
 
@@ -83,12 +91,17 @@ def _walk(cfg, steps=60, models=None):
     return agent, frames, steps_of
 
 
-def test_a_transition_pairs_the_states_at_which_its_command_starts_and_stops_acting():
+@pytest.mark.parametrize("latency, lag, window_ms", [(10.0, 0.0, 10.0), (10.0, 9.0, 19.0), (0.0, 9.0, 9.0),
+                                                     (20.0, 9.0, 25.0)])
+def test_a_transition_pairs_the_states_at_which_its_command_starts_and_stops_acting(latency, lag, window_ms):
+    """L18, and L22: with the servo's lag tau the window starts d + tau after the frame (at most one
+    period), also at d = 0."""
     from eed.states import measure
 
-    cfg = LearnConfig(control_space="none", command_latency=10.0, max_trial_s=2.0)
+    cfg = LearnConfig(control_space="none", command_latency=latency, servo_lag=lag, max_trial_s=2.0)
     agent, frames, acted = _walk(cfg, steps=30)
-    f = agent.lead / agent.robot.dt  # as the agent computes it
+    assert agent.window == pytest.approx(window_ms * 1e-3)
+    f = agent.window / agent.robot.dt  # as the agent computes it
     ss = agent.dataset.ss
     assert len(ss) + len(agent.dataset.ds) == len(acted) - 1   # the last command has not ended yet
     X, U, Xn = ss.arrays()
@@ -109,6 +122,35 @@ def test_a_transition_pairs_the_states_at_which_its_command_starts_and_stops_act
         np.testing.assert_allclose(Xn[i[0]], nxt, atol=1e-12)        # until x(t + 1 + d)
         matched += 1
     assert matched > 5
+
+
+@pytest.mark.parametrize("predict", ["none", "constant-rate"])
+def test_with_the_command_in_flight_a_transition_pairs_the_frames_and_both_commands(predict):
+    """Deviation L21: the sample of step t is (x_t of the frame as read, [u_{t-1}, u_t], x_{t+1}),
+    u_{t-1} the command sent at t-1 in step t's task-space controls; it needs no interpolation."""
+    from eed.gait.controller import commanded_control
+    from eed.states import measure
+
+    cfg = LearnConfig(control_space="none", command_latency=15.0, max_trial_s=2.0, transitions="in-flight",
+                      predict=predict)
+    agent, frames, acted = _walk(cfg, steps=40)
+    assert agent.dataset.ds.U == 2 and agent.dataset.ss.U == 4
+    rows = {"DS": 0, "SS": 0}
+    for t, a in enumerate(acted[:-1]):
+        buf = agent.dataset.buffer(a.step.phase)
+        k = rows[a.step.phase]
+        rows[a.step.phase] += 1
+        x_t = agent.state_vector(measure(frames[t], a.step.support, agent.robot))
+        x_next = agent.state_vector(measure(frames[t + 1], a.step.support, agent.robot))
+        sent_before = acted[t - 1].command.actuators if t else np.zeros(4)
+        np.testing.assert_array_equal(buf.X[k], x_t)
+        np.testing.assert_array_equal(buf.X_next[k], x_next)
+        np.testing.assert_array_equal(buf.Uc[k], np.concatenate([commanded_control(sent_before, a.step.gait_phase),
+                                                                  a.command.u]))
+    assert rows["DS"] > 3 and rows["SS"] > 3
+    # the plan may run in the background: it starts from frame t, not from frame t+1
+    agent.plan_in_background = True
+    agent.close()
 
 
 def test_no_pmpc_computes_u_star_from_the_latest_frame_and_the_predictor_from_the_extrapolated_one():
@@ -137,9 +179,9 @@ def test_at_one_period_the_plan_starts_from_the_next_frame_as_the_ahead_scheme_r
     starts = []
     real = agent_module.plan_ahead
 
-    def spy(planner, s, u, problem_at, until=None, submitted=None):
+    def spy(planner, s, u, problem_at, until=None, submitted=None, in_flight=None):
         starts.append((s.x.copy(), np.array(u), s.support))
-        return real(planner, s, u, problem_at, until, submitted)
+        return real(planner, s, u, problem_at, until, submitted, in_flight)
 
     agent_module.plan_ahead = spy
     try:
@@ -194,3 +236,21 @@ def test_reproduce_with_a_latency_sets_every_attempts_config(tmp_path):
     lat = {a.variant: a.config for a in ex.attempts(ex.LATENCY, tmp_path, 1, 120.0)}
     assert lat["predictor-d20"].predict == "constant-rate" and lat["predictor-d20"].command_latency == 20.0
     assert lat["nopmpc-d0"] == LearnConfig(control_space="none", samples_s=120.0)
+
+
+@pytest.mark.parametrize("transitions", ["at-action", "in-flight"])
+def test_a_learning_run_with_a_latency_ends_at_its_sample_budget(tmp_path, transitions):
+    """With L18's samples a trial of n steps yields n - 1 samples: the last trial is one step longer,
+    so the run ends at its budget instead of repeating one-step trials that add nothing."""
+    from eed.learning.mbrl import Learner
+    from eed.learning.rundir import RunDir
+
+    cfg = LearnConfig(control_space="none", command_latency=15.0, samples_s=3.0, max_trial_s=2.0,
+                      transitions=transitions)
+    learner = Learner(cfg, RunDir(tmp_path / transitions), progress=False, controls=controls(cfg))
+    trials = 0
+    while learner.samples_s < cfg.samples_s:
+        learner.run_one()
+        trials += 1
+        assert trials <= 4, f"{trials} trials for 3 s of samples in trials of at most 2 s"
+    assert 3.0 <= learner.samples_s <= 3.025 + 1e-9  # the budget, or one sample more (its float rounding)

@@ -175,3 +175,35 @@ def test_an_absolute_until_stops_the_plan_like_the_deadline(fast_kernels, proble
     starts = _counting_clock(planner, monkeypatch, eval_s=0.004)
     r = planner.plan(mu, S, loss, lo, hi, until=100.010)  # the fake monotonic clock starts at 100 s
     assert r.status == "deadline" and starts == [0.0, 0.004]
+
+def test_in_flight_objective_is_the_rollout_of_the_paired_inputs_and_its_gradient_is_exact(fast_kernels, problem):
+    """Deviation L21: with the command in flight as a model input (U = 2 x 1 here) the objective is
+    the rollout over ``[u_{k-1}, u_k]`` (u_0 the command in flight), and dL/du_k gathers u_k's two
+    slots: checked against central differences of the value, on both paths."""
+    from eed.planner.pmpc import in_flight_inputs
+
+    model, loss, _, _ = problem                      # a model with 2 control inputs: [in flight, new]
+    H = 3
+    mu, S = np.array([0.1, -0.2, 0.3]), 1e-3 * np.eye(3)
+    u_seq, in_flight = np.array([[0.2], [-0.4], [0.5]]), np.array([0.7])
+    C = in_flight_inputs(in_flight, u_seq)
+    assert np.array_equal(C, [[0.7, 0.2], [0.2, -0.4], [-0.4, 0.5]])
+    for fast in (True, False):
+        planner = PMPC(model, PMPCOptions(fast=fast, deadline=10.0))
+        value, grad, means, _ = planner.objective(mu, S, u_seq, loss, in_flight)
+        assert grad.shape == (H, 1)
+        assert abs(value - objective_numpy(model.arrays, True, mu, S, C, loss)[0]) < 1e-10
+        assert np.allclose(means[1:], [m for m, _ in model.rollout(mu, S, C)], atol=1e-10)
+        eps = 1e-6
+        for k in range(H):
+            up, dn = u_seq.copy(), u_seq.copy()
+            up[k, 0] += eps
+            dn[k, 0] -= eps
+            fd = (planner.objective(mu, S, up, loss, in_flight)[0] - planner.objective(mu, S, dn, loss, in_flight)[0]) / (2 * eps)
+            assert abs(grad[k, 0] - fd) < 1e-6 * max(1.0, abs(fd))
+    # the plan is over u alone, inside its (H, 1) box, and a wrong width is refused
+    r = PMPC(model, SLOW_OK).plan(mu, S, loss, -np.ones((H, 1)), np.ones((H, 1)), in_flight=in_flight)
+    assert r.u.shape == (H, 1) and np.all(np.abs(r.u) <= 1.0)
+    assert r.value <= PMPC(model, SLOW_OK).objective(mu, S, np.zeros((H, 1)), loss, in_flight)[0] + 1e-12
+    with pytest.raises(ValueError, match="in flight"):
+        PMPC(model, SLOW_OK).plan(mu, S, loss, -np.ones((H, 2)), np.ones((H, 2)), in_flight=np.zeros(2))
