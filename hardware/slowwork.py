@@ -3,7 +3,7 @@
 The stall watch (:mod:`hardware.stalls`) sees a machine that runs nothing for > 4 ms. On this
 project's shared VM the 40 Hz loop also has slow *windows* that the watch does not see: for a second
 or two a step whose work takes ~2 ms of its own CPU time takes 12-45 ms of it, with no page fault and
-no stall (hardware/README.md, sessions 8-9). Is that the loop's code, or the machine? This probe
+no stall (hardware/README.md, the slow-window measurements). Is that the loop's code, or the machine? This probe
 answers it without any of eed's code: on each CPU one process (pinned, SCHED_FIFO where permitted)
 wakes every ``period`` (25 ms), runs a fixed block of pure-interpreter arithmetic calibrated to
 ``work_ms`` (2 ms) at the start, and records the block's own CPU time (``time.thread_time``) and wall

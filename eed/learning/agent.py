@@ -57,8 +57,8 @@ class Acted:
     late: object | None
     measured: SensorFrame
     """The frame of step t as read (the step's own frame may be extrapolated to when it acts)."""
-    in_flight: np.ndarray | None = None
-    """The command in flight when step t's went out, in step t's controls (deviation L21)."""
+    sample_start: tuple[np.ndarray, np.ndarray] | None = None
+    """Deviation L21: the sample's input, x_t of the frame as read and ``[u_{t-1}, u_t]``."""
 
 
 def _padded(v, n: int = 2) -> np.ndarray:
@@ -114,8 +114,6 @@ class WalkingAgent:
         self.acted: Acted | None = None
         self._observed: tuple[SensorFrame, int, Measurements] | None = None
         self.distance = 0.0
-        self._sent = np.zeros(4)
-        """The actuator commands sent last: in flight when the next one is issued (deviation L21)."""
         self._started: tuple[ControlStep, np.ndarray, np.ndarray] | None = None
         """With a latency: the last command's step, its task control, and the state when it started acting."""
 
@@ -184,7 +182,6 @@ class WalkingAgent:
         self._rng = np.random.default_rng([self.config.seed, trial])
         self.ahead.wait()
         self.acted = self._observed = self._started = None
-        self._sent = np.zeros(4)  # the replica's (and a resting robot's) command before the first
         self._trial = trial
         self.distance = 0.0
         for p in self.planners.values():
@@ -228,20 +225,23 @@ class WalkingAgent:
                                      measured=s.m)                          # 3. controller, clamp
         if self.on_command is not None:
             self.on_command(command.actuators)  # the ahead scheme: it can go out before the next plan
-        in_flight = self._in_flight(s) if self.in_flight else None
-        self.acted = Acted(s, choice, command, plan, late, frame, in_flight)
-        self._sent = command.actuators
         if self.in_flight:                                                  # 4. the ahead plan
-            self._plan_ahead(self._measured_step(s, frame), command.u, in_flight)
-        elif not self.window:
-            self._plan_ahead(s, command.u)
+            in_flight, measured = self._in_flight(s), self._measured_step(s, frame)
+            self.acted = Acted(s, choice, command, plan, late, frame,
+                               (measured.x, np.concatenate([in_flight, command.u])))
+            self._plan_ahead(measured, command.u, in_flight)
+        else:
+            self.acted = Acted(s, choice, command, plan, late, frame)
+            if not self.window:
+                self._plan_ahead(s, command.u)
         return command.actuators
 
     def _in_flight(self, s: ControlStep) -> np.ndarray:
         """Deviation L21: the command in flight when step ``s``'s goes out (it acts over the first
         d ms of the period), as the task-space controls of step ``s``'s phase and support leg."""
         # Deviation: L21 -- the command in flight is a model input
-        return controller.commanded_control(self._sent, s.gait_phase)
+        sent = self.acted.command.actuators if self.acted is not None else np.zeros(4)  # at rest before the first
+        return controller.commanded_control(sent, s.gait_phase)
 
     def _measured_step(self, s: ControlStep, frame: SensorFrame) -> ControlStep:
         """Step ``s`` with the state of the frame as read (the model's input), where ``s`` was
@@ -285,9 +285,8 @@ class WalkingAgent:
             x_next = self.state_vector(m_next)
             crossed = transition(self.tracker.state, next_frame.F_foot, s.gait)[0] != s.gait_phase
             if self.in_flight:  # L21: (x_t, [u_{t-1}, u_t], x_{t+1}) at the frames
-                x_t = self._measured_step(s, a.measured).x
-                self.dataset.buffer(s.phase).add(x_t, np.concatenate([a.in_flight, a.command.u]), x_next,
-                                                 crossed, self._trial)
+                x_t, c_t = a.sample_start
+                self.dataset.buffer(s.phase).add(x_t, c_t, x_next, crossed, self._trial)
             else:
                 self.dataset.buffer(s.phase).add(s.x, a.command.u, x_next, crossed, self._trial)
         return self._record(a, m_next)
