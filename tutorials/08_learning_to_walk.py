@@ -35,6 +35,7 @@
 # numbers to look at, not the paper's success rates.
 
 # %%
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -242,6 +243,41 @@ for predict in ("none", "constant-rate"):
           f"distances {r['distances_m']} m")
     if predict == "none":
         assert r["success_rate"] < 1.0   # late u* falls (0/10 starts of 20 m at 15 ms)
+
+# %% [markdown]
+# At 20 ms the predictor falls too (0/10), and the reason is the gait's phase switches. The phase rule
+# (Sec. IV-C1) sees a lift-off or a touchdown only in the frame after it; with 20 ms of latency the
+# command computed then acts a period late, so the kick goes on after the rear foot has left the ground.
+# A perfect switch predictor (the replica itself stepped 20 ms ahead) walks 5/10; extrapolating the foot
+# force at its rate catches 2 of 121 lift-offs (the force drops abruptly) and walks 0/10. What does
+# work is *learning* the switch: option L24 fits, after every trial, a logistic classifier of "the next
+# frame reads a switch" on the run's own logs, and computes each command for the phase it predicts.
+# Here only the switch is learned (u* + predictor otherwise), from one short run:
+
+# %%
+import tempfile
+
+from eed.learning.mbrl import Learner
+from eed.learning.rundir import RunDir
+from eed.options.switch import SWITCH
+
+d20 = LearnConfig(control_space="none", command_latency=20.0, predict="constant-rate", predict_switch="learned",
+                  samples_s=60.0, target_distance=walk, seed=0)
+with tempfile.TemporaryDirectory() as tmp:
+    learner = Learner(d20, RunDir(tmp), progress=False, controls=controls(d20))
+    learned = learner.run()
+switch = learner.agent.models[SWITCH]
+print(f"switch classifiers fitted for {sorted(switch.params)}; learning trials {len(learned['trials'])}, "
+      f"closing evaluation at d = 20 ms: {learned['evaluation']}")
+for predict_switch in ("none", "learned"):
+    cfg = dataclasses.replace(d20, predict_switch=predict_switch)
+    r = evaluate_models(cfg, {SWITCH: switch} if predict_switch == "learned" else {}, make_env(cfg), n=3,
+                        controls=controls(cfg))
+    print(f"u* + predictor at d = 20 ms, switch {predict_switch:7s}: walks {walk:g} m in {r['success_rate']:.0%} "
+          f"of 3 starts, distances {r['distances_m']} m")
+# Three starts of one 60 s run say little (here 1 of 3 starts walks 5 m with the learned switch, none
+# without). On 10 seeds, each learning for 120 s: 6/10 walk 20 m with it, 0/10 without; after 480 s
+# 7/10 (results.md#latency).
 
 # %% [markdown]
 # ## 6. Watching it live

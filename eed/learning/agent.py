@@ -38,7 +38,7 @@ from eed.learning.config import LearnConfig
 from eed.learning.controls import SOURCES, Choice, Context, ControlSource, paper_controls
 from eed.learning.dataset import Dataset
 from eed.learning.step import ControlStep, control_step
-from eed.learning.timing import extrapolate, interpolate
+from eed.learning.timing import extrapolate, interpolate, predicted_phase
 from eed.observation import SensorFrame, frame_vector
 from eed.params import GaitParams, PlannerParams, RobotParams
 from eed.planner.pmpc import PMPC, PMPCOptions
@@ -217,7 +217,7 @@ class WalkingAgent:
     def act(self, frame: SensorFrame) -> np.ndarray:
         assert self.tracker is not None, "begin_trial() first"
         self.tracker.update(frame.F_foot)                                   # 1. phase and state
-        s = self.step_of(self.acting_frame(frame), self.tracker.state)
+        s = self.step_of(self.acting_frame(frame), self.acting_phase(frame))
         plan, late = self.ahead.take()
         ctx = Context(self.models, self.explore, self._rng, self.delta, plan, self.box)
         choice = self.controls.choose(s, ctx)                               # 2. the control
@@ -255,6 +255,23 @@ class WalkingAgent:
         "constant-rate"`` the frame extrapolated to the moment the command acts (:mod:`eed.learning.timing`)."""
         # Deviation: L19 (option): the frame extrapolated to the moment the command acts
         return extrapolate(frame, self.lead) if self.config.predict == "constant-rate" else frame
+
+    def acting_phase(self, frame: SensorFrame) -> GaitPhase:
+        """The phase and roles the command is computed for: the tracker's (the latest frame's), or
+        with ``predict_switch = "constant-rate"`` the phase the gait will be in when the command acts
+        (:func:`eed.learning.timing.predicted_phase`), or with ``"learned"`` the phase the next frame
+        will read by the run's switch classifier (``models["SWITCH"]``, option L24; the tracker's phase
+        until it is fitted). The tracker itself follows the measured forces."""
+        how = self.config.predict_switch
+        if how == "none" or self.lead == 0.0:
+            return self.tracker.state
+        previous = self.acted.measured if self.acted is not None else None
+        if how == "learned":  # Deviation: L24 (option) -- the next frame's phase, from a learned classifier
+            model = self.models.get("SWITCH")
+            return (self.tracker.state if model is None else
+                    model.predicted_phase(self.tracker.state, frame, previous, self.robot, self.gait))
+        # Deviation: L23 (option) -- the phase switch predicted to the moment the command acts
+        return predicted_phase(self.tracker.state, frame, previous, self.lead, self.robot, self.gait)
 
     def _plan_ahead(self, s: ControlStep, u, in_flight=None) -> None:
         """Sec. III-D: plan the next step from ``p(f(s.x, u))``, ``u`` the control acting from ``s.x``
@@ -320,7 +337,9 @@ class WalkingAgent:
         """Step t's record: what the trial log keeps and the live view shows."""
         s, plan, D = a.step, a.plan, self.layout.dim()
         u = a.command.u
+        tracked = self.tracker.state  # step t's, as measured (the step's own phase may be predicted: L23, L24)
         rec = {"phase": 0 if s.phase == DS else 1, "support": s.support, "x": s.x,
+               "tracked": np.array([0 if tracked.phase == DS else 1, tracked.support]),
                "u": np.pad(u[:2], (0, 2 - u[:2].size)), "E": s.m.E.copy(),
                "E_star": energy.target_energy(self.robot, self.gait),
                "source": SOURCES.index(a.choice.source), "u_star": _padded(s.u_star),

@@ -18,6 +18,9 @@ def add_arguments(parser) -> None:
                         help="command latency d, ms, of the evaluation (default: the run's)")
     parser.add_argument("--predict", choices=("none", "constant-rate"), default=None,
                         help="u*, holds and box from the latest or the extrapolated frame (default: the run's)")
+    parser.add_argument("--predict-switch", choices=("none", "constant-rate", "learned"), default=None,
+                        help="the phase of the latest frame or the one predicted for when the command acts "
+                             "(option L23; default: the run's)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
@@ -36,6 +39,8 @@ def run(args) -> int:
             config = dataclasses.replace(config, command_latency=args.latency)
         if args.predict is not None:
             config = dataclasses.replace(config, predict=args.predict)
+        if args.predict_switch is not None:
+            config = dataclasses.replace(config, predict_switch=args.predict_switch)
         source = controls(config)
         models = load_models(rd, source)
     except (ValueError, FileNotFoundError, KeyError) as exc:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import argparse
 
-from eed.learning.config import (CONTROL_SPACES, PLAN_PHASES, PREDICTORS, RETIRED, STATES, TERRAINS, TRANSITIONS, LearnConfig,
+from eed.learning.config import (CONTROL_SPACES, PLAN_PHASES, PREDICTORS, RETIRED, STATES, SWITCH_PREDICTORS, TERRAINS, TRANSITIONS, LearnConfig,
                                  retired_message)
 
 
@@ -48,6 +48,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--predict", choices=PREDICTORS, default="none",
                         help="constant-rate: u*, holds and box from the frame extrapolated by the latency "
                              "('u* + predictor' with --control-space none); none: from the latest frame")
+    parser.add_argument("--predict-switch", choices=SWITCH_PREDICTORS, default="none",
+                        help="with a latency, the phase each command is computed for: constant-rate (L23): "
+                             "the phase when it acts, lift-off from the support force's rate, touchdown from "
+                             "the swing foot's extrapolated height; learned (L24): the next frame's phase by "
+                             "a classifier fitted on the run's own switches; none: the latest frame's phase")
     parser.add_argument("--servo-lag", type=float, default=0.0, metavar="MS",
                         help="deviation L22: the at-action samples and the plan's start d + MS after the "
                              "frame, MS the servo's lag (default 0: the paper; python -m eed.studies.servo_lag "
@@ -98,7 +103,7 @@ def config_from_args(args) -> LearnConfig:
                        ds_lookahead=args.ds_lookahead, ustar_kick_offset=args.ustar_kick_offset,
                        command_latency=args.latency, predict=args.predict,
                        explore_width=args.explore_width, transitions=args.transitions,
-                       servo_lag=args.servo_lag)
+                       servo_lag=args.servo_lag, predict_switch=args.predict_switch)
 
 
 def run(args) -> int:

@@ -18,6 +18,7 @@ CONTROL_SPACES = ("state-aware", "full", "none")
 PLAN_PHASES = ("both", "ss", "ds")
 PREDICTORS = ("none", "constant-rate")
 TRANSITIONS = ("at-action", "in-flight")
+SWITCH_PREDICTORS = ("none", "constant-rate", "learned")
 TERRAINS = ("flat", "rough10", "rough15")
 
 
@@ -76,7 +77,13 @@ class LearnConfig:
         "'constant-rate': u*, the holds and the box from the frame extrapolated by the latency at its "
         "measured rates (with control_space 'none': the 'u* + predictor' baseline; option L19 with the "
         "learners); 'none': from the latest frame, as the paper")
-
+    predict_switch: str = param(
+        "none", "-", "-",
+        "'constant-rate': with a command latency, each command is computed for the phase the gait "
+        "will be in when it acts: lift-off from the support foot's force extrapolated at its rate, "
+        "touchdown from the swing foot's height extrapolated at the legs' rates (option L23); 'none': "
+        "the phase of the latest frame, as the paper; 'learned': the phase the next frame will read, by a "
+        "classifier of the phase switches fitted after every trial on the run's own logs (option L24)")
     servo_lag: float = param(
         0.0, "tau", "ms",
         "0 = the paper; > 0: the at-action samples (L18) and the plan's start are taken d + tau after "
@@ -92,6 +99,7 @@ class LearnConfig:
     def __post_init__(self) -> None:
         for name, allowed in (("state", STATES), ("control_space", CONTROL_SPACES),
                               ("terrain", TERRAINS), ("plan_phases", PLAN_PHASES), ("predict", PREDICTORS),
+                              ("predict_switch", SWITCH_PREDICTORS),
                               ("transitions", TRANSITIONS)):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
@@ -126,7 +134,8 @@ class LearnConfig:
 
     def options_in_use(self) -> list[str]:
         """The options beyond the paper this config turns on (deviation ids), in ``OPTIONS`` order."""
-        return [row for row, field_name in OPTIONS if getattr(self, field_name) != _DEFAULTS[field_name]]
+        return [VALUE_ROWS.get((field_name, getattr(self, field_name)), row) for row, field_name in OPTIONS
+                if getattr(self, field_name) != _DEFAULTS[field_name]]
 
     def planned_phases(self) -> tuple[str, ...]:
         """The phases whose controls are planned (deviation L8: ``plan_phases``)."""
@@ -158,11 +167,16 @@ _DEFAULTS = {f.name: f.default for f in dataclasses.fields(LearnConfig)}
 
 OPTIONS = (("L8", "plan_phases"), ("L11", "explore_noise"), ("L14", "ds_lookahead"),
            ("L16", "ustar_kick_offset"), ("L19", "predict"), ("L20", "explore_width"),
-           ("L21", "transitions"), ("L22", "servo_lag"))
+           ("L21", "transitions"), ("L22", "servo_lag"),
+           ("L23", "predict_switch"))
 """The options beyond the paper (deviation row, field): each is a control source in ``eed/options``,
 but those the agent reads itself: L19, the frame a step is measured from
-(``WalkingAgent.acting_frame``), and L21 / L22, the samples its models learn from
-(``WalkingAgent.observe``)."""
+(``WalkingAgent.acting_frame``), L23 / L24, the phase a command is computed for
+(``WalkingAgent.acting_phase``; L24's classifier is fitted by :class:`eed.options.switch.LearnedSwitch`),
+and L21 / L22, the samples its models learn from (``WalkingAgent.observe``)."""
+
+VALUE_ROWS = {("predict_switch", "learned"): "L24"}
+"""Option values that are a deviation row of their own (field, value): row."""
 
 RETIRED = {
     "fit": ("nlml", "L7", "--fit"),

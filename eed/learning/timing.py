@@ -17,7 +17,13 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
+from eed import kinematics
+from eed.gait.phases import DS, SS, GaitPhase, transition
 from eed.observation import SensorFrame
+from eed.params import GaitParams, RobotParams
+from eed.states import measure_leg
 
 
 def extrapolate(frame: SensorFrame, lead: float) -> SensorFrame:
@@ -44,3 +50,40 @@ def interpolate(a: SensorFrame, b: SensorFrame, f: float) -> SensorFrame:
                        theta_spr_dot=mix(a.theta_spr_dot, b.theta_spr_dot), theta_T=mix(a.theta_T, b.theta_T),
                        theta_T_dot=mix(a.theta_T_dot, b.theta_T_dot), F_foot=mix(a.F_foot, b.F_foot),
                        extras=(a if f < 0.5 else b).extras)
+
+
+def swing_clearance(frame: SensorFrame, support: int, robot: RobotParams = RobotParams()) -> float:
+    """Height of the swing foot above the support foot, m, from the legs' kinematics (Eq. 33-36):
+    ``P_z`` from the support leg minus ``P_z`` from the swing leg. 0 when both feet touch flat
+    ground; > 0 with the swing foot lifted."""
+    heights = [float(kinematics.hip_relative_to_foot(leg.L, leg.psi_w)[1])
+               for leg in (measure_leg(frame, support, robot), measure_leg(frame, 1 - support, robot))]
+    return heights[0] - heights[1]
+
+
+def predicted_phase(state: GaitPhase, frame: SensorFrame, previous: SensorFrame | None, lead: float,
+                    robot: RobotParams = RobotParams(), gait: GaitParams = GaitParams()) -> GaitPhase:
+    """The phase of Sec. IV-C1's rule ``lead`` seconds after ``frame`` (option L23), the tracker's
+    ``state`` being that of ``frame``:
+
+    * DS: lift-off when the support foot's force extrapolated at its rate between ``previous`` and
+      ``frame`` falls to F_liftoff;
+    * SS: touchdown when the swing foot is coming down (its clearance above the support foot falls
+      from ``frame`` to the frame extrapolated by ``lead``) and reaches the support foot's height
+      (clearance <= 0; on flat ground).
+
+    Without a ``previous`` frame (the first step) DS is kept."""
+    F = np.abs(np.asarray(frame.F_foot, dtype=float)).copy()
+    if lead == 0.0:
+        return state
+    if state.phase == DS:
+        if previous is None or not frame.t > previous.t:
+            return state
+        F_prev = np.abs(np.asarray(previous.F_foot, dtype=float))
+        F = F + lead * (F - F_prev) / (frame.t - previous.t)
+    elif state.phase == SS:
+        now = swing_clearance(frame, state.support, robot)
+        ahead = swing_clearance(extrapolate(frame, lead), state.support, robot)
+        if ahead <= 0.0 and ahead < now:
+            F[state.swing] = max(F[state.swing], gait.F_touchdown)
+    return transition(state, F, gait)[0]

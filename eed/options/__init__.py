@@ -13,6 +13,8 @@ what it measured). :func:`controls` builds the control source of a config, in th
 | L20 | the first trial explores near u* | :mod:`eed.options.first_trial` | ``explore_width`` |
 | L21 | the command in flight as a model input | :mod:`eed.learning.agent` (the agent's samples) | ``transitions`` |
 | L22 | samples from when the servo answers (latency + servo lag) | :mod:`eed.learning.agent` (the agent's samples) | ``servo_lag`` |
+| L23 | the phase switch predicted to when the command acts, at constant rates | :mod:`eed.learning.timing` (the agent's phase) | ``predict_switch = "constant-rate"`` |
+| L24 | the next frame's phase from a learned classifier of the switches | :mod:`eed.options.switch` | ``predict_switch = "learned"`` |
 
 The paper path (``eed/learning``, ``eed/gait``, ``eed/planner``, ``eed/model``) imports none of
 these (``tests/test_architecture.py``).
@@ -52,7 +54,11 @@ def controls(config: LearnConfig) -> ControlSource:
     from eed.options.lookahead import LookaheadKick
     from eed.options.phases import PlannedPhases
 
+    from eed.options.switch import LearnedSwitch
+
     source = paper_controls(config.control_space)
+    if config.predict_switch == "learned":
+        source = LearnedSwitch(source)
     if config.control_space == "none":  # nothing is planned: only the ablation of u* applies
         return KickOffset(source, config.ustar_kick_offset) if config.ustar_kick_offset else source
     if config.explore_width != 1.0:

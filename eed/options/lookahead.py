@@ -160,7 +160,9 @@ class LookaheadKick(Wrapper):
     prediction takes well under a millisecond); before the model exists, a learning trial explores
     the box; u* if the prediction fails. SS: the inner source."""
 
-    model_kinds = {"look": LookaheadModel}
+    @property
+    def model_kinds(self) -> dict:
+        return {**self.inner.model_kinds, "look": LookaheadModel}
 
     def __init__(self, inner, H: int, n_frequencies: int, seed: int):
         super().__init__(inner)

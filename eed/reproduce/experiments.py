@@ -150,6 +150,14 @@ one seed walk from the same starts."""
 # at 15 ms, registered before the sweep: No pMPC 0 % (0/10 starts measured), u* + predictor ~100 %
 # (10/10 starts), standard pMPC <= 10 %, ours (timing-aware, paper-faithful) <= 20 % (0 of 2 seeds),
 # ours with the predictor frame and a first trial near u* (L19, L20) 30-60 % at 120 s (1 of 2 seeds).
+# The predicted phase switch (L23), registered before its sweep: u* + predictor + L23 8-10/10 at
+# 15 ms, 2-6/10 at 20 ms, 0-3/10 at 25 ms (u* + predictor: 8/10, 0/10, 0/10; its falls at 20 ms are
+# the trailing foot touching down behind the hip after a flight, the lift-off met late); the best
+# option set + L19 + L20 + L23 6-9/10 at 15 ms, 2-6/10 at 20 ms. The learned switch (L24), registered
+# before its sweep (one seed seen: u* + predictor + L24 at 20 ms, seed 0, 60 s, walked its
+# evaluation): u* + predictor + L24 5-8/10 at 15 ms, 2-6/10 at 20 ms, 0-2/10 at 25 ms (a perfect
+# switch predictor, at t + d: 0/10, 5/10, 2/10; the next frame's phase at d = 15 ms, t + 24 ms: 7/10);
+# the best option set + L19 + L20 + L24 the same.
 LATENCY_METHODS = (
     ("nopmpc", "No pMPC (u* from the latest frame)", {"control_space": "none"}),
     ("predictor", "u* + predictor (frame extrapolated by the latency, nothing learned)",
@@ -169,6 +177,16 @@ LATENCY_METHODS = (
       "explore_width": 0.25}),
     ("ours-fl-dither", "Ours, command in flight as a model input + L19, L20, L11 (dither 0.25)",
      {"transitions": "in-flight", "predict": "constant-rate", "explore_width": 0.25, "explore_noise": 0.25}),
+    ("predictor-sw", "u* + predictor + predicted phase switch (L19, L23; nothing learned)",
+     {"control_space": "none", "predict": "constant-rate", "predict_switch": "constant-rate"}),
+    ("best-pred-sw", "Ours with the 0 ms best option set + L19, L20, L23 (predicted phase switch)",
+     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
+      "explore_width": 0.25, "predict_switch": "constant-rate"}),
+    ("predictor-lsw", "u* + predictor + learned phase switch (L19, L24; only the switch is learned)",
+     {"control_space": "none", "predict": "constant-rate", "predict_switch": "learned"}),
+    ("best-pred-lsw", "Ours with the 0 ms best option set + L19, L20, L24 (learned phase switch)",
+     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
+      "explore_width": 0.25, "predict_switch": "learned"}),
 )
 """(name, label, LearnConfig fields) of each method of the latency figure."""
 LATENCIES_MS = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0)
@@ -309,8 +327,9 @@ def evaluate_task(run_dir: str, trial: int | None, n: int, overrides_json: str, 
 
 
 def has_trial_models(run_dir: str | os.PathLike, trial: int) -> bool:
-    m = Path(run_dir) / "models"
-    return any((m / f"trial_{trial:04d}_{ph}.npz").exists() for ph in ("ds", "ss"))
+    """Whether the run saved models after ``trial``: DS / SS models or a control source's own (a run
+    of u* + predictor with the learned switch, L24, saves only ``switch``)."""
+    return any((Path(run_dir) / "models").glob(f"trial_{trial:04d}_*.npz"))
 
 
 def read_metrics(run_dir: str | os.PathLike) -> list[dict]:

@@ -44,6 +44,16 @@ FULL_BATCH = 10
 measured on a few, are in the table only."""
 
 
+STYLES = [(c, mk, ls) for mk, ls in (("o", "-"), ("s", "--"), ("^", ":"))
+          for c in ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink",
+                    "tab:gray", "tab:olive", "tab:cyan")]
+"""(colour, marker, line) per method, by its place in LATENCY_METHODS: no two methods look alike."""
+
+
+def ex_index(method: str) -> int:
+    return [m for m, _, _ in ex.LATENCY_METHODS].index(method)
+
+
 def plot(path: Path, title: str, table: dict, checkpoints: list[float]) -> None:
     plt = figures._plt()
     fig, axes = plt.subplots(1, len(checkpoints), figsize=(6.0 * len(checkpoints) + 4.5, 4.6), squeeze=False)
@@ -59,7 +69,9 @@ def plot(path: Path, title: str, table: dict, checkpoints: list[float]) -> None:
             rate = [100 * k / n for _, k, n in pts]
             lo, hi = zip(*(wilson(k, n) for _, k, n in pts))
             err = [[max(0.0, r - 100 * a) for r, a in zip(rate, lo)], [max(0.0, 100 * b - r) for r, b in zip(rate, hi)]]
-            ax.errorbar(d, rate, yerr=err, marker="o", capsize=3, label=labels[m])
+            style = STYLES[ex_index(m) % len(STYLES)]
+            ax.errorbar(d, rate, yerr=err, capsize=3, label=labels[m], color=style[0], marker=style[1],
+                        linestyle=style[2])
         ax.set_xlabel("command latency d (ms)")
         ax.set_ylabel("walks 20 m (% of attempts)")
         ax.set_title(f"after {c:g} s of samples (cells of >= {FULL_BATCH} seeds)", fontsize=9)

@@ -50,7 +50,7 @@ def rollout_loss(env, agent: WalkingAgent, frame, u, H: int, step_loss,
     the start's support leg (as the learned model predicts them) or, with ``follow_support``, with the
     support leg of the phase each simulated step is in (for horizons that run past a phase switch);
     the replica is restored."""
-    gp = agent.tracker.state
+    gp = agent.acted.step.gait_phase  # the phase this command is for (the tracker's unless predicted)
     snap = snapshot_state(env)
     ghost = copy.deepcopy(agent)
     ghost.on_command = None
@@ -112,7 +112,7 @@ class OracleAgent(AgentWrapper):
     def act(self, frame) -> np.ndarray:
         ag = self.inner
         command = ag.act(frame)
-        gp = ag.tracker.state
+        gp = ag.acted.step.gait_phase  # the phase the command was computed for (L23, L24 may predict it)
         if gp.phase not in self.phases:
             return command
         s = ag.acted.step
@@ -184,6 +184,10 @@ def main(argv=None) -> int:
                    help="where the oracle plans (default ds; u* elsewhere)")
     p.add_argument("--target-distance", type=float, default=None,
                    help="m (default: 10 on rough terrain, 20 on flat, as eed reproduce value)")
+    p.add_argument("--latency", type=float, default=0.0,
+                   help="command latency d in ms (ReplicaParams.command_latency; the agent is timing-aware)")
+    p.add_argument("--predict", choices=("none", "constant-rate"), default="none",
+                   help="u*, the holds and the box from the frame extrapolated by the latency (L19)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     target = args.target_distance or (20.0 if args.terrain == "flat" else 10.0)
@@ -191,7 +195,8 @@ def main(argv=None) -> int:
     rows = []
     for seed in range(args.seeds):
         cfg = LearnConfig(terrain=args.terrain, spring_damping=args.spring_damping, speed=args.speed,
-                          seed=seed, target_distance=target)
+                          seed=seed, target_distance=target, command_latency=args.latency,
+                          predict=args.predict)
         env = make_env(cfg)
         for i in range(args.starts):
             trial = 10_000 + i
@@ -204,7 +209,7 @@ def main(argv=None) -> int:
                "oracle_success": sum(r["oracle"]["success"] for r in rows),
                "terrain": args.terrain, "spring_damping": args.spring_damping, "speed": args.speed,
                "candidates": args.candidates, "phases": args.phases, "horizon": args.horizon, "follow_support": args.follow_support,
-               "target_distance_m": target}
+               "target_distance_m": target, "latency_ms": args.latency, "predict": args.predict}
     print(json.dumps({"summary": summary, "walks": rows} if args.json else summary))
     return 0
 

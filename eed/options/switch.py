@@ -1,0 +1,178 @@
+"""Option L24: the gait's next phase switch, learned (deviation row L24).
+
+With a command latency d the command computed from frame t acts from t + d. When the gait switches
+phase in between, the command was computed for the wrong phase: the kick goes on after the rear foot
+has left the ground, or the swing goes on after the foot has landed. The paper's rule (Sec. IV-C1)
+sees a switch only in the frame after it.
+
+``--predict-switch learned`` fits, after every trial, one logistic-regression classifier per phase
+of "the phase rule will read a switch in the next frame" (the labels: the phase tracker's own
+switches, from the trial logs) on features of the frame as read and the one before it:
+
+* DS (lift-off: the rear, kicking foot unloads): ``F_sup``, ``F_sup`` change, the support leg's two
+  spring deflections, its length and length rate;
+* SS (touchdown): ``F_swg``, ``F_swg`` change, the swing foot's clearance above the support foot
+  (:func:`eed.learning.timing.swing_clearance`) and its change, the swing leg's length and rate.
+
+A command is then computed for the next phase when the classifier gives the switch a probability
+above one half (:meth:`SwitchModel.switches`). What it predicts is the next frame's phase: with
+d close to one period that is the phase when the command acts (at d = 20 ms the next frame's phase
+agrees with the replica's phase at t + d in 95 % of DS steps,
+``papers/kuo2023_eed/scripts/switch_oracle.py``).
+
+Why: the constant-rate switch rule (L23) catches 2 of 121 lift-offs within 20 ms (the foot force
+drops abruptly, not at its rate), and a perfect switch predictor lifts u* + predictor at 20 ms from
+0/10 to 5/10 (results.md, "Latency: the paper's control loop").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from eed.gait.phases import DS, SS, GaitPhase, transition
+from eed.learning.timing import swing_clearance
+from eed.observation import SensorFrame, frame_from_vector
+from eed.options import Wrapper
+from eed.params import GaitParams, RobotParams
+from eed.states import measure_leg
+
+SWITCH = "SWITCH"
+"""Key of the switch model in the agent's models (saved as ``switch.npz``)."""
+FEATURES = {DS: ("F_sup", "dF_sup", "theta_spr_1_sup", "theta_spr_2_sup", "L_sup", "L_dot_sup"),
+            SS: ("F_swg", "dF_swg", "clearance", "d_clearance", "L_swg", "L_dot_swg")}
+"""The classifier's inputs per phase (the module docstring)."""
+MIN_EVENTS = 5
+"""Switches (and as many non-switches) needed in a phase's data before its classifier is fitted."""
+RIDGE = 1e-2
+"""L2 penalty on the standardised weights (keeps the fit finite when the classes separate)."""
+
+
+def features(state: GaitPhase, frame: SensorFrame, previous: SensorFrame | None,
+             robot: RobotParams = RobotParams()) -> np.ndarray:
+    """``FEATURES[state.phase]`` of ``frame`` (changes against ``previous``; 0 without one)."""
+    F = np.abs(np.asarray(frame.F_foot, dtype=float))
+    F_prev = F if previous is None else np.abs(np.asarray(previous.F_foot, dtype=float))
+    if state.phase == DS:
+        leg = measure_leg(frame, state.support, robot)
+        i = state.support
+        return np.array([F[i], F[i] - F_prev[i], leg.theta_spr[0], leg.theta_spr[1], leg.L, leg.L_dot])
+    i = state.swing
+    leg = measure_leg(frame, i, robot)
+    h = swing_clearance(frame, state.support, robot)
+    h_prev = h if previous is None else swing_clearance(previous, state.support, robot)
+    return np.array([F[i], F[i] - F_prev[i], h, h - h_prev, leg.L, leg.L_dot])
+
+
+def _fit_logistic(Z: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ridge logistic regression by Newton's method on standardised ``Z``: ``(mean, scale, w)``
+    with ``p = sigmoid([ (z - mean) / scale, 1 ] @ w)``."""
+    mean, scale = Z.mean(axis=0), Z.std(axis=0) + 1e-9
+    A = np.c_[(Z - mean) / scale, np.ones(len(Z))]
+    w = np.zeros(A.shape[1])
+    reg = RIDGE * np.eye(len(w))
+    reg[-1, -1] = 0.0
+    for _ in range(50):
+        p = 1.0 / (1.0 + np.exp(-np.clip(A @ w, -50, 50)))
+        step = np.linalg.solve((A * (p * (1 - p))[:, None]).T @ A + reg + 1e-9 * np.eye(len(w)),
+                               A.T @ (p - y) + reg @ w)
+        w -= step
+        if np.max(np.abs(step)) < 1e-8:
+            break
+    return mean, scale, w
+
+
+class SwitchModel:
+    """One logistic classifier per phase of "the next frame reads a phase switch"."""
+
+    def __init__(self, params: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None):
+        self.params = dict(params or {})
+
+    def fit(self, data: dict[str, tuple[np.ndarray, np.ndarray]]) -> "SwitchModel":
+        """``data[phase] = (Z (n, 6), switched (n,))``; a phase with fewer than MIN_EVENTS of either
+        class gets no classifier (its phase is then taken as measured)."""
+        for phase, (Z, y) in data.items():
+            y = np.asarray(y, dtype=float)
+            if min(y.sum(), len(y) - y.sum()) >= MIN_EVENTS:
+                self.params[phase] = _fit_logistic(np.asarray(Z, dtype=float), y)
+        return self
+
+    def probability(self, phase: str, z) -> float:
+        """P(the next frame reads a switch | features z); NaN without a classifier for ``phase``."""
+        if phase not in self.params:
+            return float("nan")
+        mean, scale, w = self.params[phase]
+        a = float(np.r_[(np.asarray(z, dtype=float) - mean) / scale, 1.0] @ w)
+        return float(1.0 / (1.0 + np.exp(-np.clip(a, -50, 50))))
+
+    def switches(self, phase: str, z) -> bool:
+        return self.probability(phase, z) > 0.5
+
+    def predicted_phase(self, state: GaitPhase, frame: SensorFrame, previous: SensorFrame | None,
+                        robot: RobotParams = RobotParams(), gait: GaitParams = GaitParams()) -> GaitPhase:
+        """The phase the next frame will read: the switch of Sec. IV-C1's rule when the classifier
+        says so (roles as the rule swaps them), else ``state``."""
+        if not self.switches(state.phase, features(state, frame, previous, robot)):
+            return state
+        F = np.abs(np.asarray(frame.F_foot, dtype=float)).copy()
+        if state.phase == DS:
+            F[state.support] = 0.0
+        else:
+            F[state.swing] = max(F[state.swing], gait.F_touchdown)
+        return transition(state, F, gait)[0]
+
+    def to_dict(self) -> dict[str, np.ndarray]:
+        out = {}
+        for phase, (mean, scale, w) in self.params.items():
+            out.update({f"{phase}_mean": mean, f"{phase}_scale": scale, f"{phase}_w": w})
+        return out
+
+    @classmethod
+    def from_dict(cls, arrays) -> "SwitchModel":
+        return cls({p: (np.asarray(arrays[f"{p}_mean"]), np.asarray(arrays[f"{p}_scale"]), np.asarray(arrays[f"{p}_w"]))
+                    for p in (DS, SS) if f"{p}_w" in arrays})
+
+
+def trial_switch_data(log_frame, log_tracked, log_t, robot: RobotParams = RobotParams()) -> dict:
+    """Per phase ``(Z, switched)`` from one trial's log: at every step but the last, the features of
+    its frame (and the one before) in the tracked phase, and whether the tracker's phase at the next
+    step differs (a switch read in the next frame)."""
+    out = {DS: ([], []), SS: ([], [])}
+    frames = [frame_from_vector(v, t) for v, t in zip(log_frame, log_t)]
+    for k in range(len(frames) - 1):
+        state = GaitPhase(DS if log_tracked[k][0] == 0 else SS, int(log_tracked[k][1]))
+        nxt = (int(log_tracked[k + 1][0]), int(log_tracked[k + 1][1]))
+        out[state.phase][0].append(features(state, frames[k], frames[k - 1] if k else None, robot))
+        out[state.phase][1].append(nxt != (int(log_tracked[k][0]), int(log_tracked[k][1])))
+    return {p: (np.array(z).reshape(-1, 6), np.array(y, dtype=bool)) for p, (z, y) in out.items()}
+
+
+def switch_data(run, cache: dict) -> dict:
+    """:func:`trial_switch_data` over every saved trial of ``run`` (cached per trial file)."""
+    parts = {DS: [], SS: []}
+    for path in run.trial_files():
+        key = (path.name, "switch")
+        if key not in cache:
+            with np.load(path, allow_pickle=False) as d:
+                cache[key] = (trial_switch_data(d["log_frame"], d["log_tracked"], d["log_t"])
+                              if "log_tracked" in d.files and len(d["log_t"]) > 1 else None)
+        if cache[key] is not None:
+            for p in parts:
+                parts[p].append(cache[key][p])
+    return {p: (np.vstack([z for z, _ in v]) if v else np.zeros((0, 6)),
+                np.concatenate([y for _, y in v]) if v else np.zeros(0, bool)) for p, v in parts.items()}
+
+
+class LearnedSwitch(Wrapper):
+    """Adds the switch model to the inner source's own models; the agent reads it
+    (``WalkingAgent.acting_phase``)."""
+
+    @property
+    def model_kinds(self) -> dict:
+        return {**self.inner.model_kinds, "switch": SwitchModel}
+
+    def fit_own(self, run, config, cache: dict) -> dict:
+        own = self.inner.fit_own(run, config, cache)
+        model = SwitchModel().fit(switch_data(run, cache))
+        if model.params:
+            own[SWITCH] = model
+        return own

@@ -1,0 +1,150 @@
+"""What a command latency costs at the gait's phase switches: u* + predictor (L19, nothing learned)
+with the phase each command is computed for taken from different sources (results.md, "Latency:
+the paper's control loop").
+
+* ``measured``: the phase of the latest frame (the baseline "u* + predictor");
+* ``true``: the phase the gait will really be in when the command acts, read from the replica
+  itself (its MuJoCo state stepped d ms ahead with the commands in flight, then restored): a perfect
+  switch predictor; ``--extra-lead MS`` reads it MS later (the servo's lag);
+  ``true-liftoff`` / ``true-touchdown``: that switch only, the other as measured;
+* ``predicted``: option L23 (:func:`eed.learning.timing.predicted_phase`);
+* ``liftoff`` / ``touchdown``: L23's prediction of that one switch only, the other as measured.
+
+Each row walks the closing-evaluation start (trial 10 000) of seeds 0..N-1 at 20 m on flat ground::
+
+    python papers/kuo2023_eed/scripts/switch_oracle.py --latency 15,20,25 \
+        --phase measured,true,predicted,liftoff,touchdown --seeds 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+from multiprocessing import Pool
+
+import mujoco
+import numpy as np
+
+
+def true_phase(env, tracker_state, gait, lead_s: float):
+    """The phase ``lead_s`` after the latest frame on the replica: its state stepped ahead with the
+    commands in flight (beyond the latency, the last of them goes on), then restored."""
+    from eed.gait.phases import transition
+    from eed.studies.sensitivity import restore_state, snapshot_state
+
+    snap = snapshot_state(env)
+    lat = copy.deepcopy(env.latency)
+    remaining = round(lead_s / env.model.opt.timestep)
+    try:
+        while remaining > 0:
+            for n, acting in lat.segments(lat.acting if not lat._queue else lat._queue[-1][1]):
+                k = min(n, remaining)
+                if k > 0:
+                    env.data.ctrl[:] = acting
+                    mujoco.mj_step(env.model, env.data, nstep=k)
+                remaining -= k
+        mujoco.mj_forward(env.model, env.data)
+        F = env._frame().F_foot
+    finally:
+        restore_state(env, snap)
+    return transition(tracker_state, F, gait)[0]
+
+
+def walk(job) -> dict:
+    latency, source, seed, extra, ds_oracle, score = job
+    if isinstance(score, str):  # a run directory: score its learned switch (L24) instead of L23
+        from eed.options.switch import SwitchModel
+
+        with np.load(f"{score}/models/switch.npz") as arrays:
+            score = SwitchModel.from_dict(dict(arrays))
+    from eed.gait.phases import DS, SS
+    from eed.learning.agent import WalkingAgent
+    from eed.learning.config import LearnConfig
+    from eed.learning.controls import TheoreticalControls
+    from eed.learning.mbrl import F_CONTROL, make_env
+    from eed.learning.starts import reset_kwargs, trial_seed
+    from eed.learning.timing import predicted_phase
+    from eed.learning.trial import run_trial
+
+    cfg = LearnConfig(control_space="none", predict="constant-rate", command_latency=latency, seed=seed,
+                      target_distance=20.0)
+    env = make_env(cfg)
+
+    scores = []  # with --score: (measured, true, L23) at every step
+
+    class Agent(WalkingAgent):
+        def acting_phase(self, frame):
+            state = self.tracker.state
+            if score:
+                previous = self.acted.measured if self.acted is not None else None
+                guess = (predicted_phase(state, frame, previous, self.lead, self.robot, self.gait) if score is True
+                         else score.predicted_phase(state, frame, previous, self.robot, self.gait))
+                scores.append((state, true_phase(env, state, self.gait, self.lead), guess))
+            if source == "measured":
+                return state
+            if source.startswith("true"):
+                guess = true_phase(env, state, self.gait, self.lead + extra * 1e-3)
+                keep = {"true": (DS, SS), "true-liftoff": (DS,), "true-touchdown": (SS,)}[source]
+                return guess if state.phase in keep else state
+            previous = self.acted.measured if self.acted is not None else None
+            guess = predicted_phase(state, frame, previous, self.lead, self.robot, self.gait)
+            keep = {"predicted": (DS, SS), "liftoff": (DS,), "touchdown": (SS,)}[source]
+            return guess if state.phase in keep else state
+
+    agent = Agent(cfg, {}, explore=False, controls=TheoreticalControls())
+    if ds_oracle:  # each DS kick chosen on the replica by its H-step Eq. (21) loss (eed.studies.oracle)
+        from eed.studies.oracle import OracleAgent
+
+        oracle = OracleAgent(cfg, env, candidates=7, H=ds_oracle, phases=(DS,), follow_support=True)
+        oracle.inner, agent = agent, oracle
+    trial = 10_000
+    s = trial_seed(cfg, trial)
+    r = run_trial(env, agent, trial=trial, seed=s, target_distance=cfg.target_distance,
+                  max_steps=round(cfg.max_trial_s * F_CONTROL), reset_kwargs=reset_kwargs(cfg, s))
+    out = {"latency_ms": latency, "phase": source, "extra_lead_ms": extra, "ds_oracle": ds_oracle, "seed": seed,
+           "success": bool(r.success), "distance_m": round(r.distance_m, 2)}
+    if scores:  # how often L23 (or L24) names the phase a command will act in, against the replica's truth
+        for sw in (DS, SS):
+            rows = [(m, t, p) for m, t, p in scores if m.phase == sw]
+            switch = [p == t for m, t, p in rows if t != m]
+            stay = [p == t for m, t, p in rows if t == m]
+            out[f"{sw}_switches"] = len(switch)
+            out[f"{sw}_switches_caught"] = int(sum(switch))
+            out[f"{sw}_false_alarms"] = int(len(stay) - sum(stay))
+            out[f"{sw}_steps"] = len(rows)
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--latency", default="15,20,25")
+    p.add_argument("--phase", default="measured,true,predicted,liftoff,touchdown")
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--extra-lead", type=float, default=0.0,
+                   help="ms: the true phase this long after the command starts acting (e.g. the servo's lag)")
+    p.add_argument("--ds-oracle", type=int, default=0, metavar="H",
+                   help="> 0: each DS kick chosen on the replica by the Eq. (21) loss over H steps "
+                        "(python -m eed.studies.oracle --horizon H --follow-support), a perfect-model kick")
+    p.add_argument("--score", action="store_true",
+                   help="at every step, also compare L23's phase with the replica's (the true one)")
+    p.add_argument("--score-model", default=None, metavar="RUN_DIR",
+                   help="with --score: compare the learned switch of RUN_DIR (L24, models/switch.npz) instead")
+    p.add_argument("--workers", type=int, default=2)
+    a = p.parse_args()
+    score = (a.score_model or True) if a.score else False
+    jobs = [(float(d), ph, s, a.extra_lead, a.ds_oracle, score) for d in a.latency.split(",") for ph in a.phase.split(",") for s in range(a.seeds)]
+    rows = []
+    with Pool(a.workers) as pool:
+        for row in pool.imap(walk, jobs):
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    for d in a.latency.split(","):
+        for ph in a.phase.split(","):
+            cell = [r for r in rows if r["latency_ms"] == float(d) and r["phase"] == ph]
+            print(json.dumps({"latency_ms": float(d), "phase": ph, "extra_lead_ms": a.extra_lead, "ds_oracle": a.ds_oracle, "walks": sum(r["success"] for r in cell),
+                              "of": len(cell), "mean_distance_m": round(float(np.mean([r["distance_m"] for r in cell])), 2)}))
+
+
+if __name__ == "__main__":
+    main()
