@@ -248,7 +248,7 @@ for predict in ("none", "constant-rate"):
 # At 20 ms the predictor falls too (0/10), and the reason is the gait's phase switches. The phase rule
 # (Sec. IV-C1) sees a lift-off or a touchdown only in the frame after it; with 20 ms of latency the
 # command computed then acts a period late, so the kick goes on after the rear foot has left the ground.
-# A perfect switch predictor (the replica itself stepped 20 ms ahead) walks 5/10; extrapolating the foot
+# A perfect switch predictor (the replica itself stepped 20 ms ahead) walks 5/10 starts; extrapolating the foot
 # force at its rate catches 2 of 121 lift-offs (the force drops abruptly) and walks 0/10. What does
 # work is *learning* the switch: option L24 fits, after every trial, a logistic classifier of "the next
 # frame reads a switch" on the run's own logs, and computes each command for the phase it predicts.
@@ -276,8 +276,8 @@ for predict_switch in ("none", "learned"):
     print(f"u* + predictor at d = 20 ms, switch {predict_switch:7s}: walks {walk:g} m in {r['success_rate']:.0%} "
           f"of 3 starts, distances {r['distances_m']} m")
 # Three starts of one 60 s run say little (here 1 of 3 starts walks 5 m with the learned switch, none
-# without). On 10 seeds, each learning for 120 s: 6/10 walk 20 m with it, 0/10 without; after 480 s
-# 7/10 (results.md#latency).
+# without). On 20 seeds, each learning for 120 s: 8/20 walk 20 m with it, 0/20 without; after 480 s
+# 13/20 (results.md#latency).
 
 # %% [markdown]
 # ## 6. Watching it live
