@@ -249,10 +249,10 @@ for predict in ("none", "constant-rate"):
 # (Sec. IV-C1) sees a lift-off or a touchdown only in the frame after it; with 20 ms of latency the
 # command computed then acts a period late, so the kick goes on after the rear foot has left the ground.
 # A perfect switch predictor (the replica itself stepped 20 ms ahead) walks 5/10 starts; extrapolating the foot
-# force at its rate catches 2 of 121 lift-offs (the force drops abruptly) and walks 0/10. What does
-# work is *learning* the switch: option L24 fits, after every trial, a logistic classifier of "the next
-# frame reads a switch" on the run's own logs, and computes each command for the phase it predicts.
-# Here only the switch is learned (u* + predictor otherwise), from one short run:
+# force at its rate catches 24 of 717 lift-offs (the force drops abruptly) and walks 0/10. Option L24
+# *learns* the switch: after every trial it fits a logistic classifier of "the next frame reads a
+# switch" on the run's own logs, and computes each command for the phase it predicts. Here only the
+# switch is learned (u* + predictor otherwise), from one short run:
 
 # %%
 import tempfile
@@ -277,7 +277,10 @@ for predict_switch in ("none", "learned"):
           f"of 3 starts, distances {r['distances_m']} m")
 # Three starts of one 60 s run say little (here 1 of 3 starts walks 5 m with the learned switch, none
 # without). On 20 seeds, each learning for 120 s: 8/20 walk 20 m with it, 0/20 without; after 480 s
-# 13/20 (results.md#latency).
+# 13/20. And a control that learns nothing does as well: lift-off predicted from the second DS step on
+# (`--predict-switch ds-duration`, option L25) walks 13/20 at 20 ms. What the latency needs is the
+# commands timed to the contact changes; the gait's regular DS length already gives that timing
+# (results.md#latency).
 
 # %% [markdown]
 # ## 6. Watching it live

@@ -261,7 +261,8 @@ class WalkingAgent:
         with ``predict_switch = "constant-rate"`` the phase the gait will be in when the command acts
         (:func:`eed.learning.timing.predicted_phase`), or with ``"learned"`` the phase the next frame
         will read by the run's switch classifier (``models["SWITCH"]``, option L24; the tracker's phase
-        until it is fitted). The tracker itself follows the measured forces."""
+        until it is fitted), or with ``"ds-duration"`` lift-off from the second DS step on and L23's
+        touchdown (option L25, nothing learned). The tracker itself follows the measured forces."""
         how = self.config.predict_switch
         if how == "none" or self.lead == 0.0:
             return self.tracker.state
@@ -270,8 +271,11 @@ class WalkingAgent:
             model = self.models.get("SWITCH")
             return (self.tracker.state if model is None else
                     model.predicted_phase(self.tracker.state, frame, previous, self.robot, self.gait))
+        state = self.tracker.state
+        if how == "ds-duration" and state.phase == DS:  # Deviation: L25 (option) -- DS lasts 1-3 steps
+            return GaitPhase(SS, state.swing) if self.tracker.steps_in_phase >= 1 else state
         # Deviation: L23 (option) -- the phase switch predicted to the moment the command acts
-        return predicted_phase(self.tracker.state, frame, previous, self.lead, self.robot, self.gait)
+        return predicted_phase(state, frame, previous, self.lead, self.robot, self.gait)
 
     def _plan_ahead(self, s: ControlStep, u, in_flight=None) -> None:
         """Sec. III-D: plan the next step from ``p(f(s.x, u))``, ``u`` the control acting from ``s.x``

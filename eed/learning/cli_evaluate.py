@@ -18,7 +18,7 @@ def add_arguments(parser) -> None:
                         help="command latency d, ms, of the evaluation (default: the run's)")
     parser.add_argument("--predict", choices=("none", "constant-rate"), default=None,
                         help="u*, holds and box from the latest or the extrapolated frame (default: the run's)")
-    parser.add_argument("--predict-switch", choices=("none", "constant-rate", "learned"), default=None,
+    parser.add_argument("--predict-switch", choices=("none", "constant-rate", "learned", "ds-duration"), default=None,
                         help="the phase of the latest frame or the one predicted for when the command acts "
                              "(option L23; default: the run's)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")

@@ -52,7 +52,8 @@ def add_arguments(parser) -> None:
                         help="with a latency, the phase each command is computed for: constant-rate (L23): "
                              "the phase when it acts, lift-off from the support force's rate, touchdown from "
                              "the swing foot's extrapolated height; learned (L24): the next frame's phase by "
-                             "a classifier fitted on the run's own switches; none: the latest frame's phase")
+                             "a classifier fitted on the run's own switches; ds-duration (L25): lift-off from "
+                             "the second DS step on, touchdown as L23; none: the latest frame's phase")
     parser.add_argument("--servo-lag", type=float, default=0.0, metavar="MS",
                         help="deviation L22: the at-action samples and the plan's start d + MS after the "
                              "frame, MS the servo's lag (default 0: the paper; python -m eed.studies.servo_lag "

@@ -18,7 +18,7 @@ CONTROL_SPACES = ("state-aware", "full", "none")
 PLAN_PHASES = ("both", "ss", "ds")
 PREDICTORS = ("none", "constant-rate")
 TRANSITIONS = ("at-action", "in-flight")
-SWITCH_PREDICTORS = ("none", "constant-rate", "learned")
+SWITCH_PREDICTORS = ("none", "constant-rate", "learned", "ds-duration")
 TERRAINS = ("flat", "rough10", "rough15")
 
 
@@ -83,7 +83,9 @@ class LearnConfig:
         "will be in when it acts: lift-off from the support foot's force extrapolated at its rate, "
         "touchdown from the swing foot's height extrapolated at the legs' rates (option L23); 'none': "
         "the phase of the latest frame, as the paper; 'learned': the phase the next frame will read, by a "
-        "classifier of the phase switches fitted after every trial on the run's own logs (option L24)")
+        "classifier of the phase switches fitted after every trial on the run's own logs (option L24); "
+        "'ds-duration': lift-off predicted from the second DS step on, touchdown as L23, nothing learned "
+        "(the hand-made control of L24, option L25)")
     servo_lag: float = param(
         0.0, "tau", "ms",
         "0 = the paper; > 0: the at-action samples (L18) and the plan's start are taken d + tau after "
@@ -175,7 +177,7 @@ but those the agent reads itself: L19, the frame a step is measured from
 (``WalkingAgent.acting_phase``; L24's classifier is fitted by :class:`eed.options.switch.LearnedSwitch`),
 and L21 / L22, the samples its models learn from (``WalkingAgent.observe``)."""
 
-VALUE_ROWS = {("predict_switch", "learned"): "L24"}
+VALUE_ROWS = {("predict_switch", "learned"): "L24", ("predict_switch", "ds-duration"): "L25"}
 """Option values that are a deviation row of their own (field, value): row."""
 
 RETIRED = {

@@ -15,6 +15,7 @@ what it measured). :func:`controls` builds the control source of a config, in th
 | L22 | samples from when the servo answers (latency + servo lag) | :mod:`eed.learning.agent` (the agent's samples) | ``servo_lag`` |
 | L23 | the phase switch predicted to when the command acts, at constant rates | :mod:`eed.learning.timing` (the agent's phase) | ``predict_switch = "constant-rate"`` |
 | L24 | the next frame's phase from a learned classifier of the switches | :mod:`eed.options.switch` | ``predict_switch = "learned"`` |
+| L25 | lift-off predicted from the second DS step on, L23's touchdown (nothing learned) | :mod:`eed.learning.agent` (the agent's phase) | ``predict_switch = "ds-duration"`` |
 
 The paper path (``eed/learning``, ``eed/gait``, ``eed/planner``, ``eed/model``) imports none of
 these (``tests/test_architecture.py``).

@@ -20,9 +20,11 @@ d close to one period that is the phase when the command acts (at d = 20 ms the 
 agrees with the replica's phase at t + d in 95 % of DS steps,
 ``papers/kuo2023_eed/scripts/switch_oracle.py``).
 
-Why: the constant-rate switch rule (L23) catches 2 of 121 lift-offs within 20 ms (the foot force
+Why: the constant-rate switch rule (L23) catches 24 of 717 lift-offs within 20 ms (the foot force
 drops abruptly, not at its rate), and a perfect switch predictor lifts u* + predictor at 20 ms from
-0/10 to 5/10 (results.md, "Latency: the paper's control loop").
+0/10 to 5/10. Measured: 13/20 at 20 ms after 480 s of samples; the hand-made control, a fixed DS
+duration (L25, nothing learned), walks 13/20 as well (results.md, "Latency: the paper's control
+loop").
 """
 
 from __future__ import annotations

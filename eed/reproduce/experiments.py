@@ -157,7 +157,9 @@ one seed walk from the same starts."""
 # before its sweep (one seed seen: u* + predictor + L24 at 20 ms, seed 0, 60 s, walked its
 # evaluation): u* + predictor + L24 5-8/10 at 15 ms, 2-6/10 at 20 ms, 0-2/10 at 25 ms (a perfect
 # switch predictor, at t + d: 0/10, 5/10, 2/10; the next frame's phase at d = 15 ms, t + 24 ms: 7/10);
-# the best option set + L19 + L20 + L24 the same.
+# the best option set + L19 + L20 + L24 the same. The fixed DS duration (L25) is the hand-made control
+# of L24, added after L24's result: its walks from the closing-evaluation starts were measured with
+# scripts/switch_oracle.py (--phase ds-steps) before this variant ran: 18/20 at 15 ms, 13/20 at 20 ms.
 LATENCY_METHODS = (
     ("nopmpc", "No pMPC (u* from the latest frame)", {"control_space": "none"}),
     ("predictor", "u* + predictor (frame extrapolated by the latency, nothing learned)",
@@ -184,6 +186,8 @@ LATENCY_METHODS = (
       "explore_width": 0.25, "predict_switch": "constant-rate"}),
     ("predictor-lsw", "u* + predictor + learned phase switch (L19, L24; only the switch is learned)",
      {"control_space": "none", "predict": "constant-rate", "predict_switch": "learned"}),
+    ("predictor-dsd", "u* + predictor + a fixed DS duration (L19, L25: lift-off from the 2nd DS step; nothing learned)",
+     {"control_space": "none", "predict": "constant-rate", "predict_switch": "ds-duration"}),
     ("best-pred-lsw", "Ours with the 0 ms best option set + L19, L20, L24 (learned phase switch)",
      {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
       "explore_width": 0.25, "predict_switch": "learned"}),

@@ -193,3 +193,25 @@ def test_every_option_stack_names_the_switch_model_for_loading():
         assert "switch" in kinds, extra
         if extra.get("ds_lookahead"):
             assert "look" in kinds
+
+
+def test_the_fixed_ds_duration_predicts_lift_off_from_the_second_ds_step():
+    """Option L25: in DS the command is computed for SS once the DS has lasted a step; SS as L23."""
+    from eed.gait.phases import PhaseTracker
+    from eed.learning.agent import WalkingAgent
+
+    cfg = LearnConfig(control_space="none", predict="constant-rate", predict_switch="ds-duration",
+                      command_latency=20.0)
+    assert cfg.options_in_use() == ["L19", "L25"]
+    from eed.options import controls
+
+    agent = WalkingAgent(cfg, {}, explore=False, controls=controls(cfg))
+    f = _frame((np.zeros(4), np.zeros(4)), F=(60.0, 60.0))
+    agent.tracker = PhaseTracker(GaitPhase(DS, 0))
+    assert agent.acting_phase(f) == GaitPhase(DS, 0)
+    agent.tracker.steps_in_phase = 1
+    assert agent.acting_phase(f) == GaitPhase(SS, 1)
+    agent.tracker = PhaseTracker(GaitPhase(SS, 0))
+    for rate in (-3.0, 3.0):
+        g = _ss_frame(0, rate)
+        assert agent.acting_phase(g) == predicted_phase(GaitPhase(SS, 0), g, None, 0.02)

@@ -8,7 +8,9 @@ the paper's control loop").
   switch predictor; ``--extra-lead MS`` reads it MS later (the servo's lag);
   ``true-liftoff`` / ``true-touchdown``: that switch only, the other as measured;
 * ``predicted``: option L23 (:func:`eed.learning.timing.predicted_phase`);
-* ``liftoff`` / ``touchdown``: L23's prediction of that one switch only, the other as measured.
+* ``liftoff`` / ``touchdown``: L23's prediction of that one switch only, the other as measured;
+* ``ds-steps``: a fixed DS duration, lift-off predicted from the second DS step on (DS lasts 1-3
+  steps), L23's touchdown: the simplest hand rule beside the learned switch (L24).
 
 Each row walks the closing-evaluation start (trial 10 000) of seeds 0..N-1 at 20 m on flat ground::
 
@@ -58,7 +60,7 @@ def walk(job) -> dict:
 
         with np.load(f"{score}/models/switch.npz") as arrays:
             score = SwitchModel.from_dict(dict(arrays))
-    from eed.gait.phases import DS, SS
+    from eed.gait.phases import DS, SS, GaitPhase
     from eed.learning.agent import WalkingAgent
     from eed.learning.config import LearnConfig
     from eed.learning.controls import TheoreticalControls
@@ -89,6 +91,10 @@ def walk(job) -> dict:
                 return guess if state.phase in keep else state
             previous = self.acted.measured if self.acted is not None else None
             guess = predicted_phase(state, frame, previous, self.lead, self.robot, self.gait)
+            if source == "ds-steps":  # a fixed DS duration: lift-off from the second DS step on
+                if state.phase == DS:
+                    return GaitPhase(SS, state.swing) if self.tracker.steps_in_phase >= 1 else state
+                return guess  # L23's touchdown
             keep = {"predicted": (DS, SS), "liftoff": (DS,), "touchdown": (SS,)}[source]
             return guess if state.phase in keep else state
 
