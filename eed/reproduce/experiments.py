@@ -160,6 +160,8 @@ one seed walk from the same starts."""
 # the best option set + L19 + L20 + L24 the same. The fixed DS duration (L25) is the hand-made control
 # of L24, added after L24's result: its walks from the closing-evaluation starts were measured with
 # scripts/switch_oracle.py (--phase ds-steps) before this variant ran: 18/20 at 15 ms, 13/20 at 20 ms.
+# The best option set + L19 + L20 + L25, registered before its sweep: 6-9/10 at 15 ms, 2-6/10 at
+# 20 ms (with L24 instead: 5/10, 0/10).
 LATENCY_METHODS = (
     ("nopmpc", "No pMPC (u* from the latest frame)", {"control_space": "none"}),
     ("predictor", "u* + predictor (frame extrapolated by the latency, nothing learned)",
@@ -188,6 +190,9 @@ LATENCY_METHODS = (
      {"control_space": "none", "predict": "constant-rate", "predict_switch": "learned"}),
     ("predictor-dsd", "u* + predictor + a fixed DS duration (L19, L25: lift-off from the 2nd DS step; nothing learned)",
      {"control_space": "none", "predict": "constant-rate", "predict_switch": "ds-duration"}),
+    ("best-pred-dsd", "Ours with the 0 ms best option set + L19, L20, L25 (a fixed DS duration)",
+     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
+      "explore_width": 0.25, "predict_switch": "ds-duration"}),
     ("best-pred-lsw", "Ours with the 0 ms best option set + L19, L20, L24 (learned phase switch)",
      {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
       "explore_width": 0.25, "predict_switch": "learned"}),
