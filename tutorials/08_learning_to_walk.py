@@ -269,16 +269,16 @@ with tempfile.TemporaryDirectory() as tmp:
 switch = learner.agent.models[SWITCH]
 print(f"switch classifiers fitted for {sorted(switch.params)}; learning trials {len(learned['trials'])}, "
       f"closing evaluation at d = 20 ms: {learned['evaluation']}")
-for predict_switch in ("none", "learned"):
+for predict_switch in ("none", "learned", "ds-duration"):  # ds-duration: the control that learns nothing (L25)
     cfg = dataclasses.replace(d20, predict_switch=predict_switch)
     r = evaluate_models(cfg, {SWITCH: switch} if predict_switch == "learned" else {}, make_env(cfg), n=3,
                         controls=controls(cfg))
-    print(f"u* + predictor at d = 20 ms, switch {predict_switch:7s}: walks {walk:g} m in {r['success_rate']:.0%} "
+    print(f"u* + predictor at d = 20 ms, switch {predict_switch:11s}: walks {walk:g} m in {r['success_rate']:.0%} "
           f"of 3 starts, distances {r['distances_m']} m")
-# Three starts of one 60 s run say little (here 1 of 3 starts walks 5 m with the learned switch, none
-# without). On 20 seeds, each learning for 120 s: 8/20 walk 20 m with it, 0/20 without; after 480 s
-# 13/20. And a control that learns nothing does as well: lift-off predicted from the second DS step on
-# (`--predict-switch ds-duration`, option L25) walks 13/20 at 20 ms. What the latency needs is the
+# Three starts of one 60 s run say little. On 20 seeds, each learning for 120 s: 8/20 walk 20 m with
+# the learned switch, 0/20 without; after 480 s 13/20. And the last row, a control that learns
+# nothing, does as well: lift-off predicted from the second DS step on (`--predict-switch
+# ds-duration`, option L25) walks 13/20 at 20 ms. What the latency needs is the
 # commands timed to the contact changes; the gait's regular DS length already gives that timing
 # (results.md#latency).
 
