@@ -73,9 +73,9 @@ def predicted_phase(state: GaitPhase, frame: SensorFrame, previous: SensorFrame 
       (clearance <= 0; on flat ground).
 
     Without a ``previous`` frame (the first step) DS is kept."""
-    F = np.abs(np.asarray(frame.F_foot, dtype=float)).copy()
     if lead == 0.0:
         return state
+    F = np.abs(np.asarray(frame.F_foot, dtype=float)).copy()
     if state.phase == DS:
         if previous is None or not frame.t > previous.t:
             return state

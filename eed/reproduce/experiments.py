@@ -162,10 +162,15 @@ one seed walk from the same starts."""
 # scripts/switch_oracle.py (--phase ds-steps) before this variant ran: 18/20 at 15 ms, 13/20 at 20 ms.
 # The best option set + L19 + L20 + L25, registered before its sweep: 6-9/10 at 15 ms, 2-6/10 at
 # 20 ms (with L24 instead: 5/10, 0/10).
+_PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
+"""u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
+_BEST_PRED = {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
+              "explore_width": 0.25}
+"""The option set that walks 20/20 at 0 ms (L14 H_L = 16, L8 ds, L11 0.5) + L19, L20."""
 LATENCY_METHODS = (
     ("nopmpc", "No pMPC (u* from the latest frame)", {"control_space": "none"}),
     ("predictor", "u* + predictor (frame extrapolated by the latency, nothing learned)",
-     {"control_space": "none", "predict": "constant-rate"}),
+     _PREDICTOR),
     ("standard-pmpc", "Standard pMPC (full actuator range)", {"control_space": "full"}),
     ("ours", "Ours (timing-aware, paper-faithful)", {}),
     ("ours-pred", "Ours + predictor frame + first trial near u* (L19, L20)",
@@ -177,25 +182,21 @@ LATENCY_METHODS = (
     ("ours-lag-pred", "Ours + L19, L20, L22 (tau = 9 ms)",
      {"servo_lag": 9.0, "predict": "constant-rate", "explore_width": 0.25}),
     ("best-pred", "Ours with the 0 ms best option set (L14 H_L = 16, L8 ds, L11 0.5) + L19, L20",
-     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
-      "explore_width": 0.25}),
+     _BEST_PRED),
     ("ours-fl-dither", "Ours, command in flight as a model input + L19, L20, L11 (dither 0.25)",
      {"transitions": "in-flight", "predict": "constant-rate", "explore_width": 0.25, "explore_noise": 0.25}),
     ("predictor-sw", "u* + predictor + predicted phase switch (L19, L23; nothing learned)",
-     {"control_space": "none", "predict": "constant-rate", "predict_switch": "constant-rate"}),
+     {**_PREDICTOR, "predict_switch": "constant-rate"}),
     ("best-pred-sw", "Ours with the 0 ms best option set + L19, L20, L23 (predicted phase switch)",
-     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
-      "explore_width": 0.25, "predict_switch": "constant-rate"}),
+     {**_BEST_PRED, "predict_switch": "constant-rate"}),
     ("predictor-lsw", "u* + predictor + learned phase switch (L19, L24; only the switch is learned)",
-     {"control_space": "none", "predict": "constant-rate", "predict_switch": "learned"}),
+     {**_PREDICTOR, "predict_switch": "learned"}),
     ("predictor-dsd", "u* + predictor + a fixed DS duration (L19, L25: lift-off from the 2nd DS step; nothing learned)",
-     {"control_space": "none", "predict": "constant-rate", "predict_switch": "ds-duration"}),
+     {**_PREDICTOR, "predict_switch": "ds-duration"}),
     ("best-pred-dsd", "Ours with the 0 ms best option set + L19, L20, L25 (a fixed DS duration)",
-     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
-      "explore_width": 0.25, "predict_switch": "ds-duration"}),
+     {**_BEST_PRED, "predict_switch": "ds-duration"}),
     ("best-pred-lsw", "Ours with the 0 ms best option set + L19, L20, L24 (learned phase switch)",
-     {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
-      "explore_width": 0.25, "predict_switch": "learned"}),
+     {**_BEST_PRED, "predict_switch": "learned"}),
 )
 """(name, label, LearnConfig fields) of each method of the latency figure."""
 LATENCIES_MS = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0)

@@ -9,8 +9,8 @@ the paper's control loop").
   ``true-liftoff`` / ``true-touchdown``: that switch only, the other as measured;
 * ``predicted``: option L23 (:func:`eed.learning.timing.predicted_phase`);
 * ``liftoff`` / ``touchdown``: L23's prediction of that one switch only, the other as measured;
-* ``ds-steps``: a fixed DS duration, lift-off predicted from the second DS step on (DS lasts 1-3
-  steps), L23's touchdown: the simplest hand rule beside the learned switch (L24).
+* ``ds-steps``: option L25, a fixed DS duration, lift-off predicted from the second DS step on (DS
+  lasts 1-3 steps), L23's touchdown: the simplest hand rule beside the learned switch (L24).
 
 Each row walks the closing-evaluation start (trial 10 000) of seeds 0..N-1 at 20 m on flat ground::
 
@@ -60,7 +60,7 @@ def walk(job) -> dict:
 
         with np.load(f"{score}/models/switch.npz") as arrays:
             score = SwitchModel.from_dict(dict(arrays))
-    from eed.gait.phases import DS, SS, GaitPhase
+    from eed.gait.phases import DS, SS
     from eed.learning.agent import WalkingAgent
     from eed.learning.config import LearnConfig
     from eed.learning.controls import TheoreticalControls
@@ -69,8 +69,9 @@ def walk(job) -> dict:
     from eed.learning.timing import predicted_phase
     from eed.learning.trial import run_trial
 
+    agents_own = {"predicted": "constant-rate", "ds-steps": "ds-duration"}  # L23, L25 as the agent has them
     cfg = LearnConfig(control_space="none", predict="constant-rate", command_latency=latency, seed=seed,
-                      target_distance=20.0)
+                      target_distance=20.0, predict_switch=agents_own.get(source, "none"))
     env = make_env(cfg)
 
     scores = []  # with --score: (measured, true, L23) at every step
@@ -89,14 +90,11 @@ def walk(job) -> dict:
                 guess = true_phase(env, state, self.gait, self.lead + extra * 1e-3)
                 keep = {"true": (DS, SS), "true-liftoff": (DS,), "true-touchdown": (SS,)}[source]
                 return guess if state.phase in keep else state
+            if source in agents_own:
+                return super().acting_phase(frame)
             previous = self.acted.measured if self.acted is not None else None
             guess = predicted_phase(state, frame, previous, self.lead, self.robot, self.gait)
-            if source == "ds-steps":  # a fixed DS duration: lift-off from the second DS step on
-                if state.phase == DS:
-                    return GaitPhase(SS, state.swing) if self.tracker.steps_in_phase >= 1 else state
-                return guess  # L23's touchdown
-            keep = {"predicted": (DS, SS), "liftoff": (DS,), "touchdown": (SS,)}[source]
-            return guess if state.phase in keep else state
+            return guess if state.phase == {"liftoff": DS, "touchdown": SS}[source] else state
 
     agent = Agent(cfg, {}, explore=False, controls=TheoreticalControls())
     if ds_oracle:  # each DS kick chosen on the replica by its H-step Eq. (21) loss (eed.studies.oracle)
