@@ -162,6 +162,13 @@ one seed walk from the same starts."""
 # scripts/switch_oracle.py (--phase ds-steps) before this variant ran: 18/20 at 15 ms, 13/20 at 20 ms.
 # The best option set + L19 + L20 + L25, registered before its sweep: 6-9/10 at 15 ms, 2-6/10 at
 # 20 ms (with L24 instead: 5/10, 0/10).
+# The learned frame predictor (L26), registered before its sweep. Measured first: u* + predictor with
+# the replica's own frame and phase at t + d walks 9/10 at 15, 20 and 25 ms (switch_oracle.py --frame
+# true), with its positions but the measured rates 8/10 at 25 ms; a per-phase ridge model of the
+# frame at t + d, fitted on 395 s of u* + predictor + L25 trials of other seeds at 25 ms, walked 8/10
+# with L25 (positions only: 1/10). Expected at 120 s: u* + L26 + L25 5-9/10 at 25 ms, 6-10/10 at
+# 20 ms, 7-10/10 at 15 ms; with L24 instead of L25 the same at 20-25 ms. Its hand-made control, the
+# frame at constant acceleration (L27, nothing learned): 0-3/10 at 25 ms, 0-6/10 at 20 ms.
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _BEST_PRED = {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
@@ -197,6 +204,12 @@ LATENCY_METHODS = (
      {**_BEST_PRED, "predict_switch": "ds-duration"}),
     ("best-pred-lsw", "Ours with the 0 ms best option set + L19, L20, L24 (learned phase switch)",
      {**_BEST_PRED, "predict_switch": "learned"}),
+    ("lframe-dsd", "u* + learned frame predictor + a fixed DS duration (L26, L25; the frame's dynamics learned)",
+     {"control_space": "none", "predict": "learned", "predict_switch": "ds-duration"}),
+    ("lframe-lsw", "u* + learned frame predictor + learned phase switch (L26, L24)",
+     {"control_space": "none", "predict": "learned", "predict_switch": "learned"}),
+    ("accel-dsd", "u* + frame at constant acceleration + a fixed DS duration (L27, L25; nothing learned)",
+     {"control_space": "none", "predict": "constant-acceleration", "predict_switch": "ds-duration"}),
 )
 """(name, label, LearnConfig fields) of each method of the latency figure."""
 LATENCIES_MS = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import json
 from multiprocessing import Pool
 
@@ -29,10 +30,12 @@ import mujoco
 import numpy as np
 
 
-def true_phase(env, tracker_state, gait, lead_s: float):
-    """The phase ``lead_s`` after the latest frame on the replica: its state stepped ahead with the
+FRAME_FIELDS = ("theta_act", "theta_spr", "theta_act_dot", "theta_spr_dot", "theta_T", "theta_T_dot", "F_foot", "extras")
+
+
+def true_frame(env, lead_s: float):
+    """The frame ``lead_s`` after the latest one on the replica: its state stepped ahead with the
     commands in flight (beyond the latency, the last of them goes on), then restored."""
-    from eed.gait.phases import transition
     from eed.studies.sensitivity import restore_state, snapshot_state
 
     snap = snapshot_state(env)
@@ -47,14 +50,21 @@ def true_phase(env, tracker_state, gait, lead_s: float):
                     mujoco.mj_step(env.model, env.data, nstep=k)
                 remaining -= k
         mujoco.mj_forward(env.model, env.data)
-        F = env._frame().F_foot
+        frame = env._frame()
     finally:
         restore_state(env, snap)
-    return transition(tracker_state, F, gait)[0]
+    return frame
+
+
+def true_phase(env, tracker_state, gait, lead_s: float):
+    """The phase ``lead_s`` after the latest frame on the replica (:func:`true_frame`)."""
+    from eed.gait.phases import transition
+
+    return transition(tracker_state, true_frame(env, lead_s).F_foot, gait)[0]
 
 
 def walk(job) -> dict:
-    latency, source, seed, extra, ds_oracle, score = job
+    latency, source, seed, extra, ds_oracle, score, frame_source, true_fields = job
     if isinstance(score, str):  # a run directory: score its learned switch (L24) instead of L23
         from eed.options.switch import SwitchModel
 
@@ -77,6 +87,13 @@ def walk(job) -> dict:
     scores = []  # with --score: (measured, true, L23) at every step
 
     class Agent(WalkingAgent):
+        def acting_frame(self, frame):
+            guess = super().acting_frame(frame)
+            if frame_source == "true":  # the replica's own frame at t + d: a perfect frame predictor
+                truth = true_frame(env, self.lead)
+                return dataclasses.replace(guess, **{f: getattr(truth, f) for f in true_fields})
+            return guess
+
         def acting_phase(self, frame):
             state = self.tracker.state
             if score:
@@ -106,7 +123,7 @@ def walk(job) -> dict:
     s = trial_seed(cfg, trial)
     r = run_trial(env, agent, trial=trial, seed=s, target_distance=cfg.target_distance,
                   max_steps=round(cfg.max_trial_s * F_CONTROL), reset_kwargs=reset_kwargs(cfg, s))
-    out = {"latency_ms": latency, "phase": source, "extra_lead_ms": extra, "ds_oracle": ds_oracle, "seed": seed,
+    out = {"latency_ms": latency, "phase": source, "frame": frame_source if frame_source != "true" else ",".join(true_fields), "extra_lead_ms": extra, "ds_oracle": ds_oracle, "seed": seed,
            "success": bool(r.success), "distance_m": round(r.distance_m, 2)}
     if scores:  # how often L23 (or L24) names the phase a command will act in, against the replica's truth
         for sw in (DS, SS):
@@ -134,10 +151,15 @@ def main() -> None:
                    help="at every step, also compare L23's phase with the replica's (the true one)")
     p.add_argument("--score-model", default=None, metavar="RUN_DIR",
                    help="with --score: compare the learned switch of RUN_DIR (L24, models/switch.npz) instead")
+    p.add_argument("--frame", default="extrapolated", choices=("extrapolated", "true"),
+                   help="the frame u*, the holds and the box are computed from: extrapolated by d at its "
+                        "rates (L19) or the replica's own at t + d (a perfect frame predictor)")
+    p.add_argument("--true-fields", default=",".join(FRAME_FIELDS),
+                   help="with --frame true: the readings taken from the replica's frame (the others extrapolated)")
     p.add_argument("--workers", type=int, default=2)
     a = p.parse_args()
     score = (a.score_model or True) if a.score else False
-    jobs = [(float(d), ph, s, a.extra_lead, a.ds_oracle, score) for d in a.latency.split(",") for ph in a.phase.split(",") for s in range(a.seeds)]
+    jobs = [(float(d), ph, s, a.extra_lead, a.ds_oracle, score, a.frame, tuple(a.true_fields.split(","))) for d in a.latency.split(",") for ph in a.phase.split(",") for s in range(a.seeds)]
     rows = []
     with Pool(a.workers) as pool:
         for row in pool.imap(walk, jobs):
@@ -146,7 +168,7 @@ def main() -> None:
     for d in a.latency.split(","):
         for ph in a.phase.split(","):
             cell = [r for r in rows if r["latency_ms"] == float(d) and r["phase"] == ph]
-            print(json.dumps({"latency_ms": float(d), "phase": ph, "extra_lead_ms": a.extra_lead, "ds_oracle": a.ds_oracle, "walks": sum(r["success"] for r in cell),
+            print(json.dumps({"latency_ms": float(d), "phase": ph, "frame": a.frame if a.frame != "true" else a.true_fields, "extra_lead_ms": a.extra_lead, "ds_oracle": a.ds_oracle, "walks": sum(r["success"] for r in cell),
                               "of": len(cell), "mean_distance_m": round(float(np.mean([r["distance_m"] for r in cell])), 2)}))
 
 
