@@ -38,7 +38,7 @@ from eed.learning.config import LearnConfig
 from eed.learning.controls import SOURCES, Choice, Context, ControlSource, paper_controls
 from eed.learning.dataset import Dataset
 from eed.learning.step import ControlStep, control_step
-from eed.learning.timing import extrapolate, interpolate, predicted_phase
+from eed.learning.timing import extrapolate, extrapolate_accelerating, interpolate, predicted_phase
 from eed.observation import SensorFrame, frame_vector
 from eed.params import GaitParams, PlannerParams, RobotParams
 from eed.planner.pmpc import PMPC, PMPCOptions
@@ -114,6 +114,9 @@ class WalkingAgent:
         self.acted: Acted | None = None
         self._observed: tuple[SensorFrame, int, Measurements] | None = None
         self.distance = 0.0
+        self._sent = (np.zeros(4), np.zeros(4))
+        """The actuator commands sent one and two steps ago (at rest before the first): the commands
+        still acting when the next one goes out (L26's input)."""
         self._started: tuple[ControlStep, np.ndarray, np.ndarray] | None = None
         """With a latency: the last command's step, its task control, and the state when it started acting."""
 
@@ -182,6 +185,7 @@ class WalkingAgent:
         self._rng = np.random.default_rng([self.config.seed, trial])
         self.ahead.wait()
         self.acted = self._observed = self._started = None
+        self._sent = (np.zeros(4), np.zeros(4))
         self._trial = trial
         self.distance = 0.0
         for p in self.planners.values():
@@ -225,6 +229,7 @@ class WalkingAgent:
                                      measured=s.m)                          # 3. controller, clamp
         if self.on_command is not None:
             self.on_command(command.actuators)  # the ahead scheme: it can go out before the next plan
+        self._sent = (np.array(command.actuators, dtype=float), self._sent[0])
         if self.in_flight:                                                  # 4. the ahead plan
             in_flight, measured = self._in_flight(s), self._measured_step(s, frame)
             self.acted = Acted(s, choice, command, plan, late, frame,
@@ -252,9 +257,22 @@ class WalkingAgent:
 
     def acting_frame(self, frame: SensorFrame) -> SensorFrame:
         """The frame u*, the holds and the box are computed from: the latest, or with ``predict =
-        "constant-rate"`` the frame extrapolated to the moment the command acts (:mod:`eed.learning.timing`)."""
+        "constant-rate"`` the frame extrapolated to the moment the command acts (:mod:`eed.learning.timing`),
+        with ``"learned"`` the frame predicted for that moment by the run's frame model
+        (``models["FRAME"]``, option L26; L19's until it is fitted), with ``"constant-acceleration"``
+        extrapolated at the rates and accelerations of the last two frames (option L27)."""
+        how = self.config.predict
+        if how == "none" or self.lead == 0.0:
+            return frame
+        if how == "learned":  # Deviation: L26 (option) -- the frame at t + d from a learned model
+            model = self.models.get("FRAME")
+            if model is not None:
+                return model.predict(self.tracker.state, frame, *self._sent)
+        if how == "constant-acceleration":  # Deviation: L27 (option) -- the hand-made control of L26
+            return extrapolate_accelerating(frame, self.acted.measured if self.acted is not None else None,
+                                            self.lead)
         # Deviation: L19 (option): the frame extrapolated to the moment the command acts
-        return extrapolate(frame, self.lead) if self.config.predict == "constant-rate" else frame
+        return extrapolate(frame, self.lead)
 
     def acting_phase(self, frame: SensorFrame) -> GaitPhase:
         """The phase and roles the command is computed for: the tracker's (the latest frame's), or

@@ -7,6 +7,8 @@ import dataclasses
 import json
 import sys
 
+from eed.learning.config import PREDICTORS, SWITCH_PREDICTORS
+
 
 def add_arguments(parser) -> None:
     parser.add_argument("dir", help="run directory (eed learn --out DIR)")
@@ -16,9 +18,10 @@ def add_arguments(parser) -> None:
                              "the one eed learn's closing evaluation uses)")
     parser.add_argument("--latency", type=float, default=None, metavar="MS",
                         help="command latency d, ms, of the evaluation (default: the run's)")
-    parser.add_argument("--predict", choices=("none", "constant-rate"), default=None,
-                        help="u*, holds and box from the latest or the extrapolated frame (default: the run's)")
-    parser.add_argument("--predict-switch", choices=("none", "constant-rate", "learned", "ds-duration"), default=None,
+    parser.add_argument("--predict", choices=PREDICTORS, default=None,
+                        help="u*, holds and box from the latest, the extrapolated (L19, L27) or the learned "
+                             "(L26) frame (default: the run's)")
+    parser.add_argument("--predict-switch", choices=SWITCH_PREDICTORS, default=None,
                         help="the phase of the latest frame or the one predicted for when the command acts "
                              "(option L23; default: the run's)")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")

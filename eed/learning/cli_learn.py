@@ -47,7 +47,10 @@ def add_arguments(parser) -> None:
                              "(default 0: the idealised replica)")
     parser.add_argument("--predict", choices=PREDICTORS, default="none",
                         help="constant-rate: u*, holds and box from the frame extrapolated by the latency "
-                             "('u* + predictor' with --control-space none); none: from the latest frame")
+                             "('u* + predictor' with --control-space none, L19); learned: from the frame "
+                             "predicted by a learned model of the frame's dynamics (L26); "
+                             "constant-acceleration: extrapolated at constant acceleration (L27); "
+                             "none: from the latest frame")
     parser.add_argument("--predict-switch", choices=SWITCH_PREDICTORS, default="none",
                         help="with a latency, the phase each command is computed for: constant-rate (L23): "
                              "the phase when it acts, lift-off from the support force's rate, touchdown from "

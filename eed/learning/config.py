@@ -16,7 +16,7 @@ from eed.params import RobotParams, param
 STATES = ("eed", "tde2", "standard")
 CONTROL_SPACES = ("state-aware", "full", "none")
 PLAN_PHASES = ("both", "ss", "ds")
-PREDICTORS = ("none", "constant-rate")
+PREDICTORS = ("none", "constant-rate", "learned", "constant-acceleration")
 TRANSITIONS = ("at-action", "in-flight")
 SWITCH_PREDICTORS = ("none", "constant-rate", "learned", "ds-duration")
 TERRAINS = ("flat", "rough10", "rough15")
@@ -76,7 +76,11 @@ class LearnConfig:
         "none", "-", "-",
         "'constant-rate': u*, the holds and the box from the frame extrapolated by the latency at its "
         "measured rates (with control_space 'none': the 'u* + predictor' baseline; option L19 with the "
-        "learners); 'none': from the latest frame, as the paper")
+        "learners); 'none': from the latest frame, as the paper; 'learned': from the frame at t + d "
+        "predicted by a model of the frame's dynamics fitted after every trial on the run's own logs "
+        "(option L26; L19's frame until it is fitted); 'constant-acceleration': extrapolated at the "
+        "rates and the accelerations between the last two frames (option L27, nothing learned: the "
+        "hand-made control of L26)")
     predict_switch: str = param(
         "none", "-", "-",
         "'constant-rate': with a command latency, each command is computed for the phase the gait "
@@ -177,7 +181,8 @@ but those the agent reads itself: L19, the frame a step is measured from
 (``WalkingAgent.acting_phase``; L24's classifier is fitted by :class:`eed.options.switch.LearnedSwitch`),
 and L21 / L22, the samples its models learn from (``WalkingAgent.observe``)."""
 
-VALUE_ROWS = {("predict_switch", "learned"): "L24", ("predict_switch", "ds-duration"): "L25"}
+VALUE_ROWS = {("predict_switch", "learned"): "L24", ("predict_switch", "ds-duration"): "L25",
+              ("predict", "learned"): "L26", ("predict", "constant-acceleration"): "L27"}
 """Option values that are a deviation row of their own (field, value): row."""
 
 RETIRED = {

@@ -36,6 +36,25 @@ def extrapolate(frame: SensorFrame, lead: float) -> SensorFrame:
                                theta_T=frame.theta_T + lead * frame.theta_T_dot)
 
 
+def extrapolate_accelerating(frame: SensorFrame, previous: SensorFrame | None, lead: float) -> SensorFrame:
+    """``frame`` advanced by ``lead`` seconds at its measured rates and at the accelerations between
+    ``previous`` and ``frame`` (option L27, the hand-made control of the learned frame, L26): angles
+    by ``v lead + a lead^2 / 2``, rates by ``a lead``. Without a ``previous`` frame, :func:`extrapolate`."""
+    if lead == 0.0 or previous is None or not frame.t > previous.t:
+        return extrapolate(frame, lead)
+    h = frame.t - previous.t
+
+    def advance(p, v, v_prev):
+        a = (np.asarray(v, dtype=float) - v_prev) / h
+        return p + lead * v + 0.5 * lead * lead * a, v + lead * a
+
+    act, act_dot = advance(frame.theta_act, frame.theta_act_dot, previous.theta_act_dot)
+    spr, spr_dot = advance(frame.theta_spr, frame.theta_spr_dot, previous.theta_spr_dot)
+    T, T_dot = advance(frame.theta_T, frame.theta_T_dot, previous.theta_T_dot)
+    return dataclasses.replace(frame, t=frame.t + lead, theta_act=act, theta_spr=spr, theta_T=float(T),
+                               theta_act_dot=act_dot, theta_spr_dot=spr_dot, theta_T_dot=float(T_dot))
+
+
 def interpolate(a: SensorFrame, b: SensorFrame, f: float) -> SensorFrame:
     """The frame a fraction ``f`` (in [0, 1]) of the way from ``a`` to ``b``, linear in every reading;
     the extras of the nearer frame."""

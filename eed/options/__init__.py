@@ -16,6 +16,8 @@ what it measured). :func:`controls` builds the control source of a config, in th
 | L23 | the phase switch predicted to when the command acts, at constant rates | :mod:`eed.learning.timing` (the agent's phase) | ``predict_switch = "constant-rate"`` |
 | L24 | the next frame's phase from a learned classifier of the switches | :mod:`eed.options.switch` | ``predict_switch = "learned"`` |
 | L25 | lift-off predicted from the second DS step on, L23's touchdown (nothing learned) | :mod:`eed.learning.agent` (the agent's phase) | ``predict_switch = "ds-duration"`` |
+| L26 | the frame at t + d from a learned model of the frame's dynamics | :mod:`eed.options.frame` | ``predict = "learned"`` |
+| L27 | the frame at t + d at constant acceleration (nothing learned; L26's control) | :mod:`eed.learning.timing` (the agent's frame) | ``predict = "constant-acceleration"`` |
 
 The paper path (``eed/learning``, ``eed/gait``, ``eed/planner``, ``eed/model``) imports none of
 these (``tests/test_architecture.py``).
@@ -55,11 +57,14 @@ def controls(config: LearnConfig) -> ControlSource:
     from eed.options.lookahead import LookaheadKick
     from eed.options.phases import PlannedPhases
 
+    from eed.options.frame import LearnedFrame
     from eed.options.switch import LearnedSwitch
 
     source = paper_controls(config.control_space)
     if config.predict_switch == "learned":
         source = LearnedSwitch(source)
+    if config.predict == "learned":
+        source = LearnedFrame(source)
     if config.control_space == "none":  # nothing is planned: only the ablation of u* applies
         return KickOffset(source, config.ustar_kick_offset) if config.ustar_kick_offset else source
     if config.explore_width != 1.0:

@@ -169,6 +169,10 @@ one seed walk from the same starts."""
 # with L25 (positions only: 1/10). Expected at 120 s: u* + L26 + L25 5-9/10 at 25 ms, 6-10/10 at
 # 20 ms, 7-10/10 at 15 ms; with L24 instead of L25 the same at 20-25 ms. Its hand-made control, the
 # frame at constant acceleration (L27, nothing learned): 0-3/10 at 25 ms, 0-6/10 at 20 ms.
+# Measured (120 s, seeds 0-9): u* + L26 + L25 8/10, 6/10, 3/10 at 15, 20, 25 ms; + L24 0/10, 5/10 at
+# 20, 25 ms; L27 + L25 9/10, 3/10, 0/10; 480 s at 25 ms: L26 + L25 7/10, L26 + L24 2/10. The 0 ms
+# best option set + L20 + L26 + L25, registered before its sweep: 2-6/10 at 25 ms and 3-7/10 at 20 ms
+# after 120 s (on top of L19 + L25 its learned kick cost 3-4 of 10 seeds).
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _BEST_PRED = {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
@@ -210,6 +214,8 @@ LATENCY_METHODS = (
      {"control_space": "none", "predict": "learned", "predict_switch": "learned"}),
     ("accel-dsd", "u* + frame at constant acceleration + a fixed DS duration (L27, L25; nothing learned)",
      {"control_space": "none", "predict": "constant-acceleration", "predict_switch": "ds-duration"}),
+    ("best-lframe-dsd", "Ours with the 0 ms best option set + L20, L26, L25 (learned frame, fixed DS duration)",
+     {**_BEST_PRED, "predict": "learned", "predict_switch": "ds-duration"}),
 )
 """(name, label, LearnConfig fields) of each method of the latency figure."""
 LATENCIES_MS = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0)

@@ -11,6 +11,9 @@ the paper's control loop").
 * ``liftoff`` / ``touchdown``: L23's prediction of that one switch only, the other as measured;
 * ``ds-steps``: option L25, a fixed DS duration, lift-off predicted from the second DS step on (DS
   lasts 1-3 steps), L23's touchdown: the simplest hand rule beside the learned switch (L24).
+* ``--frame true``: every command computed from the replica's own frame at t + d (``--true-fields``:
+  only those readings of it, the others L19's), a perfect frame predictor; ``--frame-model RUN``:
+  from the frame predicted by the learned frame model of a run (option L26);
 
 Each row walks the closing-evaluation start (trial 10 000) of seeds 0..N-1 at 20 m on flat ground::
 
@@ -64,7 +67,7 @@ def true_phase(env, tracker_state, gait, lead_s: float):
 
 
 def walk(job) -> dict:
-    latency, source, seed, extra, ds_oracle, score, frame_source, true_fields = job
+    latency, source, seed, extra, ds_oracle, score, frame_source, true_fields, frame_model = job
     if isinstance(score, str):  # a run directory: score its learned switch (L24) instead of L23
         from eed.options.switch import SwitchModel
 
@@ -80,8 +83,15 @@ def walk(job) -> dict:
     from eed.learning.trial import run_trial
 
     agents_own = {"predicted": "constant-rate", "ds-steps": "ds-duration"}  # L23, L25 as the agent has them
-    cfg = LearnConfig(control_space="none", predict="constant-rate", command_latency=latency, seed=seed,
-                      target_distance=20.0, predict_switch=agents_own.get(source, "none"))
+    models = {}
+    if frame_model:  # a run's learned frame model (L26) instead of L19's frame
+        from eed.options.frame import FRAME, FrameModel
+
+        with np.load(f"{frame_model}/models/frame.npz") as arrays:
+            models[FRAME] = FrameModel.from_dict(dict(arrays))
+    cfg = LearnConfig(control_space="none", predict="learned" if frame_model else "constant-rate",
+                      command_latency=latency, seed=seed, target_distance=20.0,
+                      predict_switch=agents_own.get(source, "none"))
     env = make_env(cfg)
 
     scores = []  # with --score: (measured, true, L23) at every step
@@ -113,7 +123,7 @@ def walk(job) -> dict:
             guess = predicted_phase(state, frame, previous, self.lead, self.robot, self.gait)
             return guess if state.phase == {"liftoff": DS, "touchdown": SS}[source] else state
 
-    agent = Agent(cfg, {}, explore=False, controls=TheoreticalControls())
+    agent = Agent(cfg, models, explore=False, controls=TheoreticalControls())
     if ds_oracle:  # each DS kick chosen on the replica by its H-step Eq. (21) loss (eed.studies.oracle)
         from eed.studies.oracle import OracleAgent
 
@@ -123,7 +133,7 @@ def walk(job) -> dict:
     s = trial_seed(cfg, trial)
     r = run_trial(env, agent, trial=trial, seed=s, target_distance=cfg.target_distance,
                   max_steps=round(cfg.max_trial_s * F_CONTROL), reset_kwargs=reset_kwargs(cfg, s))
-    out = {"latency_ms": latency, "phase": source, "frame": frame_source if frame_source != "true" else ",".join(true_fields), "extra_lead_ms": extra, "ds_oracle": ds_oracle, "seed": seed,
+    out = {"latency_ms": latency, "phase": source, "frame": (frame_model or frame_source) if frame_source != "true" else ",".join(true_fields), "extra_lead_ms": extra, "ds_oracle": ds_oracle, "seed": seed,
            "success": bool(r.success), "distance_m": round(r.distance_m, 2)}
     if scores:  # how often L23 (or L24) names the phase a command will act in, against the replica's truth
         for sw in (DS, SS):
@@ -156,10 +166,13 @@ def main() -> None:
                         "rates (L19) or the replica's own at t + d (a perfect frame predictor)")
     p.add_argument("--true-fields", default=",".join(FRAME_FIELDS),
                    help="with --frame true: the readings taken from the replica's frame (the others extrapolated)")
+    p.add_argument("--frame-model", default=None, metavar="RUN_DIR",
+                   help="compute u* from the frame predicted by the learned frame model of RUN_DIR "
+                        "(L26, models/frame.npz) instead of L19's")
     p.add_argument("--workers", type=int, default=2)
     a = p.parse_args()
     score = (a.score_model or True) if a.score else False
-    jobs = [(float(d), ph, s, a.extra_lead, a.ds_oracle, score, a.frame, tuple(a.true_fields.split(","))) for d in a.latency.split(",") for ph in a.phase.split(",") for s in range(a.seeds)]
+    jobs = [(float(d), ph, s, a.extra_lead, a.ds_oracle, score, a.frame, tuple(a.true_fields.split(",")), a.frame_model) for d in a.latency.split(",") for ph in a.phase.split(",") for s in range(a.seeds)]
     rows = []
     with Pool(a.workers) as pool:
         for row in pool.imap(walk, jobs):
@@ -168,7 +181,7 @@ def main() -> None:
     for d in a.latency.split(","):
         for ph in a.phase.split(","):
             cell = [r for r in rows if r["latency_ms"] == float(d) and r["phase"] == ph]
-            print(json.dumps({"latency_ms": float(d), "phase": ph, "frame": a.frame if a.frame != "true" else a.true_fields, "extra_lead_ms": a.extra_lead, "ds_oracle": a.ds_oracle, "walks": sum(r["success"] for r in cell),
+            print(json.dumps({"latency_ms": float(d), "phase": ph, "frame": (a.frame_model or a.frame) if a.frame != "true" else a.true_fields, "extra_lead_ms": a.extra_lead, "ds_oracle": a.ds_oracle, "walks": sum(r["success"] for r in cell),
                               "of": len(cell), "mean_distance_m": round(float(np.mean([r["distance_m"] for r in cell])), 2)}))
 
 
