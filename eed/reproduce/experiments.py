@@ -173,6 +173,12 @@ one seed walk from the same starts."""
 # 20, 25 ms; L27 + L25 9/10, 3/10, 0/10; 480 s at 25 ms: L26 + L25 7/10, L26 + L24 2/10. The 0 ms
 # best option set + L20 + L26 + L25, registered before its sweep: 2-6/10 at 25 ms and 3-7/10 at 20 ms
 # after 120 s (on top of L19 + L25 its learned kick cost 3-4 of 10 seeds).
+# Seeds 10-19 of u* + L26 + L25 at 25 ms, 480 s: 2/10 (9/20). With the replica's own frame, L25
+# walks 15/20 at 25 ms and the replica's own phase 18/20: L25 falls at 0.1-0.7 m on the starts of
+# seeds 4, 8, 9, 12, 14, where the learned frame falls too. The phase the paper's rule reads in the
+# learned frame's predicted foot forces at t + d (L28, the frame model given the forces as outputs),
+# registered before its sweep: u* + L26 + L28 at 25 ms 4-8/10 after 120 s, 6-9/10 after 480 s (10
+# seeds); at 20 ms 4-8/10 after 120 s.
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _BEST_PRED = {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
@@ -214,6 +220,8 @@ LATENCY_METHODS = (
      {"control_space": "none", "predict": "learned", "predict_switch": "learned"}),
     ("accel-dsd", "u* + frame at constant acceleration + a fixed DS duration (L27, L25; nothing learned)",
      {"control_space": "none", "predict": "constant-acceleration", "predict_switch": "ds-duration"}),
+    ("lframe-fsw", "u* + learned frame predictor, the phase read in its predicted foot forces (L26, L28)",
+     {"control_space": "none", "predict": "learned", "predict_switch": "frame"}),
     ("best-lframe-dsd", "Ours with the 0 ms best option set + L20, L26, L25 (learned frame, fixed DS duration)",
      {**_BEST_PRED, "predict": "learned", "predict_switch": "ds-duration"}),
 )
