@@ -280,11 +280,17 @@ class WalkingAgent:
         (:func:`eed.learning.timing.predicted_phase`), or with ``"learned"`` the phase the next frame
         will read by the run's switch classifier (``models["SWITCH"]``, option L24; the tracker's phase
         until it is fitted), or with ``"ds-duration"`` lift-off from the second DS step on and L23's
-        touchdown (option L25, nothing learned). The tracker itself follows the measured forces."""
+        touchdown (option L25, nothing learned), with ``"frame"`` the phase the switching rule reads in
+        the foot forces the learned frame model predicts for that moment (option L28). The tracker
+        itself follows the measured forces."""
         how = self.config.predict_switch
         if how == "none" or self.lead == 0.0:
             return self.tracker.state
         previous = self.acted.measured if self.acted is not None else None
+        if how == "frame":  # Deviation: L28 (option) -- the phase read in the learned frame's forces at t + d
+            model = self.models.get("FRAME")
+            return (self.tracker.state if model is None else
+                    model.predicted_phase(self.tracker.state, frame, *self._sent, self.gait))
         if how == "learned":  # Deviation: L24 (option) -- the next frame's phase, from a learned classifier
             model = self.models.get("SWITCH")
             return (self.tracker.state if model is None else

@@ -18,6 +18,7 @@ what it measured). :func:`controls` builds the control source of a config, in th
 | L25 | lift-off predicted from the second DS step on, L23's touchdown (nothing learned) | :mod:`eed.learning.agent` (the agent's phase) | ``predict_switch = "ds-duration"`` |
 | L26 | the frame at t + d from a learned model of the frame's dynamics | :mod:`eed.options.frame` | ``predict = "learned"`` |
 | L27 | the frame at t + d at constant acceleration (nothing learned; L26's control) | :mod:`eed.learning.timing` (the agent's frame) | ``predict = "constant-acceleration"`` |
+| L28 | the phase read in the learned frame model's predicted foot forces at t + d | :mod:`eed.options.frame` | ``predict_switch = "frame"`` |
 
 The paper path (``eed/learning``, ``eed/gait``, ``eed/planner``, ``eed/model``) imports none of
 these (``tests/test_architecture.py``).

@@ -17,7 +17,11 @@ measured rates (L19), or, with ``--predict learned``, the one this module predic
   interpolation between frames t and t+1 on their angles and rates (at d = one period: frame t+1
   itself);
 * fitted after every trial (:class:`LearnedFrame`); until a phase and leg has ``MIN_SAMPLES``
-  samples, L19's frame.
+  samples, L19's frame;
+* option L28 (``--predict-switch frame``): the same regressions also predict the two foot forces
+  at t + d (labels linear between the frames), and each command is computed for the phase the
+  switching rule of Sec. IV-C1 reads in them (:meth:`FrameModel.predicted_phase`). The frame u* is
+  computed from keeps its measured forces.
 
 Why: at d = 25 ms u* + predictor walks 0/10 and with the replica's own phase at t + d 2/10, but
 with the replica's own *frame* and phase at t + d 9/10: what one period of latency takes from u* is
@@ -33,11 +37,11 @@ import dataclasses
 
 import numpy as np
 
-from eed.gait.phases import DS, GaitPhase
+from eed.gait.phases import DS, GaitPhase, transition
 from eed.learning.timing import extrapolate
 from eed.observation import SensorFrame, frame_vector
 from eed.options import Wrapper
-from eed.params import RobotParams
+from eed.params import GaitParams, RobotParams
 
 FRAME = "FRAME"
 """Key of the frame model in the agent's models (saved as ``frame.npz``)."""
@@ -45,6 +49,8 @@ ANGLES = np.r_[0:8, 16]
 """Indices in :func:`eed.observation.frame_vector` of theta_act (4), theta_spr (4), theta_T."""
 RATES = np.r_[8:16, 17]
 """... and of their rates, in the same order."""
+FORCES = np.r_[18:20]
+"""... and of the foot forces."""
 N_FEATURES = 20 + 4 + 4 + 4 + 1
 MIN_SAMPLES = 3 * N_FEATURES
 """Samples of a phase and support leg before its model is fitted."""
@@ -72,9 +78,10 @@ def hermite(p0, v0, p1, v1, f: float, T: float):
 
 def target(f0: np.ndarray, f1: np.ndarray, lead: float, T: float) -> np.ndarray:
     """The label: the frame at ``lead`` after frame vector ``f0`` (in hindsight from ``f1``, one
-    period ``T`` later) minus L19's constant-rate frame, angles (9) then rates (9)."""
+    period ``T`` later) minus L19's constant-rate frame, angles (9) then rates (9), then the change
+    of the two foot forces (linear between the frames; option L28 reads the phase in them)."""
     p, v = hermite(f0[ANGLES], f0[RATES], f1[ANGLES], f1[RATES], lead / T, T)
-    return np.r_[p - f0[ANGLES] - lead * f0[RATES], v - f0[RATES]]
+    return np.r_[p - f0[ANGLES] - lead * f0[RATES], v - f0[RATES], (lead / T) * (f1[FORCES] - f0[FORCES])]
 
 
 def _key(tracked) -> str:
@@ -119,7 +126,7 @@ class FrameModel:
         self.params = dict(params or {})
 
     def fit(self, data: dict[str, tuple[np.ndarray, np.ndarray]]) -> "FrameModel":
-        """``data[key] = (X (n, N_FEATURES), Y (n, 18))``; a key with fewer than MIN_SAMPLES samples
+        """``data[key] = (X (n, N_FEATURES), Y (n, 20))``; a key with fewer than MIN_SAMPLES samples
         gets no model (L19's frame there)."""
         for key, (X, Y) in data.items():
             X, Y = np.asarray(X, dtype=float), np.asarray(Y, dtype=float)
@@ -131,11 +138,16 @@ class FrameModel:
             Z = (X - mean) / scale
             reg = RIDGE * len(Z) * np.eye(Z.shape[1])
             reg[-1, -1] = 0.0
-            self.params[key] = (mean, scale, np.linalg.solve(Z.T @ Z + reg, Z.T @ Y))
+            A = Z.T @ Z + reg
+            # the angles and rates, then the forces (L28): each block as if fitted alone, so that
+            # the frame L26 predicts does not depend on whether the forces are learned too
+            blocks = [np.ascontiguousarray(Y[:, :18]), np.ascontiguousarray(Y[:, 18:])]
+            self.params[key] = (mean, scale, np.hstack([np.linalg.solve(A, Z.T @ b) for b in blocks if b.shape[1]]))
         return self
 
     def correction(self, tracked: GaitPhase, frame: SensorFrame, c_1, c_2) -> np.ndarray | None:
-        """The predicted correction (angles 9, rates 9) over L19's frame; None without a model."""
+        """The predicted correction (angles 9, rates 9, foot forces 2) over L19's frame; None
+        without a model."""
         key = _key((0 if tracked.phase == DS else 1, tracked.support))
         if key not in self.params:
             return None
@@ -153,6 +165,18 @@ class FrameModel:
             guess, theta_act=guess.theta_act + r[0:4], theta_spr=guess.theta_spr + r[4:8],
             theta_T=float(guess.theta_T + r[8]), theta_act_dot=frame.theta_act_dot + r[9:13],
             theta_spr_dot=frame.theta_spr_dot + r[13:17], theta_T_dot=float(frame.theta_T_dot + r[17]))
+
+    def forces(self, tracked: GaitPhase, frame: SensorFrame, c_1, c_2) -> np.ndarray:
+        """The foot forces predicted at ``lead`` after ``frame`` (N, >= 0; option L28); the measured
+        ones without a model."""
+        F = np.abs(np.asarray(frame.F_foot, dtype=float))
+        r = self.correction(tracked, frame, c_1, c_2)
+        return F if r is None or r.size < 20 else np.maximum(F + r[18:20], 0.0)
+
+    def predicted_phase(self, tracked: GaitPhase, frame: SensorFrame, c_1, c_2,
+                        gait: GaitParams = GaitParams()) -> GaitPhase:
+        """Option L28: the phase the switching rule of Sec. IV-C1 reads in the predicted forces."""
+        return transition(tracked, self.forces(tracked, frame, c_1, c_2), gait)[0]
 
     def to_dict(self) -> dict[str, np.ndarray]:
         out = {"lead": np.array(self.lead)}

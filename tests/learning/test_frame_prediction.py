@@ -41,7 +41,8 @@ def test_the_label_at_one_period_is_the_next_frame_less_the_constant_rate_frame(
     y = target(f0, f1, T, T)
     guess = frame_vector(extrapolate(_frame(f0), T))
     np.testing.assert_allclose(y[:9], f1[ANGLES] - guess[ANGLES], atol=1e-9)
-    np.testing.assert_allclose(y[9:], f1[RATES] - f0[RATES], atol=1e-9)
+    np.testing.assert_allclose(y[9:18], f1[RATES] - f0[RATES], atol=1e-9)
+    np.testing.assert_allclose(y[18:], f1[18:] - f0[18:], atol=1e-9)
     assert np.allclose(target(f0, f1, 0.0, T), 0.0, atol=1e-12), "no lead: nothing to correct"
 
 
@@ -53,7 +54,7 @@ def _linear_data(W, n, seed):
 
 def test_the_model_recovers_a_linear_law_and_round_trips():
     rng = np.random.default_rng(1)
-    W = rng.normal(size=(N_FEATURES, 18)) * 0.01
+    W = rng.normal(size=(N_FEATURES, 20)) * 0.01
     X, Y = _linear_data(W, 2000, 2)
     m = FrameModel(0.02).fit({"ds0": (X, Y)})
     mean, scale, w = m.params["ds0"]
@@ -66,7 +67,7 @@ def test_the_model_recovers_a_linear_law_and_round_trips():
 
 
 def test_a_phase_and_leg_with_too_few_samples_gets_no_model_and_keeps_the_constant_rate_frame():
-    X, Y = _linear_data(np.zeros((N_FEATURES, 18)), MIN_SAMPLES - 1, 0)
+    X, Y = _linear_data(np.zeros((N_FEATURES, 20)), MIN_SAMPLES - 1, 0)
     m = FrameModel(0.02).fit({"ss1": (X, Y)})
     assert m.params == {}
     f = _frame(np.linspace(-1, 1, 20), t=1.0)
@@ -88,6 +89,34 @@ def test_the_prediction_is_the_constant_rate_frame_plus_the_learned_correction()
     np.testing.assert_array_equal(got[18:], frame_vector(f)[18:])
     other = m.predict(GaitPhase(DS, 0), f, np.ones(4), np.ones(4))  # no model for DS on leg 0
     np.testing.assert_array_equal(frame_vector(other), base)
+
+
+@pytest.mark.parametrize("support", [0, 1])
+def test_the_phase_is_read_in_the_predicted_forces_with_the_papers_rule(support):
+    """Option L28: a model that predicts the support foot unloading gives SS (roles swapped) in DS;
+    one that predicts the swing foot loading gives DS in SS; forces never go below 0."""
+    def model(dF):
+        w = np.zeros((N_FEATURES, 20))
+        w[-1, 18:] = dF
+        keys = [f"{p}{leg}" for p in ("ds", "ss") for leg in (0, 1)]
+        return FrameModel(0.025, {k: (np.zeros(N_FEATURES), np.ones(N_FEATURES), w) for k in keys})
+
+    v = np.zeros(20)
+    v[18:] = 60.0
+    f = _frame(v)
+    unload = np.zeros(2)
+    unload[support] = -100.0
+    assert model(unload).predicted_phase(GaitPhase(DS, support), f, np.zeros(4), np.zeros(4)) == GaitPhase(SS, 1 - support)
+    assert model(unload).forces(GaitPhase(DS, support), f, np.zeros(4), np.zeros(4))[support] == 0.0
+    assert model(np.zeros(2)).predicted_phase(GaitPhase(DS, support), f, np.zeros(4), np.zeros(4)) == GaitPhase(DS, support)
+    v[18 + 1 - support] = 0.0
+    f = _frame(v)
+    load = np.zeros(2)
+    load[1 - support] = 30.0
+    assert model(load).predicted_phase(GaitPhase(SS, support), f, np.zeros(4), np.zeros(4)) == GaitPhase(DS, support)
+    assert model(np.zeros(2)).predicted_phase(GaitPhase(SS, support), f, np.zeros(4), np.zeros(4)) == GaitPhase(SS, support)
+    with pytest.raises(ValueError, match="predict 'learned'"):
+        LearnConfig(predict_switch="frame", predict="constant-rate", command_latency=25.0)
 
 
 def test_training_pairs_each_frame_with_the_commands_still_acting_and_the_next_frame():
