@@ -81,7 +81,8 @@ def swing_clearance(frame: SensorFrame, support: int, robot: RobotParams = Robot
 
 
 def predicted_phase(state: GaitPhase, frame: SensorFrame, previous: SensorFrame | None, lead: float,
-                    robot: RobotParams = RobotParams(), gait: GaitParams = GaitParams()) -> GaitPhase:
+                    robot: RobotParams = RobotParams(), gait: GaitParams = GaitParams(),
+                    ahead: SensorFrame | None = None) -> GaitPhase:
     """The phase of Sec. IV-C1's rule ``lead`` seconds after ``frame`` (option L23), the tracker's
     ``state`` being that of ``frame``:
 
@@ -91,7 +92,8 @@ def predicted_phase(state: GaitPhase, frame: SensorFrame, previous: SensorFrame 
       from ``frame`` to the frame extrapolated by ``lead``) and reaches the support foot's height
       (clearance <= 0; on flat ground).
 
-    Without a ``previous`` frame (the first step) DS is kept."""
+    Without a ``previous`` frame (the first step) DS is kept. ``ahead``: the frame at ``lead`` to read
+    the touchdown in (default: ``frame`` extrapolated at its rates; option L29: the learned frame)."""
     if lead == 0.0:
         return state
     F = np.abs(np.asarray(frame.F_foot, dtype=float)).copy()
@@ -102,7 +104,7 @@ def predicted_phase(state: GaitPhase, frame: SensorFrame, previous: SensorFrame 
         F = F + lead * (F - F_prev) / (frame.t - previous.t)
     elif state.phase == SS:
         now = swing_clearance(frame, state.support, robot)
-        ahead = swing_clearance(extrapolate(frame, lead), state.support, robot)
-        if ahead <= 0.0 and ahead < now:
+        then = swing_clearance(extrapolate(frame, lead) if ahead is None else ahead, state.support, robot)
+        if then <= 0.0 and then < now:
             F[state.swing] = max(F[state.swing], gait.F_touchdown)
     return transition(state, F, gait)[0]

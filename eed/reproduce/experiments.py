@@ -178,7 +178,13 @@ one seed walk from the same starts."""
 # seeds 4, 8, 9, 12, 14, where the learned frame falls too. The phase the paper's rule reads in the
 # learned frame's predicted foot forces at t + d (L28, the frame model given the forces as outputs),
 # registered before its sweep: u* + L26 + L28 at 25 ms 4-8/10 after 120 s, 6-9/10 after 480 s (10
-# seeds); at 20 ms 4-8/10 after 120 s.
+# seeds); at 20 ms 4-8/10 after 120 s. Measured: 0/10 at 25 ms, 2/10 at 20 ms (120 s; its forces
+# are 15-30 N off). With the learned frame of a 480 s run and the replica's own phase, u* walks 17/20
+# at 25 ms; with the replica's lift-off alone 13/20, its touchdown alone 0/20, L24's lift-off 5/20: at
+# one period the lift-off is what is missing. L24's classifier given the support leg's state at t + d
+# from the learned frame (L29) catches 4232 of 4676 lift-offs with 281 false in 5599 DS steps, against
+# 3557 and 833 without (the logs of 3 + 3 runs). Registered before its sweep: u* + L26 + L29 at
+# 25 ms 6-9/10 after 480 s, 3-7/10 after 120 s.
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _BEST_PRED = {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
@@ -222,6 +228,8 @@ LATENCY_METHODS = (
      {"control_space": "none", "predict": "constant-acceleration", "predict_switch": "ds-duration"}),
     ("lframe-fsw", "u* + learned frame predictor, the phase read in its predicted foot forces (L26, L28)",
      {"control_space": "none", "predict": "learned", "predict_switch": "frame"}),
+    ("lframe-lfsw", "u* + learned frame predictor + learned phase switch given the learned frame (L26, L29)",
+     {"control_space": "none", "predict": "learned", "predict_switch": "learned-frame"}),
     ("best-lframe-dsd", "Ours with the 0 ms best option set + L20, L26, L25 (learned frame, fixed DS duration)",
      {**_BEST_PRED, "predict": "learned", "predict_switch": "ds-duration"}),
 )

@@ -9,6 +9,10 @@ the paper's control loop").
   ``true-liftoff`` / ``true-touchdown``: that switch only, the other as measured;
 * ``predicted``: option L23 (:func:`eed.learning.timing.predicted_phase`);
 * ``liftoff`` / ``touchdown``: L23's prediction of that one switch only, the other as measured;
+* ``model`` / ``model-liftoff`` / ``model-touchdown`` (with ``--switch-model RUN``): the learned
+  switch of a run (L24) for both switches or one, the other as measured; ``model-liftoff-frame``: its
+  lift-off, and the touchdown of L23 read in the frame u* is computed from (with ``--frame-model``:
+  the learned frame, option L29);
 * ``ds-steps``: option L25, a fixed DS duration, lift-off predicted from the second DS step on (DS
   lasts 1-3 steps), L23's touchdown: the simplest hand rule beside the learned switch (L24).
 * ``--frame true``: every command computed from the replica's own frame at t + d (``--true-fields``:
@@ -67,7 +71,7 @@ def true_phase(env, tracker_state, gait, lead_s: float):
 
 
 def walk(job) -> dict:
-    latency, source, seed, extra, ds_oracle, score, frame_source, true_fields, frame_model = job
+    latency, source, seed, extra, ds_oracle, score, frame_source, true_fields, frame_model, switch_run = job
     if isinstance(score, str):  # a run directory: score its learned switch (L24) instead of L23
         from eed.options.switch import SwitchModel
 
@@ -83,7 +87,12 @@ def walk(job) -> dict:
     from eed.learning.trial import run_trial
 
     agents_own = {"predicted": "constant-rate", "ds-steps": "ds-duration"}  # L23, L25 as the agent has them
-    models = {}
+    models, switch_model = {}, None
+    if source.startswith("model"):
+        from eed.options.switch import SwitchModel
+
+        with np.load(f"{switch_run}/models/switch.npz") as arrays:
+            switch_model = SwitchModel.from_dict(dict(arrays))
     if frame_model:  # a run's learned frame model (L26) instead of L19's frame
         from eed.options.frame import FRAME, FrameModel
 
@@ -120,6 +129,15 @@ def walk(job) -> dict:
             if source in agents_own:
                 return super().acting_phase(frame)
             previous = self.acted.measured if self.acted is not None else None
+            if source == "model-liftoff-frame":  # L24's lift-off, the touchdown read in the agent's frame at t + d
+                if state.phase == DS:
+                    return switch_model.predicted_phase(state, frame, previous, self.robot, self.gait)
+                return predicted_phase(state, frame, previous, self.lead, self.robot, self.gait,
+                                       ahead=self.acting_frame(frame))
+            if source.startswith("model"):  # a run's learned switch (L24), for both switches or one
+                guess = switch_model.predicted_phase(state, frame, previous, self.robot, self.gait)
+                keep = {"model": (DS, SS), "model-liftoff": (DS,), "model-touchdown": (SS,)}[source]
+                return guess if state.phase in keep else state
             guess = predicted_phase(state, frame, previous, self.lead, self.robot, self.gait)
             return guess if state.phase == {"liftoff": DS, "touchdown": SS}[source] else state
 
@@ -169,10 +187,13 @@ def main() -> None:
     p.add_argument("--frame-model", default=None, metavar="RUN_DIR",
                    help="compute u* from the frame predicted by the learned frame model of RUN_DIR "
                         "(L26, models/frame.npz) instead of L19's")
+    p.add_argument("--switch-model", default=None, metavar="RUN_DIR",
+                   help="for --phase model, model-liftoff, model-touchdown: the learned switch of RUN_DIR "
+                        "(L24, models/switch.npz) for both switches or one (the other as measured)")
     p.add_argument("--workers", type=int, default=2)
     a = p.parse_args()
     score = (a.score_model or True) if a.score else False
-    jobs = [(float(d), ph, s, a.extra_lead, a.ds_oracle, score, a.frame, tuple(a.true_fields.split(",")), a.frame_model) for d in a.latency.split(",") for ph in a.phase.split(",") for s in range(a.seeds)]
+    jobs = [(float(d), ph, s, a.extra_lead, a.ds_oracle, score, a.frame, tuple(a.true_fields.split(",")), a.frame_model, a.switch_model) for d in a.latency.split(",") for ph in a.phase.split(",") for s in range(a.seeds)]
     rows = []
     with Pool(a.workers) as pool:
         for row in pool.imap(walk, jobs):
