@@ -114,6 +114,8 @@ class WalkingAgent:
         self.acted: Acted | None = None
         self._observed: tuple[SensorFrame, int, Measurements] | None = None
         self.distance = 0.0
+        self._predicted: tuple[SensorFrame, SensorFrame] | None = None
+        """L26: the latest frame and the frame predicted from it for t + d."""
         self._sent = (np.zeros(4), np.zeros(4))
         """The actuator commands sent one and two steps ago (at rest before the first): the commands
         still acting when the next one goes out (L26's input)."""
@@ -184,7 +186,7 @@ class WalkingAgent:
             self.tracker = PhaseTracker(GaitPhase(SS, loaded), self.gait)
         self._rng = np.random.default_rng([self.config.seed, trial])
         self.ahead.wait()
-        self.acted = self._observed = self._started = None
+        self.acted = self._observed = self._started = self._predicted = None
         self._sent = (np.zeros(4), np.zeros(4))
         self._trial = trial
         self.distance = 0.0
@@ -267,7 +269,10 @@ class WalkingAgent:
         if how == "learned":  # Deviation: L26 (option) -- the frame at t + d from a learned model
             model = self.models.get("FRAME")
             if model is not None:
-                return model.predict(self.tracker.state, frame, *self._sent)
+                seen = self._predicted
+                if seen is None or seen[0] is not frame:  # once per frame (L29 reads it too)
+                    seen = self._predicted = (frame, model.predict(self.tracker.state, frame, *self._sent))
+                return seen[1]
         if how == "constant-acceleration":  # Deviation: L27 (option) -- the hand-made control of L26
             return extrapolate_accelerating(frame, self.acted.measured if self.acted is not None else None,
                                             self.lead)
@@ -281,7 +286,8 @@ class WalkingAgent:
         will read by the run's switch classifier (``models["SWITCH"]``, option L24; the tracker's phase
         until it is fitted), or with ``"ds-duration"`` lift-off from the second DS step on and L23's
         touchdown (option L25, nothing learned), with ``"frame"`` the phase the switching rule reads in
-        the foot forces the learned frame model predicts for that moment (option L28). The tracker
+        the foot forces the learned frame model predicts for that moment (option L28), with
+        ``"learned-frame"`` L24's classifier also given the learned frame at t + d (option L29). The tracker
         itself follows the measured forces."""
         how = self.config.predict_switch
         if how == "none" or self.lead == 0.0:
@@ -291,10 +297,13 @@ class WalkingAgent:
             model = self.models.get("FRAME")
             return (self.tracker.state if model is None else
                     model.predicted_phase(self.tracker.state, frame, *self._sent, self.gait))
-        if how == "learned":  # Deviation: L24 (option) -- the next frame's phase, from a learned classifier
+        if how in ("learned", "learned-frame"):  # Deviation: L24 (option) -- the next frame's phase, learned
             model = self.models.get("SWITCH")
-            return (self.tracker.state if model is None else
-                    model.predicted_phase(self.tracker.state, frame, previous, self.robot, self.gait))
+            if model is None:
+                return self.tracker.state
+            # Deviation: L29 (option) -- the classifier also reads the learned frame at t + d
+            ahead = self.acting_frame(frame) if how == "learned-frame" else None
+            return model.predicted_phase(self.tracker.state, frame, previous, self.robot, self.gait, ahead)
         state = self.tracker.state
         if how == "ds-duration" and state.phase == DS:  # Deviation: L25 (option) -- DS lasts 1-3 steps
             return GaitPhase(SS, state.swing) if self.tracker.steps_in_phase >= 1 else state

@@ -18,7 +18,7 @@ CONTROL_SPACES = ("state-aware", "full", "none")
 PLAN_PHASES = ("both", "ss", "ds")
 PREDICTORS = ("none", "constant-rate", "learned", "constant-acceleration")
 TRANSITIONS = ("at-action", "in-flight")
-SWITCH_PREDICTORS = ("none", "constant-rate", "learned", "ds-duration", "frame")
+SWITCH_PREDICTORS = ("none", "constant-rate", "learned", "ds-duration", "frame", "learned-frame")
 TERRAINS = ("flat", "rough10", "rough15")
 
 
@@ -91,7 +91,8 @@ class LearnConfig:
         "'ds-duration': lift-off predicted from the second DS step on, touchdown as L23, nothing learned "
         "(the hand-made control of L24, option L25); 'frame': the phase the switching rule reads in the "
         "foot forces the learned frame model predicts for when the command acts (option L28; needs "
-        "predict 'learned')")
+        "predict 'learned'); 'learned-frame': as 'learned', the classifier also given the leg's state at "
+        "t + d in the learned frame (option L29; needs predict 'learned')")
     servo_lag: float = param(
         0.0, "tau", "ms",
         "0 = the paper; > 0: the at-action samples (L18) and the plan's start are taken d + tau after "
@@ -133,8 +134,8 @@ class LearnConfig:
         if not (0.0 <= self.command_latency <= 1e3 * RobotParams().dt):
             raise ValueError(f"command_latency must lie in [0, {1e3 * RobotParams().dt:g}] ms (one control "
                              f"period), got {self.command_latency!r}")
-        if self.predict_switch == "frame" and self.predict != "learned":
-            raise ValueError("predict_switch 'frame' reads the phase in the learned frame model's forces: "
+        if self.predict_switch in ("frame", "learned-frame") and self.predict != "learned":
+            raise ValueError(f"predict_switch {self.predict_switch!r} reads the learned frame model: "
                              f"it needs predict 'learned', got {self.predict!r}")
         if not 0.0 <= self.servo_lag <= 1e3 * RobotParams().dt:
             raise ValueError(f"servo_lag must lie in [0, {1e3 * RobotParams().dt:g}] ms, got {self.servo_lag!r}")
@@ -188,7 +189,7 @@ and L21 / L22, the samples its models learn from (``WalkingAgent.observe``)."""
 
 VALUE_ROWS = {("predict_switch", "learned"): "L24", ("predict_switch", "ds-duration"): "L25",
               ("predict", "learned"): "L26", ("predict", "constant-acceleration"): "L27",
-              ("predict_switch", "frame"): "L28"}
+              ("predict_switch", "frame"): "L28", ("predict_switch", "learned-frame"): "L29"}
 """Option values that are a deviation row of their own (field, value): row."""
 
 RETIRED = {

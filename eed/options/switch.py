@@ -25,6 +25,14 @@ drops abruptly, not at its rate), and a perfect switch predictor lifts u* + pred
 0/10 to 5/10. Measured: 13/20 at 20 ms after 480 s of samples; the hand-made control, a fixed DS
 duration (L25, nothing learned), walks 13/20 as well (results.md, "Latency: the paper's control
 loop").
+
+Option L29 (``--predict-switch learned-frame``, with ``--predict learned``): the same classifiers
+given, in addition, the leg's state at t + d in the learned frame (option L26; ``AHEAD_FEATURES``):
+the support leg's spring deflections, length and rate in DS; the swing foot's clearance, the swing
+leg's length and rate in SS. At one period of latency the lift-off is what u* misses most (with a
+learned frame and the replica's own lift-off u* walks 13/20 at 25 ms, with L24's 5/20), and the
+springs of the support leg at t + d tell it: with them the classifier catches 91 % of lift-offs
+instead of 76 %, with 5 % false ones instead of 15 % (results.md, "Latency").
 """
 
 from __future__ import annotations
@@ -49,9 +57,27 @@ RIDGE = 1e-2
 """L2 penalty on the standardised weights (keeps the fit finite when the classes separate)."""
 
 
+AHEAD_FEATURES = {DS: ("theta_spr_1_sup_ahead", "theta_spr_2_sup_ahead", "L_sup_ahead", "L_dot_sup_ahead"),
+                  SS: ("clearance_ahead", "L_swg_ahead", "L_dot_swg_ahead")}
+"""Option L29: the classifier's further inputs, read in the learned frame at t + d (L26)."""
+
+
 def features(state: GaitPhase, frame: SensorFrame, previous: SensorFrame | None,
-             robot: RobotParams = RobotParams()) -> np.ndarray:
-    """``FEATURES[state.phase]`` of ``frame`` (changes against ``previous``; 0 without one)."""
+             robot: RobotParams = RobotParams(), ahead: SensorFrame | None = None) -> np.ndarray:
+    """``FEATURES[state.phase]`` of ``frame`` (changes against ``previous``; 0 without one), and with
+    ``ahead`` (the learned frame at t + d, option L29) ``AHEAD_FEATURES[state.phase]`` read in it."""
+    base = _features(state, frame, previous, robot)
+    if ahead is None:
+        return base
+    if state.phase == DS:
+        leg = measure_leg(ahead, state.support, robot)
+        return np.r_[base, leg.theta_spr[0], leg.theta_spr[1], leg.L, leg.L_dot]
+    leg = measure_leg(ahead, state.swing, robot)
+    return np.r_[base, swing_clearance(ahead, state.support, robot), leg.L, leg.L_dot]
+
+
+def _features(state: GaitPhase, frame: SensorFrame, previous: SensorFrame | None,
+              robot: RobotParams = RobotParams()) -> np.ndarray:
     F = np.abs(np.asarray(frame.F_foot, dtype=float))
     F_prev = F if previous is None else np.abs(np.asarray(previous.F_foot, dtype=float))
     if state.phase == DS:
@@ -110,10 +136,12 @@ class SwitchModel:
         return self.probability(phase, z) > 0.5
 
     def predicted_phase(self, state: GaitPhase, frame: SensorFrame, previous: SensorFrame | None,
-                        robot: RobotParams = RobotParams(), gait: GaitParams = GaitParams()) -> GaitPhase:
+                        robot: RobotParams = RobotParams(), gait: GaitParams = GaitParams(),
+                        ahead: SensorFrame | None = None) -> GaitPhase:
         """The phase the next frame will read: the switch of Sec. IV-C1's rule when the classifier
-        says so (roles as the rule swaps them), else ``state``."""
-        if not self.switches(state.phase, features(state, frame, previous, robot)):
+        says so (roles as the rule swaps them), else ``state``. ``ahead``: the learned frame at
+        t + d, for a classifier fitted with it (option L29)."""
+        if not self.switches(state.phase, features(state, frame, previous, robot, ahead)):
             return state
         F = np.abs(np.asarray(frame.F_foot, dtype=float)).copy()
         if state.phase == DS:
@@ -134,39 +162,63 @@ class SwitchModel:
                     for p in (DS, SS) if f"{p}_w" in arrays})
 
 
-def trial_switch_data(log_frame, log_tracked, log_t, robot: RobotParams = RobotParams()) -> dict:
+def trial_switch_data(log_frame, log_tracked, log_t, robot: RobotParams = RobotParams(),
+                      frame_model=None, log_command=None) -> dict:
     """Per phase ``(Z, switched)`` from one trial's log: at every step but the last, the features of
     its frame (and the one before) in the tracked phase, and whether the tracker's phase at the next
-    step differs (a switch read in the next frame)."""
+    step differs (a switch read in the next frame). With a ``frame_model`` (option L29) also the
+    features of its frame at t + d, predicted from the logged commands as the agent does."""
     out = {DS: ([], []), SS: ([], [])}
     frames = [frame_from_vector(v, t) for v, t in zip(log_frame, log_t)]
+    zero = np.zeros(4)
     for k in range(len(frames) - 1):
         state = GaitPhase(DS if log_tracked[k][0] == 0 else SS, int(log_tracked[k][1]))
         nxt = (int(log_tracked[k + 1][0]), int(log_tracked[k + 1][1]))
-        out[state.phase][0].append(features(state, frames[k], frames[k - 1] if k else None, robot))
+        ahead = None
+        if frame_model is not None:
+            c_1 = log_command[k - 1] if k >= 1 else zero
+            c_2 = log_command[k - 2] if k >= 2 else zero
+            ahead = frame_model.predict(state, frames[k], c_1, c_2)
+        out[state.phase][0].append(features(state, frames[k], frames[k - 1] if k else None, robot, ahead))
         out[state.phase][1].append(nxt != (int(log_tracked[k][0]), int(log_tracked[k][1])))
-    return {p: (np.array(z).reshape(-1, 6), np.array(y, dtype=bool)) for p, (z, y) in out.items()}
+    width = {p: len(FEATURES[p]) + (len(AHEAD_FEATURES[p]) if frame_model is not None else 0) for p in out}
+    return {p: (np.array(z).reshape(-1, width[p]), np.array(y, dtype=bool)) for p, (z, y) in out.items()}
 
 
-def switch_data(run, cache: dict) -> dict:
-    """:func:`trial_switch_data` over every saved trial of ``run`` (cached per trial file)."""
+def switch_data(run, cache: dict, frame_model=None) -> dict:
+    """:func:`trial_switch_data` over every saved trial of ``run`` (cached per trial file; with a
+    ``frame_model``, which changes with every fit, not cached)."""
     parts = {DS: [], SS: []}
     for path in run.trial_files():
         key = (path.name, "switch")
-        if key not in cache:
+        if frame_model is not None or key not in cache:
             with np.load(path, allow_pickle=False) as d:
-                cache[key] = (trial_switch_data(d["log_frame"], d["log_tracked"], d["log_t"])
-                              if "log_tracked" in d.files and len(d["log_t"]) > 1 else None)
+                ok = "log_tracked" in d.files and len(d["log_t"]) > 1 and (frame_model is None or "log_command" in d.files)
+                data = (trial_switch_data(d["log_frame"], d["log_tracked"], d["log_t"], frame_model=frame_model,
+                                          log_command=d["log_command"] if frame_model is not None else None)
+                        if ok else None)
+            if frame_model is not None:
+                if data is not None:
+                    for p in parts:
+                        parts[p].append(data[p])
+                continue
+            cache[key] = data
         if cache[key] is not None:
             for p in parts:
                 parts[p].append(cache[key][p])
-    return {p: (np.vstack([z for z, _ in v]) if v else np.zeros((0, 6)),
+    width = {p: len(FEATURES[p]) + (len(AHEAD_FEATURES[p]) if frame_model is not None else 0) for p in parts}
+    return {p: (np.vstack([z for z, _ in v]) if v else np.zeros((0, width[p])),
                 np.concatenate([y for _, y in v]) if v else np.zeros(0, bool)) for p, v in parts.items()}
 
 
 class LearnedSwitch(Wrapper):
     """Adds the switch model to the inner source's own models; the agent reads it
-    (``WalkingAgent.acting_phase``)."""
+    (``WalkingAgent.acting_phase``). ``on_frame`` (option L29): the classifier also reads the inner
+    source's learned frame at t + d (``FRAME``, option L26, fitted first)."""
+
+    def __init__(self, inner, on_frame: bool = False):
+        super().__init__(inner)
+        self.on_frame = on_frame
 
     @property
     def model_kinds(self) -> dict:
@@ -174,7 +226,10 @@ class LearnedSwitch(Wrapper):
 
     def fit_own(self, run, config, cache: dict) -> dict:
         own = self.inner.fit_own(run, config, cache)
-        model = SwitchModel().fit(switch_data(run, cache))
+        frame_model = own.get("FRAME") if self.on_frame else None
+        if self.on_frame and frame_model is None:
+            return own  # no frame model yet: the tracker's phase (the agent's fallback)
+        model = SwitchModel().fit(switch_data(run, cache, frame_model))
         if model.params:
             own[SWITCH] = model
         return own

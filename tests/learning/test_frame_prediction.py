@@ -199,3 +199,49 @@ def test_a_learned_frame_run_fits_saves_and_uses_its_model(tmp_path):
     errors = np.array(errors)
     assert len(errors) > 20
     assert np.mean(errors[:, 0] < errors[:, 1]) > 0.7, "the learned frame is nearer the truth than L19's on most steps"
+
+
+# --- option L29: the learned switch given the learned frame ------------------------------------------
+
+def test_the_switch_features_given_the_learned_frame_add_the_legs_state_at_t_plus_d():
+    from eed.options.switch import AHEAD_FEATURES, FEATURES, features
+    from eed.states import measure_leg
+    from eed.learning.timing import swing_clearance
+
+    rng = np.random.default_rng(0)
+    now, ahead = _frame(rng.normal(size=20) * 0.3), _frame(rng.normal(size=20) * 0.3)
+    for state in (GaitPhase(DS, 0), GaitPhase(DS, 1), GaitPhase(SS, 0), GaitPhase(SS, 1)):
+        base = features(state, now, None)
+        z = features(state, now, None, ahead=ahead)
+        assert len(z) == len(FEATURES[state.phase]) + len(AHEAD_FEATURES[state.phase])
+        np.testing.assert_array_equal(z[:len(base)], base)
+        if state.phase == DS:
+            leg = measure_leg(ahead, state.support)
+            np.testing.assert_allclose(z[len(base):], [*leg.theta_spr, leg.L, leg.L_dot])
+        else:
+            leg = measure_leg(ahead, state.swing)
+            np.testing.assert_allclose(z[len(base):], [swing_clearance(ahead, state.support), leg.L, leg.L_dot])
+
+
+def test_a_switch_on_the_learned_frame_run_fits_both_models_and_reloads(tmp_path):
+    """u* + L26 + L29 at 25 ms: the frame model is fitted first, the classifier on it (its inputs
+    one wider per ahead feature), both saved and reloaded; the option needs the learned frame."""
+    from eed.learning.mbrl import Learner, load_models
+    from eed.learning.rundir import RunDir
+    from eed.options import controls
+    from eed.options.switch import AHEAD_FEATURES, FEATURES, SWITCH, SwitchModel
+
+    with pytest.raises(ValueError, match="predict 'learned'"):
+        LearnConfig(predict_switch="learned-frame", predict="constant-rate", command_latency=25.0)
+    cfg = LearnConfig(control_space="none", predict="learned", predict_switch="learned-frame",
+                      command_latency=25.0, samples_s=30.0, seed=0, max_trial_s=8.0)
+    assert {"L26", "L29"} <= set(cfg.options_in_use())
+    rd = RunDir(tmp_path / "run")
+    source = controls(cfg)
+    learner = Learner(cfg, rd, progress=False, controls=source)
+    while learner.agent.models.get(SWITCH) is None and learner.samples_s < cfg.samples_s:
+        learner.run_one()
+    models = load_models(rd, source)
+    assert isinstance(models.get(FRAME), FrameModel) and isinstance(models.get(SWITCH), SwitchModel)
+    for phase, (mean, _, w) in models[SWITCH].params.items():
+        assert len(mean) == len(FEATURES[phase]) + len(AHEAD_FEATURES[phase]) and len(w) == len(mean) + 1
