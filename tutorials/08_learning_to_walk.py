@@ -283,6 +283,53 @@ for predict_switch in ("none", "learned", "ds-duration"):  # ds-duration: the co
 # (results.md#latency).
 
 # %% [markdown]
+# At 25 ms, one full period (the paper's own loop: a command acts from the next frame), even the
+# fixed DS duration walks 3/20. What u* then lacks is the *state* at the moment its command acts: with
+# the replica's own frame at t + d (and its own phase) it walks 18/20, with the frame extrapolated at
+# constant rates 2/10. Option L26 (`--predict learned`) learns that frame: after every trial, one
+# ridge regression per phase and support leg of the frame at t + d on the frame as read and the two
+# commands still acting, fitted on the run's own logs. Here a short run at 25 ms, and the frame it
+# predicts against the next frame the replica reads:
+
+# %%
+from eed.learning.agent import WalkingAgent
+from eed.learning.starts import reset_kwargs, trial_seed
+from eed.learning.timing import extrapolate
+from eed.observation import frame_vector
+from eed.options.frame import ANGLES, FRAME
+
+d25 = LearnConfig(control_space="none", command_latency=25.0, predict="learned", predict_switch="ds-duration",
+                  samples_s=60.0, target_distance=walk, seed=0)
+with tempfile.TemporaryDirectory() as tmp:
+    learner = Learner(d25, RunDir(tmp), progress=False, controls=controls(d25))
+    learner.run()
+frame_model = learner.agent.models[FRAME]
+env25 = make_env(d25)
+agent25 = WalkingAgent(d25, {FRAME: frame_model}, explore=False, controls=controls(d25))
+start = trial_seed(d25, 10_000)
+frame = env25.reset(seed=start, **reset_kwargs(d25, start))
+agent25.begin_trial(frame, 10_000)
+err_learned, err_constant, guesses = [], [], None
+for _ in range(80):
+    command = agent25.act(frame)
+    if guesses is not None:  # at d = one period, the frame at t + d is the next frame
+        err_learned.append(frame_vector(guesses[0])[ANGLES] - frame_vector(frame)[ANGLES])
+        err_constant.append(frame_vector(guesses[1])[ANGLES] - frame_vector(frame)[ANGLES])
+    guesses = (agent25.acted.step.frame, extrapolate(frame, 0.025))
+    frame = env25.step(command)
+    agent25.observe(frame)
+    if env25.termination(frame) is not None:
+        break
+rms_learned, rms_constant = (float(np.sqrt(np.mean(np.square(e)))) for e in (err_learned, err_constant))
+print(f"angles at t + 25 ms, RMS over {len(err_learned)} steps: learned {rms_learned:.4f} rad, "
+      f"constant rates {rms_constant:.4f} rad")
+assert rms_learned < rms_constant
+# On 20 seeds of 480 s runs, u* from the learned frame with the fixed DS duration walks 9/20 at 25 ms
+# (19/20 at 15 ms, 14/20 at 20 ms), where every hand rule walks at most 3/20; with the replica's own
+# phase the learned frame of one such run walks 17/20. What it still lacks is the lift-off's timing
+# (results.md#latency).
+
+# %% [markdown]
 # ## 6. Watching it live
 #
 # `eed learn --view` starts a viser server on 127.0.0.1:8080 and streams every step: the replica in 3-D,

@@ -32,7 +32,8 @@ the support leg's spring deflections, length and rate in DS; the swing foot's cl
 leg's length and rate in SS. At one period of latency the lift-off is what u* misses most (with a
 learned frame and the replica's own lift-off u* walks 13/20 at 25 ms, with L24's 5/20), and the
 springs of the support leg at t + d tell it: with them the classifier catches 91 % of lift-offs
-instead of 76 %, with 5 % false ones instead of 15 % (results.md, "Latency").
+instead of 73 %, with 5 % false ones instead of 14 % (``papers/kuo2023_eed/scripts/liftoff_features.py``;
+results.md, "Latency").
 """
 
 from __future__ import annotations

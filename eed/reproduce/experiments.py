@@ -183,8 +183,9 @@ one seed walk from the same starts."""
 # at 25 ms; with the replica's lift-off alone 13/20, its touchdown alone 0/20, L24's lift-off 5/20: at
 # one period the lift-off is what is missing. L24's classifier given the support leg's state at t + d
 # from the learned frame (L29) catches 4232 of 4676 lift-offs with 281 false in 5599 DS steps, against
-# 3557 and 833 without (the logs of 3 + 3 runs). Registered before its sweep: u* + L26 + L29 at
-# 25 ms 6-9/10 after 480 s, 3-7/10 after 120 s.
+# 3557 and 833 without (the logs of 3 + 3 runs; scripts/liftoff_features.py, written after the
+# registration, measures 4267 of 4667 with 291 false, 3427 and 736 without). Registered before its
+# sweep: u* + L26 + L29 at 25 ms 6-9/10 after 480 s, 3-7/10 after 120 s.
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _BEST_PRED = {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",

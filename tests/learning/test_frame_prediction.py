@@ -10,6 +10,7 @@ from eed.gait.phases import DS, SS, GaitPhase
 from eed.learning.config import LearnConfig
 from eed.learning.timing import extrapolate, extrapolate_accelerating
 from eed.observation import SensorFrame, frame_from_vector, frame_vector
+from tests.learning.short_runs import learn_until
 from eed.options.frame import (ANGLES, FRAME, MIN_SAMPLES, N_FEATURES, RATES, FrameModel, features, hermite,
                                target, trial_frame_data)
 
@@ -167,19 +168,12 @@ def test_a_learned_frame_run_fits_saves_and_uses_its_model(tmp_path):
     and an agent with it computes u* from its prediction (not L19's frame), which is nearer the
     replica's frame at t + d than L19's on most steps."""
     from eed.learning.agent import WalkingAgent
-    from eed.learning.mbrl import Learner, load_models, make_env
-    from eed.learning.rundir import RunDir
+    from eed.learning.mbrl import make_env
     from eed.learning.starts import reset_kwargs, trial_seed
-    from eed.options import controls
 
     cfg = LearnConfig(control_space="none", predict="learned", predict_switch="ds-duration",
                       command_latency=25.0, samples_s=20.0, seed=0, max_trial_s=8.0)
-    rd = RunDir(tmp_path / "run")
-    source = controls(cfg)
-    learner = Learner(cfg, rd, progress=False, controls=source)
-    while learner.samples_s < cfg.samples_s:
-        learner.run_one()
-    models = load_models(rd, source)
+    models, source = learn_until(cfg, tmp_path / "run", "never fitted: the whole budget")
     assert isinstance(models.get(FRAME), FrameModel) and models[FRAME].lead == 0.025 and models[FRAME].params
     env = make_env(cfg)
     agent = WalkingAgent(cfg, models, explore=False, controls=source)
@@ -226,9 +220,6 @@ def test_the_switch_features_given_the_learned_frame_add_the_legs_state_at_t_plu
 def test_a_switch_on_the_learned_frame_run_fits_both_models_and_reloads(tmp_path):
     """u* + L26 + L29 at 25 ms: the frame model is fitted first, the classifier on it (its inputs
     one wider per ahead feature), both saved and reloaded; the option needs the learned frame."""
-    from eed.learning.mbrl import Learner, load_models
-    from eed.learning.rundir import RunDir
-    from eed.options import controls
     from eed.options.switch import AHEAD_FEATURES, FEATURES, SWITCH, SwitchModel
 
     with pytest.raises(ValueError, match="predict 'learned'"):
@@ -236,12 +227,7 @@ def test_a_switch_on_the_learned_frame_run_fits_both_models_and_reloads(tmp_path
     cfg = LearnConfig(control_space="none", predict="learned", predict_switch="learned-frame",
                       command_latency=25.0, samples_s=30.0, seed=0, max_trial_s=8.0)
     assert {"L26", "L29"} <= set(cfg.options_in_use())
-    rd = RunDir(tmp_path / "run")
-    source = controls(cfg)
-    learner = Learner(cfg, rd, progress=False, controls=source)
-    while learner.agent.models.get(SWITCH) is None and learner.samples_s < cfg.samples_s:
-        learner.run_one()
-    models = load_models(rd, source)
+    models, _ = learn_until(cfg, tmp_path / "run", SWITCH)
     assert isinstance(models.get(FRAME), FrameModel) and isinstance(models.get(SWITCH), SwitchModel)
     for phase, (mean, _, w) in models[SWITCH].params.items():
         assert len(mean) == len(FEATURES[phase]) + len(AHEAD_FEATURES[phase]) and len(w) == len(mean) + 1

@@ -12,6 +12,7 @@ from eed.learning.timing import extrapolate, predicted_phase, swing_clearance
 from eed.observation import SensorFrame, leg_slice
 from eed.params import GaitParams
 from tests import strategies as S
+from tests.learning.short_runs import learn_until
 
 G = GaitParams()
 
@@ -154,19 +155,12 @@ def test_a_learned_switch_run_fits_saves_and_uses_its_classifier(tmp_path):
     saved, reloaded with the run's other models, and an agent with it computes commands for the
     predicted phase (some step's phase differs from the tracker's)."""
     from eed.learning.agent import WalkingAgent
-    from eed.learning.mbrl import Learner, load_models, make_env
-    from eed.learning.rundir import RunDir
+    from eed.learning.mbrl import make_env
     from eed.learning.starts import reset_kwargs, trial_seed
-    from eed.options import controls
 
     cfg = LearnConfig(control_space="none", predict="constant-rate", predict_switch="learned",
                       command_latency=20.0, samples_s=12.0, seed=0, max_trial_s=6.0)
-    rd = RunDir(tmp_path / "run")
-    source = controls(cfg)
-    learner = Learner(cfg, rd, progress=False, controls=source)
-    while learner.agent.models.get(SWITCH) is None and learner.samples_s < cfg.samples_s:
-        learner.run_one()
-    models = load_models(rd, source)
+    models, source = learn_until(cfg, tmp_path / "run", SWITCH)
     assert isinstance(models.get(SWITCH), SwitchModel) and set(models[SWITCH].params) == {DS, SS}
     env = make_env(cfg)
     agent = WalkingAgent(cfg, models, explore=False, controls=source)

@@ -36,8 +36,16 @@ from multiprocessing import Pool
 import mujoco
 import numpy as np
 
+from eed.learning.timing import extrapolate
+from eed.observation import frame_vector
+
 
 FRAME_FIELDS = ("theta_act", "theta_spr", "theta_act_dot", "theta_spr_dot", "theta_T", "theta_T_dot", "F_foot", "extras")
+
+
+FRAME_GROUPS = {"theta_act": slice(0, 4), "theta_spr": slice(4, 8), "theta_T": slice(16, 17),
+                "theta_act_dot": slice(8, 12), "theta_spr_dot": slice(12, 16), "theta_T_dot": slice(17, 18)}
+"""Readings of :func:`eed.observation.frame_vector` whose error --frame-error reports."""
 
 
 def true_frame(env, lead_s: float):
@@ -71,7 +79,7 @@ def true_phase(env, tracker_state, gait, lead_s: float):
 
 
 def walk(job) -> dict:
-    latency, source, seed, extra, ds_oracle, score, frame_source, true_fields, frame_model, switch_run = job
+    latency, source, seed, extra, ds_oracle, score, frame_source, true_fields, frame_model, switch_run, frame_error = job
     if isinstance(score, str):  # a run directory: score its learned switch (L24) instead of L23
         from eed.options.switch import SwitchModel
 
@@ -104,10 +112,14 @@ def walk(job) -> dict:
     env = make_env(cfg)
 
     scores = []  # with --score: (measured, true, L23) at every step
+    errors = []  # with --frame-error: (frame, error of the frame u* is computed from, error of L19's) per step
 
     class Agent(WalkingAgent):
         def acting_frame(self, frame):
             guess = super().acting_frame(frame)
+            if frame_error and (not errors or errors[-1][0] is not frame):  # the frame's error at t + d, and L19's
+                truth = frame_vector(true_frame(env, self.lead))
+                errors.append((frame, frame_vector(guess) - truth, frame_vector(extrapolate(frame, self.lead)) - truth))
             if frame_source == "true":  # the replica's own frame at t + d: a perfect frame predictor
                 truth = true_frame(env, self.lead)
                 return dataclasses.replace(guess, **{f: getattr(truth, f) for f in true_fields})
@@ -153,6 +165,11 @@ def walk(job) -> dict:
                   max_steps=round(cfg.max_trial_s * F_CONTROL), reset_kwargs=reset_kwargs(cfg, s))
     out = {"latency_ms": latency, "phase": source, "frame": (frame_model or frame_source) if frame_source != "true" else ",".join(true_fields), "extra_lead_ms": extra, "ds_oracle": ds_oracle, "seed": seed,
            "success": bool(r.success), "distance_m": round(r.distance_m, 2)}
+    if errors:  # RMS error at t + d of the frame u* was computed from, and of L19's, per group of readings
+        e = np.array([x[1] for x in errors]), np.array([x[2] for x in errors])
+        for name, idx in FRAME_GROUPS.items():
+            out[f"rms_{name}"] = round(float(np.sqrt(np.mean(e[0][:, idx] ** 2))), 4)
+            out[f"rms_{name}_L19"] = round(float(np.sqrt(np.mean(e[1][:, idx] ** 2))), 4)
     if scores:  # how often L23 (or L24) names the phase a command will act in, against the replica's truth
         for sw in (DS, SS):
             rows = [(m, t, p) for m, t, p in scores if m.phase == sw]
@@ -190,10 +207,12 @@ def main() -> None:
     p.add_argument("--switch-model", default=None, metavar="RUN_DIR",
                    help="for --phase model, model-liftoff, model-touchdown: the learned switch of RUN_DIR "
                         "(L24, models/switch.npz) for both switches or one (the other as measured)")
+    p.add_argument("--frame-error", action="store_true",
+                   help="report the RMS error at t + d of the frame u* is computed from, and of L19's")
     p.add_argument("--workers", type=int, default=2)
     a = p.parse_args()
     score = (a.score_model or True) if a.score else False
-    jobs = [(float(d), ph, s, a.extra_lead, a.ds_oracle, score, a.frame, tuple(a.true_fields.split(",")), a.frame_model, a.switch_model) for d in a.latency.split(",") for ph in a.phase.split(",") for s in range(a.seeds)]
+    jobs = [(float(d), ph, s, a.extra_lead, a.ds_oracle, score, a.frame, tuple(a.true_fields.split(",")), a.frame_model, a.switch_model, a.frame_error) for d in a.latency.split(",") for ph in a.phase.split(",") for s in range(a.seeds)]
     rows = []
     with Pool(a.workers) as pool:
         for row in pool.imap(walk, jobs):
@@ -202,7 +221,8 @@ def main() -> None:
     for d in a.latency.split(","):
         for ph in a.phase.split(","):
             cell = [r for r in rows if r["latency_ms"] == float(d) and r["phase"] == ph]
-            print(json.dumps({"latency_ms": float(d), "phase": ph, "frame": (a.frame_model or a.frame) if a.frame != "true" else a.true_fields, "extra_lead_ms": a.extra_lead, "ds_oracle": a.ds_oracle, "walks": sum(r["success"] for r in cell),
+            rms = {k: round(float(np.sqrt(np.mean([r[k] ** 2 for r in cell]))), 4) for k in cell[0] if k.startswith("rms_")}
+            print(json.dumps({**rms, "latency_ms": float(d), "phase": ph, "frame": (a.frame_model or a.frame) if a.frame != "true" else a.true_fields, "extra_lead_ms": a.extra_lead, "ds_oracle": a.ds_oracle, "walks": sum(r["success"] for r in cell),
                               "of": len(cell), "mean_distance_m": round(float(np.mean([r["distance_m"] for r in cell])), 2)}))
 
 
