@@ -146,8 +146,12 @@ def walk(job) -> dict:
                     return switch_model.predicted_phase(state, frame, previous, self.robot, self.gait)
                 return predicted_phase(state, frame, previous, self.lead, self.robot, self.gait,
                                        ahead=self.acting_frame(frame))
-            if source.startswith("model"):  # a run's learned switch (L24), for both switches or one
-                guess = switch_model.predicted_phase(state, frame, previous, self.robot, self.gait)
+            if source.startswith("model"):  # a run's learned switch (L24, or L29 on the frame at t + d)
+                from eed.options.switch import FEATURES
+
+                on_frame = len(switch_model.params[state.phase][0]) > len(FEATURES[state.phase])
+                guess = switch_model.predicted_phase(state, frame, previous, self.robot, self.gait,
+                                                     self.acting_frame(frame) if on_frame else None)
                 keep = {"model": (DS, SS), "model-liftoff": (DS,), "model-touchdown": (SS,)}[source]
                 return guess if state.phase in keep else state
             guess = predicted_phase(state, frame, previous, self.lead, self.robot, self.gait)
