@@ -291,7 +291,10 @@ def command_arrival(sensor_records: list[dict], period: float = RobotParams().dt
 
 LATENCY_REGIMES = ((5.0, "u* alone walks (up to ~5 ms)"),
                    (15.0, "u* needs a prediction of the state when its command acts (10-15 ms)"),
-                   (math.inf, "beyond a hand predictor: a learned model is needed (20 ms and more)"))
+                   (20.0, "beyond a constant-rate predictor: the phase switches must be anticipated "
+                          "(~20 ms: a fixed DS duration or a learned switch, L24 / L25)"),
+                   (math.inf, "beyond every hand rule measured: u* needs a learned model of the state when "
+                              "its command acts (L26) and the lift-off's timing (25 ms, one period, and more)"))
 """(upper bound in ms, condition) of a command latency on the replica (papers/kuo2023_eed/results.md#latency)."""
 
 
