@@ -340,3 +340,45 @@ def test_the_loop_does_not_wait_for_a_plan_slowed_past_the_next_frame(monkeypatc
     assert late_steps and max(late_steps) < 0.035 and misses_bg < max(1, misses_fg // 2), sorted(lat_bg)[-5:]
     assert late_bg >= slowed_bg and sum(log_bg["plan_late"]) == late_bg
     assert sum(1 for s in log_bg["source"] if s == 0) > 10  # most steps still use their plan
+
+
+def test_a_learned_frame_agent_sees_the_same_latency_on_the_emulated_robot():
+    """Option L26 under a 25 ms servo-side latency: the emulated robot (wire format, safety layer,
+    the replica with the same command latency) and the replica directly get the same commands step
+    for step from an agent with a frame model; and the model is in use (the commands differ from
+    L19's)."""
+    trial = pytest.importorskip("eed.learning.trial")
+    from eed.learning.agent import WalkingAgent
+    from eed.learning.config import LearnConfig
+    from eed.learning.mbrl import make_env
+    from eed.options import controls
+    from eed.options.frame import FRAME, N_FEATURES, FrameModel
+
+    from hardware.emulator import EmulatorParams, SimReplica
+
+    rng = np.random.default_rng(0)
+    keys = [f"{p}{leg}" for p in ("ds", "ss") for leg in (0, 1)]
+    model = FrameModel(0.025, {k: (np.zeros(N_FEATURES), np.ones(N_FEATURES), rng.normal(size=(N_FEATURES, 18)) * 1e-4)
+                               for k in keys})
+    config = LearnConfig(control_space="none", predict="learned", predict_switch="ds-duration", command_latency=25.0,
+                         samples_s=2.0, target_distance=8.23)
+
+    def walk(env, models):
+        agent = WalkingAgent(config, models, explore=False, controls=controls(config))
+        return trial.run_trial(env, agent, trial=0, seed=0, target_distance=8.23, max_steps=40)
+
+    direct = walk(make_env(config), {FRAME: model})
+    ideal = EmulatorParams(encoder_bits=48, velocity_noise=0.0, imu_pitch_noise=0.0, imu_rate_noise=0.0,
+                           imu_yaw_noise=0.0, force_noise=0.0)
+    env = HardwareEnv(SafeRobot(InProcessRobot(Emulator(SimReplica(command_latency=25.0), params=ideal, seed=0))))
+    wired = walk(env, {FRAME: model})
+    # the robot judges "back" from the support-leg CoM estimate (Table I), which dips at this
+    # start's first lift-off under 25 ms (on the replica with L19: -0.63 m/s while the true hip moves
+    # forward at +0.29 m/s) and reaches -0.75 m/s here: the wired trial ends after 6 steps; until
+    # then the two agree
+    n = min(wired.steps, direct.steps)
+    assert n >= 5
+    np.testing.assert_allclose(np.asarray(wired.log["command"][:n]), np.asarray(direct.log["command"][:n]), atol=1e-6)
+    plain = walk(make_env(config), {})  # no model: L19's frame
+    m = min(n, plain.steps)
+    assert not np.allclose(np.asarray(plain.log["command"][:m]), np.asarray(direct.log["command"][:m]), atol=1e-3)
