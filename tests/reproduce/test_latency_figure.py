@@ -29,3 +29,14 @@ def test_rates_are_grouped_by_method_and_latency():
     assert set(table) == {"nopmpc", "predictor"} and table["nopmpc"][15.0] == {120.0: (1, 2)}
     names = {v.name for v in ex.LATENCY.variants}
     assert len(names) == len(ex.LATENCY_METHODS) * len(ex.LATENCIES_MS)
+
+
+def test_every_registered_latency_method_builds_a_valid_config_and_control_source():
+    """A method registered before its sweep must name options that exist (a typo or a missing
+    option would fail only when its sweep starts)."""
+    from eed.learning.config import LearnConfig
+    from eed.options import controls
+
+    for v in ex.LATENCY.variants:
+        cfg = LearnConfig(**v.overrides)
+        assert controls(cfg) is not None, v.name
