@@ -182,10 +182,12 @@ OPTIONS = (("L8", "plan_phases"), ("L11", "explore_noise"), ("L14", "ds_lookahea
            ("L21", "transitions"), ("L22", "servo_lag"),
            ("L23", "predict_switch"))
 """The options beyond the paper (deviation row, field): each is a control source in ``eed/options``,
-but those the agent reads itself: L19, the frame a step is measured from
-(``WalkingAgent.acting_frame``), L23 / L24, the phase a command is computed for
-(``WalkingAgent.acting_phase``; L24's classifier is fitted by :class:`eed.options.switch.LearnedSwitch`),
-and L21 / L22, the samples its models learn from (``WalkingAgent.observe``)."""
+but those the agent reads itself: L19 / L26 / L27, the frame a step is measured from
+(``WalkingAgent.acting_frame``; L26's model is fitted by :class:`eed.options.frame.LearnedFrame`),
+L23-L25 / L28 / L29, the phase a command is computed for (``WalkingAgent.acting_phase``; L24's and
+L29's classifiers are fitted by :class:`eed.options.switch.LearnedSwitch`), and L21 / L22, the
+samples its models learn from (``WalkingAgent.observe``). ``VALUE_ROWS`` names the values with a
+row of their own."""
 
 VALUE_ROWS = {("predict_switch", "learned"): "L24", ("predict_switch", "ds-duration"): "L25",
               ("predict", "learned"): "L26", ("predict", "constant-acceleration"): "L27",
