@@ -88,15 +88,22 @@ def _key(tracked) -> str:
     return f"{'ds' if int(tracked[0]) == 0 else 'ss'}{int(tracked[1])}"
 
 
+def commands_acting(log_command, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The commands sent one and two steps before step ``k`` of a trial log (zeros before the
+    first: at rest), as the agent keeps them (``WalkingAgent._sent``)."""
+    zero = np.zeros(4)
+    return (np.asarray(log_command[k - 1], dtype=float) if k >= 1 else zero,
+            np.asarray(log_command[k - 2], dtype=float) if k >= 2 else zero)
+
+
 def trial_frame_data(log_frame, log_command, log_tracked, lead: float, T: float) -> dict:
     """Per phase and support leg ``(X, Y)`` from one trial's log: at every step but the last, the
     features of its frame and commands, and the label from the next frame."""
     out: dict[str, tuple[list, list]] = {}
     F, C = np.asarray(log_frame, dtype=float), np.asarray(log_command, dtype=float)
-    zero = np.zeros(4)
     for k in range(len(F) - 1):
         X, Y = out.setdefault(_key(log_tracked[k]), ([], []))
-        X.append(features(F[k], C[k - 1] if k >= 1 else zero, C[k - 2] if k >= 2 else zero))
+        X.append(features(F[k], *commands_acting(C, k)))
         Y.append(target(F[k], F[k + 1], lead, T))
     return {k: (np.array(x), np.array(y)) for k, (x, y) in out.items()}
 

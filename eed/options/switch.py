@@ -42,6 +42,7 @@ import numpy as np
 
 from eed.gait.phases import DS, SS, GaitPhase, transition
 from eed.learning.timing import swing_clearance
+from eed.options.frame import commands_acting
 from eed.observation import SensorFrame, frame_from_vector
 from eed.options import Wrapper
 from eed.params import GaitParams, RobotParams
@@ -171,44 +172,47 @@ def trial_switch_data(log_frame, log_tracked, log_t, robot: RobotParams = RobotP
     features of its frame at t + d, predicted from the logged commands as the agent does."""
     out = {DS: ([], []), SS: ([], [])}
     frames = [frame_from_vector(v, t) for v, t in zip(log_frame, log_t)]
-    zero = np.zeros(4)
     for k in range(len(frames) - 1):
         state = GaitPhase(DS if log_tracked[k][0] == 0 else SS, int(log_tracked[k][1]))
         nxt = (int(log_tracked[k + 1][0]), int(log_tracked[k + 1][1]))
-        ahead = None
-        if frame_model is not None:
-            c_1 = log_command[k - 1] if k >= 1 else zero
-            c_2 = log_command[k - 2] if k >= 2 else zero
-            ahead = frame_model.predict(state, frames[k], c_1, c_2)
+        ahead = None if frame_model is None else frame_model.predict(state, frames[k], *commands_acting(log_command, k))
         out[state.phase][0].append(features(state, frames[k], frames[k - 1] if k else None, robot, ahead))
         out[state.phase][1].append(nxt != (int(log_tracked[k][0]), int(log_tracked[k][1])))
-    width = {p: len(FEATURES[p]) + (len(AHEAD_FEATURES[p]) if frame_model is not None else 0) for p in out}
-    return {p: (np.array(z).reshape(-1, width[p]), np.array(y, dtype=bool)) for p, (z, y) in out.items()}
+    return {p: (np.array(z).reshape(-1, _width(p, frame_model)), np.array(y, dtype=bool)) for p, (z, y) in out.items()}
+
+
+def _width(phase: str, frame_model) -> int:
+    """The classifier's number of inputs in ``phase`` (L29's ahead features with a frame model)."""
+    return len(FEATURES[phase]) + (len(AHEAD_FEATURES[phase]) if frame_model is not None else 0)
 
 
 def switch_data(run, cache: dict, frame_model=None) -> dict:
     """:func:`trial_switch_data` over every saved trial of ``run`` (cached per trial file; with a
     ``frame_model``, which changes with every fit, not cached)."""
+    def load(path):
+        with np.load(path, allow_pickle=False) as d:
+            if "log_tracked" not in d.files or len(d["log_t"]) < 2:
+                return None
+            if frame_model is None:
+                return trial_switch_data(d["log_frame"], d["log_tracked"], d["log_t"])
+            if "log_command" not in d.files:
+                return None
+            return trial_switch_data(d["log_frame"], d["log_tracked"], d["log_t"], frame_model=frame_model,
+                                     log_command=d["log_command"])
+
     parts = {DS: [], SS: []}
     for path in run.trial_files():
-        key = (path.name, "switch")
-        if frame_model is not None or key not in cache:
-            with np.load(path, allow_pickle=False) as d:
-                ok = "log_tracked" in d.files and len(d["log_t"]) > 1 and (frame_model is None or "log_command" in d.files)
-                data = (trial_switch_data(d["log_frame"], d["log_tracked"], d["log_t"], frame_model=frame_model,
-                                          log_command=d["log_command"] if frame_model is not None else None)
-                        if ok else None)
-            if frame_model is not None:
-                if data is not None:
-                    for p in parts:
-                        parts[p].append(data[p])
-                continue
-            cache[key] = data
-        if cache[key] is not None:
+        if frame_model is not None:
+            data = load(path)
+        else:
+            key = (path.name, "switch")
+            if key not in cache:
+                cache[key] = load(path)
+            data = cache[key]
+        if data is not None:
             for p in parts:
-                parts[p].append(cache[key][p])
-    width = {p: len(FEATURES[p]) + (len(AHEAD_FEATURES[p]) if frame_model is not None else 0) for p in parts}
-    return {p: (np.vstack([z for z, _ in v]) if v else np.zeros((0, width[p])),
+                parts[p].append(data[p])
+    return {p: (np.vstack([z for z, _ in v]) if v else np.zeros((0, _width(p, frame_model))),
                 np.concatenate([y for _, y in v]) if v else np.zeros(0, bool)) for p, v in parts.items()}
 
 

@@ -188,6 +188,8 @@ one seed walk from the same starts."""
 # sweep: u* + L26 + L29 at 25 ms 6-9/10 after 480 s, 3-7/10 after 120 s.
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
+_LFRAME = {"control_space": "none", "predict": "learned"}
+"""u* from the learned frame (L26), nothing planned."""
 _BEST_PRED = {"ds_lookahead": 16, "plan_phases": "ds", "explore_noise": 0.5, "predict": "constant-rate",
               "explore_width": 0.25}
 """The option set that walks 20/20 at 0 ms (L14 H_L = 16, L8 ds, L11 0.5) + L19, L20."""
@@ -222,15 +224,15 @@ LATENCY_METHODS = (
     ("best-pred-lsw", "Ours with the 0 ms best option set + L19, L20, L24 (learned phase switch)",
      {**_BEST_PRED, "predict_switch": "learned"}),
     ("lframe-dsd", "u* + learned frame predictor + a fixed DS duration (L26, L25; the frame's dynamics learned)",
-     {"control_space": "none", "predict": "learned", "predict_switch": "ds-duration"}),
+     {**_LFRAME, "predict_switch": "ds-duration"}),
     ("lframe-lsw", "u* + learned frame predictor + learned phase switch (L26, L24)",
-     {"control_space": "none", "predict": "learned", "predict_switch": "learned"}),
+     {**_LFRAME, "predict_switch": "learned"}),
     ("accel-dsd", "u* + frame at constant acceleration + a fixed DS duration (L27, L25; nothing learned)",
      {"control_space": "none", "predict": "constant-acceleration", "predict_switch": "ds-duration"}),
     ("lframe-fsw", "u* + learned frame predictor, the phase read in its predicted foot forces (L26, L28)",
-     {"control_space": "none", "predict": "learned", "predict_switch": "frame"}),
+     {**_LFRAME, "predict_switch": "frame"}),
     ("lframe-lfsw", "u* + learned frame predictor + learned phase switch given the learned frame (L26, L29)",
-     {"control_space": "none", "predict": "learned", "predict_switch": "learned-frame"}),
+     {**_LFRAME, "predict_switch": "learned-frame"}),
     ("best-lframe-dsd", "Ours with the 0 ms best option set + L20, L26, L25 (learned frame, fixed DS duration)",
      {**_BEST_PRED, "predict": "learned", "predict_switch": "ds-duration"}),
 )
