@@ -287,8 +287,10 @@ class WalkingAgent:
         until it is fitted), or with ``"ds-duration"`` lift-off from the second DS step on and L23's
         touchdown (option L25, nothing learned), with ``"frame"`` the phase the switching rule reads in
         the foot forces the learned frame model predicts for that moment (option L28), with
-        ``"learned-frame"`` L24's classifier also given the learned frame at t + d (option L29). The tracker
-        itself follows the measured forces."""
+        ``"learned-frame"`` L24's classifier also given the learned frame at t + d (option L29), with
+        ``"learned-liftoff"`` L24's lift-off (the model's own threshold, 0.15) and L23's touchdown read
+        in the frame the command is computed from (option L30). The tracker itself follows the
+        measured forces."""
         how = self.config.predict_switch
         if how == "none" or self.lead == 0.0:
             return self.tracker.state
@@ -305,6 +307,11 @@ class WalkingAgent:
             ahead = self.acting_frame(frame) if how == "learned-frame" else None
             return model.predicted_phase(self.tracker.state, frame, previous, self.robot, self.gait, ahead)
         state = self.tracker.state
+        if how == "learned-liftoff":  # Deviation: L30 (option) -- a late lift-off costs more than an early one
+            model = self.models.get("SWITCH")
+            if state.phase == DS:
+                return state if model is None else model.predicted_phase(state, frame, previous, self.robot, self.gait)
+            return predicted_phase(state, frame, previous, self.lead, self.robot, self.gait, ahead=self.acting_frame(frame))
         if how == "ds-duration" and state.phase == DS:  # Deviation: L25 (option) -- DS lasts 1-3 steps
             return GaitPhase(SS, state.swing) if self.tracker.steps_in_phase >= 1 else state
         # Deviation: L23 (option) -- the phase switch predicted to the moment the command acts

@@ -34,6 +34,16 @@ learned frame and the replica's own lift-off u* walks 13/20 at 25 ms, with L24's
 springs of the support leg at t + d tell it: with them the classifier catches 91 % of lift-offs
 instead of 73 %, with 5 % false ones instead of 14 % (``papers/kuo2023_eed/scripts/liftoff_features.py``;
 results.md, "Latency").
+
+Option L30 (``--predict-switch learned-liftoff``): L24's lift-off classifier, read with a threshold
+set by what each error costs, and the touchdown by L23's rule read in the agent's frame at t + d
+(with ``--predict learned``, option L26's). At one period of latency a lift-off met one period late
+makes the kick go on in the air, and u* falls on every start; one met one period early costs little
+(with the learned frame, the replica's own phase walks 17/20, its lift-off always one period late
+0/20, always one period early 14/20; ``switch_oracle.py --phase true,true-early``). The decision
+that minimises the expected cost of the two errors switches when ``P(lift-off) > c_early / (c_early
++ c_late)``: with the costs counted as those walks lost (3 and 17 of 17), ``LIFTOFF_THRESHOLD`` =
+3 / 20 = 0.15 (L24 switches at one half).
 """
 
 from __future__ import annotations
@@ -57,6 +67,12 @@ MIN_EVENTS = 5
 """Switches (and as many non-switches) needed in a phase's data before its classifier is fitted."""
 RIDGE = 1e-2
 """L2 penalty on the standardised weights (keeps the fit finite when the classes separate)."""
+
+
+LIFTOFF_THRESHOLD = 3.0 / (3.0 + 17.0)
+"""Option L30: P(lift-off) above which a command is computed for SS, c_early / (c_early + c_late)
+with the costs of a lift-off met one period early and late counted as the walks each loses at 25 ms
+(3 and 17 of 17; the module docstring)."""
 
 
 AHEAD_FEATURES = {DS: ("theta_spr_1_sup_ahead", "theta_spr_2_sup_ahead", "L_sup_ahead", "L_dot_sup_ahead"),
@@ -112,10 +128,15 @@ def _fit_logistic(Z: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray,
 
 
 class SwitchModel:
-    """One logistic classifier per phase of "the next frame reads a phase switch"."""
+    """One logistic classifier per phase of "the next frame reads a phase switch". A switch is
+    predicted above one half, a lift-off above ``liftoff_threshold`` (option L30: 0.15)."""
 
-    def __init__(self, params: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None):
+    def __init__(self, params: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None,
+                 liftoff_threshold: float = 0.5):
+        if not 0.0 < liftoff_threshold < 1.0:
+            raise ValueError(f"liftoff_threshold must lie in (0, 1), got {liftoff_threshold!r}")
         self.params = dict(params or {})
+        self.liftoff_threshold = float(liftoff_threshold)
 
     def fit(self, data: dict[str, tuple[np.ndarray, np.ndarray]]) -> "SwitchModel":
         """``data[phase] = (Z (n, 6), switched (n,))``; a phase with fewer than MIN_EVENTS of either
@@ -135,7 +156,7 @@ class SwitchModel:
         return float(1.0 / (1.0 + np.exp(-np.clip(a, -50, 50))))
 
     def switches(self, phase: str, z) -> bool:
-        return self.probability(phase, z) > 0.5
+        return self.probability(phase, z) > (self.liftoff_threshold if phase == DS else 0.5)
 
     def predicted_phase(self, state: GaitPhase, frame: SensorFrame, previous: SensorFrame | None,
                         robot: RobotParams = RobotParams(), gait: GaitParams = GaitParams(),
@@ -153,7 +174,7 @@ class SwitchModel:
         return transition(state, F, gait)[0]
 
     def to_dict(self) -> dict[str, np.ndarray]:
-        out = {}
+        out = {"liftoff_threshold": np.array(self.liftoff_threshold)}
         for phase, (mean, scale, w) in self.params.items():
             out.update({f"{phase}_mean": mean, f"{phase}_scale": scale, f"{phase}_w": w})
         return out
@@ -161,7 +182,8 @@ class SwitchModel:
     @classmethod
     def from_dict(cls, arrays) -> "SwitchModel":
         return cls({p: (np.asarray(arrays[f"{p}_mean"]), np.asarray(arrays[f"{p}_scale"]), np.asarray(arrays[f"{p}_w"]))
-                    for p in (DS, SS) if f"{p}_w" in arrays})
+                    for p in (DS, SS) if f"{p}_w" in arrays},
+                   float(arrays["liftoff_threshold"]) if "liftoff_threshold" in arrays else 0.5)
 
 
 def trial_switch_data(log_frame, log_tracked, log_t, robot: RobotParams = RobotParams(),
@@ -219,11 +241,13 @@ def switch_data(run, cache: dict, frame_model=None) -> dict:
 class LearnedSwitch(Wrapper):
     """Adds the switch model to the inner source's own models; the agent reads it
     (``WalkingAgent.acting_phase``). ``on_frame`` (option L29): the classifier also reads the inner
-    source's learned frame at t + d (``FRAME``, option L26, fitted first)."""
+    source's learned frame at t + d (``FRAME``, option L26, fitted first). ``liftoff_threshold``
+    (option L30): P(lift-off) above which the model predicts one."""
 
-    def __init__(self, inner, on_frame: bool = False):
+    def __init__(self, inner, on_frame: bool = False, liftoff_threshold: float = 0.5):
         super().__init__(inner)
         self.on_frame = on_frame
+        self.liftoff_threshold = liftoff_threshold
 
     @property
     def model_kinds(self) -> dict:
@@ -234,7 +258,7 @@ class LearnedSwitch(Wrapper):
         frame_model = own.get("FRAME") if self.on_frame else None
         if self.on_frame and frame_model is None:
             return own  # no frame model yet: the tracker's phase (the agent's fallback)
-        model = SwitchModel().fit(switch_data(run, cache, frame_model))
+        model = SwitchModel(liftoff_threshold=self.liftoff_threshold).fit(switch_data(run, cache, frame_model))
         if model.params:
             own[SWITCH] = model
         return own

@@ -186,6 +186,13 @@ one seed walk from the same starts."""
 # 3557 and 833 without (the logs of 3 + 3 runs; scripts/liftoff_features.py, written after the
 # registration, measures 4267 of 4667 with 291 false, 3427 and 736 without). Registered before its
 # sweep: u* + L26 + L29 at 25 ms 6-9/10 after 480 s, 3-7/10 after 120 s.
+# L24's lift-off read at P > 0.15, L23's touchdown in the learned frame (L30), registered before its
+# sweep. Measured first (switch_oracle.py, closing-evaluation starts of seeds 0-19, 25 ms, the
+# learned frame of one 480 s run): the replica's own phase 17/20, its lift-off always one period
+# early 14/20, always one period late 0/20, whence the threshold 3 / (3 + 17). With the frame and
+# L24 models of the 480 s runs of u* + L26 + L24 (seeds 0-3), this decision walks 11, 14, 19, 15 of
+# 20 (at one half 1, 13, 1, 11). Expected, u* + L26 + L30, seeds 0-19: at 25 ms 10-16/20 after
+# 480 s, 4-12/20 after 120 s; at 20 ms 12-18/20 after 480 s; at 15 ms 16-20/20 after 120 s.
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _LFRAME = {"control_space": "none", "predict": "learned"}
@@ -233,6 +240,8 @@ LATENCY_METHODS = (
      {**_LFRAME, "predict_switch": "frame"}),
     ("lframe-lfsw", "u* + learned frame predictor + learned phase switch given the learned frame (L26, L29)",
      {**_LFRAME, "predict_switch": "learned-frame"}),
+    ("lframe-clo", "u* + learned frame predictor + learned lift-off at P > 0.15 (L26, L30)",
+     {**_LFRAME, "predict_switch": "learned-liftoff"}),
     ("best-lframe-dsd", "Ours with the 0 ms best option set + L20, L26, L25 (learned frame, fixed DS duration)",
      {**_BEST_PRED, "predict": "learned", "predict_switch": "ds-duration"}),
 )
