@@ -289,8 +289,9 @@ class WalkingAgent:
         the foot forces the learned frame model predicts for that moment (option L28), with
         ``"learned-frame"`` L24's classifier also given the learned frame at t + d (option L29), with
         ``"learned-liftoff"`` L24's lift-off (the model's own threshold, 0.15) and L23's touchdown read
-        in the frame the command is computed from (option L30). The tracker itself follows the
-        measured forces."""
+        in the frame the command is computed from (option L30), with ``"learned-liftoff-eval"`` as
+        ``"learned"`` in the learning trials and as L30 in the evaluations (option L31). The tracker
+        itself follows the measured forces."""
         how = self.config.predict_switch
         if how == "none" or self.lead == 0.0:
             return self.tracker.state
@@ -299,6 +300,8 @@ class WalkingAgent:
             model = self.models.get("FRAME")
             return (self.tracker.state if model is None else
                     model.predicted_phase(self.tracker.state, frame, *self._sent, self.gait))
+        if how == "learned-liftoff-eval":  # Deviation: L31 (option) -- learning trials as L24, evaluations as L30
+            how = "learned" if self.explore else "learned-liftoff"
         if how in ("learned", "learned-frame"):  # Deviation: L24 (option) -- the next frame's phase, learned
             model = self.models.get("SWITCH")
             if model is None:
@@ -310,7 +313,8 @@ class WalkingAgent:
         if how == "learned-liftoff":  # Deviation: L30 (option) -- a late lift-off costs more than an early one
             model = self.models.get("SWITCH")
             if state.phase == DS:
-                return state if model is None else model.predicted_phase(state, frame, previous, self.robot, self.gait)
+                return state if model is None else model.predicted_phase(
+                    state, frame, previous, self.robot, self.gait, liftoff_threshold=model.LIFTOFF_THRESHOLD)
             return predicted_phase(state, frame, previous, self.lead, self.robot, self.gait, ahead=self.acting_frame(frame))
         if how == "ds-duration" and state.phase == DS:  # Deviation: L25 (option) -- DS lasts 1-3 steps
             return GaitPhase(SS, state.swing) if self.tracker.steps_in_phase >= 1 else state

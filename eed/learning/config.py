@@ -19,7 +19,7 @@ PLAN_PHASES = ("both", "ss", "ds")
 PREDICTORS = ("none", "constant-rate", "learned", "constant-acceleration")
 TRANSITIONS = ("at-action", "in-flight")
 SWITCH_PREDICTORS = ("none", "constant-rate", "learned", "ds-duration", "frame", "learned-frame",
-                     "learned-liftoff")
+                     "learned-liftoff", "learned-liftoff-eval")
 TERRAINS = ("flat", "rough10", "rough15")
 
 
@@ -95,7 +95,9 @@ class LearnConfig:
         "predict 'learned'); 'learned-frame': as 'learned', the classifier also given the leg's state at "
         "t + d in the learned frame (option L29; needs predict 'learned'); 'learned-liftoff': lift-off by "
         "L24's classifier when its probability exceeds 0.15 (a lift-off met late costs more than one met "
-        "early), touchdown as L23 read in the frame at t + d the agent computes u* from (option L30)")
+        "early), touchdown as L23 read in the frame at t + d the agent computes u* from (option L30); "
+        "'learned-liftoff-eval': the learning trials as 'learned', the evaluations as 'learned-liftoff' "
+        "(option L31)")
     servo_lag: float = param(
         0.0, "tau", "ms",
         "0 = the paper; > 0: the at-action samples (L18) and the plan's start are taken d + tau after "
@@ -187,15 +189,15 @@ OPTIONS = (("L8", "plan_phases"), ("L11", "explore_noise"), ("L14", "ds_lookahea
 """The options beyond the paper (deviation row, field): each is a control source in ``eed/options``,
 but those the agent reads itself: L19 / L26 / L27, the frame a step is measured from
 (``WalkingAgent.acting_frame``; L26's model is fitted by :class:`eed.options.frame.LearnedFrame`),
-L23-L25 / L28-L30, the phase a command is computed for (``WalkingAgent.acting_phase``; L24's and
-L29's / L30's classifiers are fitted by :class:`eed.options.switch.LearnedSwitch`), and L21 / L22, the
+L23-L25 / L28-L31, the phase a command is computed for (``WalkingAgent.acting_phase``; L24's and
+L29's / L30's / L31's classifiers are fitted by :class:`eed.options.switch.LearnedSwitch`), and L21 / L22, the
 samples its models learn from (``WalkingAgent.observe``). ``VALUE_ROWS`` names the values with a
 row of their own."""
 
 VALUE_ROWS = {("predict_switch", "learned"): "L24", ("predict_switch", "ds-duration"): "L25",
               ("predict", "learned"): "L26", ("predict", "constant-acceleration"): "L27",
               ("predict_switch", "frame"): "L28", ("predict_switch", "learned-frame"): "L29",
-              ("predict_switch", "learned-liftoff"): "L30"}
+              ("predict_switch", "learned-liftoff"): "L30", ("predict_switch", "learned-liftoff-eval"): "L31"}
 """Option values that are a deviation row of their own (field, value): row."""
 
 RETIRED = {

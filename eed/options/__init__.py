@@ -21,6 +21,7 @@ what it measured). :func:`controls` builds the control source of a config, in th
 | L28 | the phase read in the learned frame model's predicted foot forces at t + d | :mod:`eed.options.frame` | ``predict_switch = "frame"`` |
 | L29 | L24's classifier also given the leg's state at t + d in the learned frame (L26) | :mod:`eed.options.switch` | ``predict_switch = "learned-frame"`` |
 | L30 | L24's lift-off at P > 0.15 (a late lift-off costs more than an early one), L23's touchdown in the agent's frame at t + d | :mod:`eed.options.switch` | ``predict_switch = "learned-liftoff"`` |
+| L31 | the learning trials as L24, the evaluations as L30 | :mod:`eed.options.switch` | ``predict_switch = "learned-liftoff-eval"`` |
 
 The paper path (``eed/learning``, ``eed/gait``, ``eed/planner``, ``eed/model``) imports none of
 these (``tests/test_architecture.py``).
@@ -61,14 +62,14 @@ def controls(config: LearnConfig) -> ControlSource:
     from eed.options.phases import PlannedPhases
 
     from eed.options.frame import LearnedFrame
-    from eed.options.switch import LIFTOFF_THRESHOLD, LearnedSwitch
+    from eed.options.switch import LearnedSwitch
 
     source = paper_controls(config.control_space)
     if config.predict == "learned":
         source = LearnedFrame(source)
-    if config.predict_switch in ("learned", "learned-frame", "learned-liftoff"):  # after the frame model (L29 reads it)
-        source = LearnedSwitch(source, on_frame=config.predict_switch == "learned-frame",
-                               liftoff_threshold=LIFTOFF_THRESHOLD if config.predict_switch == "learned-liftoff" else 0.5)
+    if config.predict_switch in ("learned", "learned-frame", "learned-liftoff", "learned-liftoff-eval"):
+        # fitted after the frame model (L29 reads it)
+        source = LearnedSwitch(source, on_frame=config.predict_switch == "learned-frame")
     if config.control_space == "none":  # nothing is planned: only the ablation of u* applies
         return KickOffset(source, config.ustar_kick_offset) if config.ustar_kick_offset else source
     if config.explore_width != 1.0:

@@ -44,6 +44,15 @@ makes the kick go on in the air, and u* falls on every start; one met one period
 that minimises the expected cost of the two errors switches when ``P(lift-off) > c_early / (c_early
 + c_late)``: with the costs counted as those walks lost (3 and 17 of 17), ``LIFTOFF_THRESHOLD`` =
 3 / 20 = 0.15 (L24 switches at one half).
+
+Option L31 (``--predict-switch learned-liftoff-eval``): the learning trials as L24, the evaluations
+as L30. Under L30 the swing often goes out before the rear foot unloads, and a swing unloads it: the
+classifier, fitted on those trials, learns lift-offs the agent itself made, not the ones the kick
+makes (in the last trials of L30's runs 37 % of the DS phases got no kick at all, against 16 %
+under L24), and its evaluations walk 8/20. L24's classifiers, fitted on trials that kick until a
+lift-off is likely, walk 70-95 % of 20 starts each when read as L30 (results.md, "Latency"). So the
+learning trials read the lift-off at one half (their data show the kick's own lift-off), and the
+walks that count, at the cost-minimising threshold.
 """
 
 from __future__ import annotations
@@ -129,14 +138,14 @@ def _fit_logistic(Z: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray,
 
 class SwitchModel:
     """One logistic classifier per phase of "the next frame reads a phase switch". A switch is
-    predicted above one half, a lift-off above ``liftoff_threshold`` (option L30: 0.15)."""
+    predicted above one half, a lift-off above the ``liftoff_threshold`` its reader asks for
+    (option L30: ``LIFTOFF_THRESHOLD``)."""
 
-    def __init__(self, params: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None,
-                 liftoff_threshold: float = 0.5):
-        if not 0.0 < liftoff_threshold < 1.0:
-            raise ValueError(f"liftoff_threshold must lie in (0, 1), got {liftoff_threshold!r}")
+    LIFTOFF_THRESHOLD = LIFTOFF_THRESHOLD
+    """Option L30's threshold, for the agent (which reads the model, not this module)."""
+
+    def __init__(self, params: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None):
         self.params = dict(params or {})
-        self.liftoff_threshold = float(liftoff_threshold)
 
     def fit(self, data: dict[str, tuple[np.ndarray, np.ndarray]]) -> "SwitchModel":
         """``data[phase] = (Z (n, 6), switched (n,))``; a phase with fewer than MIN_EVENTS of either
@@ -155,16 +164,19 @@ class SwitchModel:
         a = float(np.r_[(np.asarray(z, dtype=float) - mean) / scale, 1.0] @ w)
         return float(1.0 / (1.0 + np.exp(-np.clip(a, -50, 50))))
 
-    def switches(self, phase: str, z) -> bool:
-        return self.probability(phase, z) > (self.liftoff_threshold if phase == DS else 0.5)
+    def switches(self, phase: str, z, liftoff_threshold: float = 0.5) -> bool:
+        """Whether a switch is predicted: P above one half, in DS above ``liftoff_threshold``."""
+        if not 0.0 < liftoff_threshold < 1.0:
+            raise ValueError(f"liftoff_threshold must lie in (0, 1), got {liftoff_threshold!r}")
+        return self.probability(phase, z) > (liftoff_threshold if phase == DS else 0.5)
 
     def predicted_phase(self, state: GaitPhase, frame: SensorFrame, previous: SensorFrame | None,
                         robot: RobotParams = RobotParams(), gait: GaitParams = GaitParams(),
-                        ahead: SensorFrame | None = None) -> GaitPhase:
+                        ahead: SensorFrame | None = None, liftoff_threshold: float = 0.5) -> GaitPhase:
         """The phase the next frame will read: the switch of Sec. IV-C1's rule when the classifier
         says so (roles as the rule swaps them), else ``state``. ``ahead``: the learned frame at
-        t + d, for a classifier fitted with it (option L29)."""
-        if not self.switches(state.phase, features(state, frame, previous, robot, ahead)):
+        t + d, for a classifier fitted with it (option L29); ``liftoff_threshold``: option L30."""
+        if not self.switches(state.phase, features(state, frame, previous, robot, ahead), liftoff_threshold):
             return state
         F = np.abs(np.asarray(frame.F_foot, dtype=float)).copy()
         if state.phase == DS:
@@ -174,7 +186,7 @@ class SwitchModel:
         return transition(state, F, gait)[0]
 
     def to_dict(self) -> dict[str, np.ndarray]:
-        out = {"liftoff_threshold": np.array(self.liftoff_threshold)}
+        out = {}
         for phase, (mean, scale, w) in self.params.items():
             out.update({f"{phase}_mean": mean, f"{phase}_scale": scale, f"{phase}_w": w})
         return out
@@ -182,8 +194,7 @@ class SwitchModel:
     @classmethod
     def from_dict(cls, arrays) -> "SwitchModel":
         return cls({p: (np.asarray(arrays[f"{p}_mean"]), np.asarray(arrays[f"{p}_scale"]), np.asarray(arrays[f"{p}_w"]))
-                    for p in (DS, SS) if f"{p}_w" in arrays},
-                   float(arrays["liftoff_threshold"]) if "liftoff_threshold" in arrays else 0.5)
+                    for p in (DS, SS) if f"{p}_w" in arrays})
 
 
 def trial_switch_data(log_frame, log_tracked, log_t, robot: RobotParams = RobotParams(),
@@ -241,13 +252,11 @@ def switch_data(run, cache: dict, frame_model=None) -> dict:
 class LearnedSwitch(Wrapper):
     """Adds the switch model to the inner source's own models; the agent reads it
     (``WalkingAgent.acting_phase``). ``on_frame`` (option L29): the classifier also reads the inner
-    source's learned frame at t + d (``FRAME``, option L26, fitted first). ``liftoff_threshold``
-    (option L30): P(lift-off) above which the model predicts one."""
+    source's learned frame at t + d (``FRAME``, option L26, fitted first)."""
 
-    def __init__(self, inner, on_frame: bool = False, liftoff_threshold: float = 0.5):
+    def __init__(self, inner, on_frame: bool = False):
         super().__init__(inner)
         self.on_frame = on_frame
-        self.liftoff_threshold = liftoff_threshold
 
     @property
     def model_kinds(self) -> dict:
@@ -258,7 +267,7 @@ class LearnedSwitch(Wrapper):
         frame_model = own.get("FRAME") if self.on_frame else None
         if self.on_frame and frame_model is None:
             return own  # no frame model yet: the tracker's phase (the agent's fallback)
-        model = SwitchModel(liftoff_threshold=self.liftoff_threshold).fit(switch_data(run, cache, frame_model))
+        model = SwitchModel().fit(switch_data(run, cache, frame_model))
         if model.params:
             own[SWITCH] = model
         return own

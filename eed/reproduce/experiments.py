@@ -190,9 +190,18 @@ one seed walk from the same starts."""
 # sweep. Measured first (switch_oracle.py, closing-evaluation starts of seeds 0-19, 25 ms, the
 # learned frame of one 480 s run): the replica's own phase 17/20, its lift-off always one period
 # early 14/20, always one period late 0/20, whence the threshold 3 / (3 + 17). With the frame and
-# L24 models of the 480 s runs of u* + L26 + L24 (seeds 0-3), this decision walks 11, 14, 19, 15 of
-# 20 (at one half 1, 13, 1, 11). Expected, u* + L26 + L30, seeds 0-19: at 25 ms 10-16/20 after
+# L24 models of the 480 s runs of u* + L26 + L24 (seeds 0-3), this decision walks 11 (at P > 0.2;
+# at 0.15, measured after the sweep had started, 14), 14, 19, 15 of 20 (at one half 1, 13, 1, 11). Expected, u* + L26 + L30, seeds 0-19: at 25 ms 10-16/20 after
 # 480 s, 4-12/20 after 120 s; at 20 ms 12-18/20 after 480 s; at 15 ms 16-20/20 after 120 s.
+# Measured: 8/20 at 25 ms after 480 s. Its classifier, fitted on its own trials, learns lift-offs its
+# early swings made (in the last trials 37 % of the DS phases got no kick, under L24 16 %): with the
+# learned frame of its seed-0 run, its own classifier walks 8/20 starts, L24's of seed 0 16/20.
+# The learning trials as L24, the evaluations as L30 (L31), registered before its sweep. Measured
+# first (switch_oracle.py --liftoff-threshold 0.15, the closing-evaluation starts of seeds 0-19):
+# the models of the 480 s runs of u* + L26 + L24 at 25 ms, seeds 0-9, read as L30, walk 14, 14, 19,
+# 15, 18, 14, 16, 15, 11, 19 of 20 starts (155/200), and their own closing-evaluation starts 5/10;
+# L31's learning trials are those runs' (seeds 0-9 repeat them). Expected, u* + L26 + L31 at 25 ms:
+# after 480 s seeds 0-9 5/10 (as measured), seeds 10-19 5-9/10; after 120 s 3-9/20.
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _LFRAME = {"control_space": "none", "predict": "learned"}
@@ -242,6 +251,8 @@ LATENCY_METHODS = (
      {**_LFRAME, "predict_switch": "learned-frame"}),
     ("lframe-clo", "u* + learned frame predictor + learned lift-off at P > 0.15 (L26, L30)",
      {**_LFRAME, "predict_switch": "learned-liftoff"}),
+    ("lframe-lswe", "u* + learned frame predictor + learned switch, read as L30 in the evaluations (L26, L31)",
+     {**_LFRAME, "predict_switch": "learned-liftoff-eval"}),
     ("best-lframe-dsd", "Ours with the 0 ms best option set + L20, L26, L25 (learned frame, fixed DS duration)",
      {**_BEST_PRED, "predict": "learned", "predict_switch": "ds-duration"}),
 )

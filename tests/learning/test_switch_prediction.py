@@ -117,7 +117,7 @@ def test_a_phase_with_too_few_switches_gets_no_classifier_and_keeps_its_phase():
 
 
 class _Always(SwitchModel):
-    def switches(self, phase, z):
+    def switches(self, phase, z, liftoff_threshold=0.5):
         return True
 
 
@@ -209,3 +209,77 @@ def test_the_fixed_ds_duration_predicts_lift_off_from_the_second_ds_step():
     for rate in (-3.0, 3.0):
         g = _ss_frame(0, rate)
         assert agent.acting_phase(g) == predicted_phase(GaitPhase(SS, 0), g, None, 0.02)
+
+
+
+def _constant_model(p: float) -> SwitchModel:
+    """A classifier that gives every DS and SS step the switch probability ``p``."""
+    b = np.log(p / (1 - p))
+    return SwitchModel({ph: (np.zeros(len(FEATURES[ph])), np.ones(len(FEATURES[ph])), np.r_[np.zeros(len(FEATURES[ph])), b])
+                        for ph in (DS, SS)})
+
+
+def test_the_liftoff_threshold_moves_only_the_lift_off_decision():
+    """Option L30: a lift-off is predicted above the threshold its reader asks for, a touchdown
+    above one half; the threshold is 3 / (3 + 17)."""
+    from eed.options.switch import LIFTOFF_THRESHOLD
+
+    assert LIFTOFF_THRESHOLD == pytest.approx(0.15) and SwitchModel.LIFTOFF_THRESHOLD == LIFTOFF_THRESHOLD
+    z_ds, z_ss = np.zeros(len(FEATURES[DS])), np.zeros(len(FEATURES[SS]))
+    m = _constant_model(0.3)
+    assert m.probability(DS, z_ds) == pytest.approx(0.3)
+    assert m.switches(DS, z_ds, LIFTOFF_THRESHOLD) and not m.switches(DS, z_ds)
+    assert not m.switches(SS, z_ss, LIFTOFF_THRESHOLD) and not m.switches(SS, z_ss)
+    f = _frame((np.zeros(4), np.zeros(4)), F=(60.0, 60.0))
+    assert m.predicted_phase(GaitPhase(DS, 0), f, None, liftoff_threshold=LIFTOFF_THRESHOLD) == GaitPhase(SS, 1)
+    assert m.predicted_phase(GaitPhase(DS, 0), f, None) == GaitPhase(DS, 0)
+    for bad in (0.0, 1.0, -0.1, float("nan")):
+        with pytest.raises(ValueError, match="liftoff_threshold"):
+            m.switches(DS, z_ds, bad)
+
+
+def _agent(predict_switch: str, models: dict, explore: bool):
+    from eed.gait.phases import PhaseTracker
+    from eed.learning.agent import WalkingAgent
+    from eed.options import controls
+
+    cfg = LearnConfig(control_space="none", predict="constant-rate", predict_switch=predict_switch,
+                      command_latency=25.0)
+    agent = WalkingAgent(cfg, models, explore=explore, controls=controls(cfg))
+    agent.tracker = PhaseTracker(GaitPhase(DS, 0))
+    return agent
+
+
+@pytest.mark.parametrize("how", ["learned-liftoff", "learned-liftoff-eval"])
+def test_the_cautious_lift_off_reads_the_classifier_in_ds_and_l23_on_the_agents_frame_in_ss(how):
+    """Options L30 and L31 (in an evaluation): in DS the classifier at 0.15 (a lift-off at P = 0.3,
+    where L24 keeps DS), in SS L23's touchdown read in the frame the command is computed from (the
+    classifier's touchdown at P = 0.9 is not read); without a classifier yet, the tracker's phase."""
+    from eed.gait.phases import PhaseTracker
+
+    assert LearnConfig(predict_switch=how, command_latency=25.0).options_in_use() == \
+        [{"learned-liftoff": "L30", "learned-liftoff-eval": "L31"}[how]]
+    f = _frame((np.zeros(4), np.zeros(4)), F=(60.0, 60.0))
+    agent = _agent(how, {SWITCH: _constant_model(0.3)}, explore=False)
+    assert agent.acting_phase(f) == GaitPhase(SS, 1)
+    agent = _agent(how, {SWITCH: _constant_model(0.9)}, explore=False)
+    agent.tracker = PhaseTracker(GaitPhase(SS, 0))
+    for rate in (-3.0, 3.0):
+        g = _ss_frame(0, rate)
+        assert agent.acting_phase(g) == predicted_phase(GaitPhase(SS, 0), g, None, 0.025, ahead=agent.acting_frame(g))
+    assert {agent.acting_phase(_ss_frame(0, r)).phase for r in (-3.0, 3.0)} == {DS, SS}
+    assert _agent(how, {}, explore=False).acting_phase(f) == GaitPhase(DS, 0)
+
+
+def test_l31_learning_trials_read_both_switches_as_l24():
+    """Option L31 in a learning trial: L24's reading, the lift-off at one half and the touchdown by
+    the classifier; L30 reads its lift-off at 0.15 in a learning trial too."""
+    from eed.gait.phases import PhaseTracker
+
+    f = _frame((np.zeros(4), np.zeros(4)), F=(60.0, 60.0))
+    assert _agent("learned-liftoff-eval", {SWITCH: _constant_model(0.3)}, explore=True).acting_phase(f) == GaitPhase(DS, 0)
+    assert _agent("learned-liftoff", {SWITCH: _constant_model(0.3)}, explore=True).acting_phase(f) == GaitPhase(SS, 1)
+    for how in ("learned-liftoff-eval", "learned"):
+        agent = _agent(how, {SWITCH: _constant_model(0.9)}, explore=True)
+        agent.tracker = PhaseTracker(GaitPhase(SS, 0))
+        assert agent.acting_phase(_ss_frame(0, 3.0)) == GaitPhase(DS, 0), how

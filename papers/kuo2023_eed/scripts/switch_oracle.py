@@ -6,13 +6,16 @@ the paper's control loop").
 * ``true``: the phase the gait will really be in when the command acts, read from the replica
   itself (its MuJoCo state stepped d ms ahead with the commands in flight, then restored): a perfect
   switch predictor; ``--extra-lead MS`` reads it MS later (the servo's lag);
-  ``true-liftoff`` / ``true-touchdown``: that switch only, the other as measured;
+  ``true-liftoff`` / ``true-touchdown``: that switch only, the other as measured; ``true-early``:
+  the replica's own touchdown at t + d, its lift-off one period later (every lift-off met one period
+  early);
 * ``predicted``: option L23 (:func:`eed.learning.timing.predicted_phase`);
 * ``liftoff`` / ``touchdown``: L23's prediction of that one switch only, the other as measured;
 * ``model`` / ``model-liftoff`` / ``model-touchdown`` (with ``--switch-model RUN``): the learned
   switch of a run (L24) for both switches or one, the other as measured; ``model-liftoff-frame``: its
   lift-off, and the touchdown of L23 read in the frame u* is computed from (with ``--frame-model``:
-  the learned frame, option L29);
+  the learned frame, option L29); ``--liftoff-threshold P``: the learned switch's lift-off read at
+  P(lift-off) > P (option L30: 0.15) instead of one half;
 * ``ds-steps``: option L25, a fixed DS duration, lift-off predicted from the second DS step on (DS
   lasts 1-3 steps), L23's touchdown: the simplest hand rule beside the learned switch (L24).
 * ``--frame true``: every command computed from the replica's own frame at t + d (``--true-fields``:
@@ -79,7 +82,8 @@ def true_phase(env, tracker_state, gait, lead_s: float):
 
 
 def walk(job) -> dict:
-    latency, source, seed, extra, ds_oracle, score, frame_source, true_fields, frame_model, switch_run, frame_error = job
+    (latency, source, seed, extra, ds_oracle, score, frame_source, true_fields, frame_model, switch_run, frame_error,
+     liftoff_threshold) = job
     if isinstance(score, str):  # a run directory: score its learned switch (L24) instead of L23
         from eed.options.switch import SwitchModel
 
@@ -134,6 +138,8 @@ def walk(job) -> dict:
                 scores.append((state, true_phase(env, state, self.gait, self.lead), guess))
             if source == "measured":
                 return state
+            if source == "true-early":  # every lift-off met one period early
+                return true_phase(env, state, self.gait, self.lead + (1.0 / F_CONTROL if state.phase == DS else 0.0))
             if source.startswith("true"):
                 guess = true_phase(env, state, self.gait, self.lead + extra * 1e-3)
                 keep = {"true": (DS, SS), "true-liftoff": (DS,), "true-touchdown": (SS,)}[source]
@@ -141,17 +147,21 @@ def walk(job) -> dict:
             if source in agents_own:
                 return super().acting_phase(frame)
             previous = self.acted.measured if self.acted is not None else None
-            if source == "model-liftoff-frame":  # L24's lift-off, the touchdown read in the agent's frame at t + d
+            from eed.options.switch import FEATURES
+
+            on_frame = (switch_model is not None and state.phase in switch_model.params  # fitted with L29's inputs
+                        and len(switch_model.params[state.phase][0]) > len(FEATURES[state.phase]))
+            if source == "model-liftoff-frame":  # L24's (L30's) lift-off, the touchdown read in the agent's frame at t + d
                 if state.phase == DS:
-                    return switch_model.predicted_phase(state, frame, previous, self.robot, self.gait)
+                    return switch_model.predicted_phase(state, frame, previous, self.robot, self.gait,
+                                                        self.acting_frame(frame) if on_frame else None,
+                                                        0.5 if liftoff_threshold is None else liftoff_threshold)
                 return predicted_phase(state, frame, previous, self.lead, self.robot, self.gait,
                                        ahead=self.acting_frame(frame))
             if source.startswith("model"):  # a run's learned switch (L24, or L29 on the frame at t + d)
-                from eed.options.switch import FEATURES
-
-                on_frame = len(switch_model.params[state.phase][0]) > len(FEATURES[state.phase])
                 guess = switch_model.predicted_phase(state, frame, previous, self.robot, self.gait,
-                                                     self.acting_frame(frame) if on_frame else None)
+                                                     self.acting_frame(frame) if on_frame else None,
+                                                     0.5 if liftoff_threshold is None else liftoff_threshold)
                 keep = {"model": (DS, SS), "model-liftoff": (DS,), "model-touchdown": (SS,)}[source]
                 return guess if state.phase in keep else state
             guess = predicted_phase(state, frame, previous, self.lead, self.robot, self.gait)
@@ -211,12 +221,15 @@ def main() -> None:
     p.add_argument("--switch-model", default=None, metavar="RUN_DIR",
                    help="for --phase model, model-liftoff, model-touchdown: the learned switch of RUN_DIR "
                         "(L24, models/switch.npz) for both switches or one (the other as measured)")
+    p.add_argument("--liftoff-threshold", type=float, default=None, metavar="P",
+                   help="with --switch-model: its lift-off read at P(lift-off) > P (option L30: 0.15) "
+                        "instead of the model's own threshold")
     p.add_argument("--frame-error", action="store_true",
                    help="report the RMS error at t + d of the frame u* is computed from, and of L19's")
     p.add_argument("--workers", type=int, default=2)
     a = p.parse_args()
     score = (a.score_model or True) if a.score else False
-    jobs = [(float(d), ph, s, a.extra_lead, a.ds_oracle, score, a.frame, tuple(a.true_fields.split(",")), a.frame_model, a.switch_model, a.frame_error) for d in a.latency.split(",") for ph in a.phase.split(",") for s in range(a.seeds)]
+    jobs = [(float(d), ph, s, a.extra_lead, a.ds_oracle, score, a.frame, tuple(a.true_fields.split(",")), a.frame_model, a.switch_model, a.frame_error, a.liftoff_threshold) for d in a.latency.split(",") for ph in a.phase.split(",") for s in range(a.seeds)]
     rows = []
     with Pool(a.workers) as pool:
         for row in pool.imap(walk, jobs):
@@ -226,7 +239,7 @@ def main() -> None:
         for ph in a.phase.split(","):
             cell = [r for r in rows if r["latency_ms"] == float(d) and r["phase"] == ph]
             rms = {k: round(float(np.sqrt(np.mean([r[k] ** 2 for r in cell]))), 4) for k in cell[0] if k.startswith("rms_")}
-            print(json.dumps({**rms, "latency_ms": float(d), "phase": ph, "frame": (a.frame_model or a.frame) if a.frame != "true" else a.true_fields, "extra_lead_ms": a.extra_lead, "ds_oracle": a.ds_oracle, "walks": sum(r["success"] for r in cell),
+            print(json.dumps({**rms, "latency_ms": float(d), "phase": ph, "frame": (a.frame_model or a.frame) if a.frame != "true" else a.true_fields, "extra_lead_ms": a.extra_lead, "ds_oracle": a.ds_oracle, "liftoff_threshold": a.liftoff_threshold, "walks": sum(r["success"] for r in cell),
                               "of": len(cell), "mean_distance_m": round(float(np.mean([r["distance_m"] for r in cell])), 2)}))
 
 
