@@ -294,7 +294,8 @@ LATENCY_REGIMES = ((5.0, "u* alone walks (up to ~5 ms)"),
                    (20.0, "beyond a constant-rate predictor: the phase switches must be anticipated "
                           "(~20 ms: a fixed DS duration or a learned switch, L24 / L25)"),
                    (math.inf, "beyond every hand rule measured: u* needs a learned model of the state when "
-                              "its command acts (L26) and the lift-off's timing (25 ms, one period, and more)"))
+                              "its command acts (L26) and a learned lift-off, read early (L31; 25 ms, one "
+                              "period, and more)"))
 """(upper bound in ms, condition) of a command latency on the replica (papers/kuo2023_eed/results.md#latency)."""
 
 

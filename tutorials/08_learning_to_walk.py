@@ -326,8 +326,14 @@ print(f"angles at t + 25 ms, RMS over {len(err_learned)} steps: learned {rms_lea
 assert rms_learned < rms_constant
 # On 20 seeds of 480 s runs, u* from the learned frame with the fixed DS duration walks 9/20 at 25 ms
 # (19/20 at 15 ms, 14/20 at 20 ms), where every hand rule walks at most 3/20; with the replica's own
-# phase the learned frame of one such run walks 17/20. What it still lacks is the lift-off's timing
-# (results.md#latency).
+# phase the learned frame of one such run walks 17/20. What it still lacks is the lift-off's timing.
+# A lift-off met one period late lets the kick go on in the air (0/20 starts), one met one period
+# early costs little (14/20). So the learned switch classifier (L24) should call a lift-off as soon
+# as its probability passes c_early / (c_early + c_late) = 3 / (3 + 17) = 0.15, in the walks that
+# count. If the learning trials read it that way too (L30), the agent's own early swings unload the
+# foot, the classifier learns those lift-offs, and the evaluations walk 8/20. With the learning
+# trials at one half and the evaluations at 0.15 (L31, `--predict-switch learned-liftoff-eval`) it
+# walks 15/20 at 25 ms after 480 s, and 14/20 after 120 s (results.md#latency).
 
 # %% [markdown]
 # ## 6. Watching it live

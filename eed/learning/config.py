@@ -189,8 +189,8 @@ OPTIONS = (("L8", "plan_phases"), ("L11", "explore_noise"), ("L14", "ds_lookahea
 """The options beyond the paper (deviation row, field): each is a control source in ``eed/options``,
 but those the agent reads itself: L19 / L26 / L27, the frame a step is measured from
 (``WalkingAgent.acting_frame``; L26's model is fitted by :class:`eed.options.frame.LearnedFrame`),
-L23-L25 / L28-L31, the phase a command is computed for (``WalkingAgent.acting_phase``; L24's and
-L29's / L30's / L31's classifiers are fitted by :class:`eed.options.switch.LearnedSwitch`), and L21 / L22, the
+L23-L25 / L28-L31, the phase a command is computed for (``WalkingAgent.acting_phase``; the classifiers
+of L24 and L29-L31 are fitted by :class:`eed.options.switch.LearnedSwitch`), and L21 / L22, the
 samples its models learn from (``WalkingAgent.observe``). ``VALUE_ROWS`` names the values with a
 row of their own."""
 
