@@ -206,6 +206,7 @@ one seed walk from the same starts."""
 # (scripts/many_starts.py, 10 each). Registered before its sweep at 20 ms (where L25 alone walks
 # 13/20, L26 + L25 14/20, L26 + L24 0/10 after 120 s, its touchdowns read by the classifier; L30's
 # threshold was derived at 25 ms): u* + L26 + L31 at 20 ms 10-17/20 after 480 s.
+# Measured at 20 ms: 13/20 after 480 s (14/20 after 120 s), as L25 alone.
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _LFRAME = {"control_space": "none", "predict": "learned"}
