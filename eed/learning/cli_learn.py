@@ -56,7 +56,11 @@ def add_arguments(parser) -> None:
                              "the phase when it acts, lift-off from the support force's rate, touchdown from "
                              "the swing foot's extrapolated height; learned (L24): the next frame's phase by "
                              "a classifier fitted on the run's own switches; ds-duration (L25): lift-off from "
-                             "the second DS step on, touchdown as L23; none: the latest frame's phase")
+                             "the second DS step on, touchdown as L23; frame (L28), learned-frame (L29): "
+                             "with --predict learned; learned-liftoff (L30): L24's lift-off read at P > 0.15, "
+                             "touchdown as L23 in the frame u* is computed from; learned-liftoff-eval (L31): "
+                             "learning trials as learned, evaluations as learned-liftoff; none: the latest "
+                             "frame's phase (papers/kuo2023_eed/deviations.md)")
     parser.add_argument("--servo-lag", type=float, default=0.0, metavar="MS",
                         help="deviation L22: the at-action samples and the plan's start d + MS after the "
                              "frame, MS the servo's lag (default 0: the paper; python -m eed.studies.servo_lag "
