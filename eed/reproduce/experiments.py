@@ -207,6 +207,9 @@ one seed walk from the same starts."""
 # 13/20, L26 + L25 14/20, L26 + L24 0/10 after 120 s, its touchdowns read by the classifier; L30's
 # threshold was derived at 25 ms): u* + L26 + L31 at 20 ms 10-17/20 after 480 s.
 # Measured at 20 ms: 13/20 after 480 s (14/20 after 120 s), as L25 alone.
+# The paper's planner on top of L26 + L31 (the 0 ms best option set + L20 + L26 + L31), registered
+# before its sweep: on top of L26 + L25 it walked 1/10 at 25 ms after 120 s, where L26 + L25 walked
+# 3/10 on the same seeds; expected 2-6/10 at 25 ms after 120 s (seeds 0-9).
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _LFRAME = {"control_space": "none", "predict": "learned"}
@@ -260,6 +263,8 @@ LATENCY_METHODS = (
      {**_LFRAME, "predict_switch": "learned-liftoff-eval"}),
     ("best-lframe-dsd", "Ours with the 0 ms best option set + L20, L26, L25 (learned frame, fixed DS duration)",
      {**_BEST_PRED, "predict": "learned", "predict_switch": "ds-duration"}),
+    ("best-lframe-lswe", "Ours with the 0 ms best option set + L20, L26, L31 (learned frame, learned lift-off read early)",
+     {**_BEST_PRED, "predict": "learned", "predict_switch": "learned-liftoff-eval"}),
 )
 """(name, label, LearnConfig fields) of each method of the latency figure."""
 LATENCIES_MS = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0)
