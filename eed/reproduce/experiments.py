@@ -210,6 +210,8 @@ one seed walk from the same starts."""
 # The paper's planner on top of L26 + L31 (the 0 ms best option set + L20 + L26 + L31), registered
 # before its sweep: on top of L26 + L25 it walked 1/10 at 25 ms after 120 s, where L26 + L25 walked
 # 3/10 on the same seeds; expected 2-6/10 at 25 ms after 120 s (seeds 0-9).
+# Measured: 5/10 after 120 s (u* + L26 + L31's models after 120 s on the same seeds: 9/10).
+# Registered before its 480 s sweep: 3-7/10 at 25 ms after 480 s (seeds 0-9).
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _LFRAME = {"control_space": "none", "predict": "learned"}
