@@ -212,6 +212,7 @@ one seed walk from the same starts."""
 # 3/10 on the same seeds; expected 2-6/10 at 25 ms after 120 s (seeds 0-9).
 # Measured: 5/10 after 120 s (u* + L26 + L31's models after 120 s on the same seeds: 9/10).
 # Registered before its 480 s sweep: 3-7/10 at 25 ms after 480 s (seeds 0-9).
+# Measured: 4/10 after 480 s (its models after 120 s 7/10; u* + L26 + L31 on the same seeds 7/10).
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _LFRAME = {"control_space": "none", "predict": "learned"}
