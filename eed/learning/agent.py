@@ -288,8 +288,8 @@ class WalkingAgent:
         touchdown (option L25, nothing learned), with ``"frame"`` the phase the switching rule reads in
         the foot forces the learned frame model predicts for that moment (option L28), with
         ``"learned-frame"`` L24's classifier also given the learned frame at t + d (option L29), with
-        ``"learned-liftoff"`` L24's lift-off (the model's own threshold, 0.15) and L23's touchdown read
-        in the frame the command is computed from (option L30), with ``"learned-liftoff-eval"`` as
+        ``"learned-liftoff"`` L24's lift-off read at P > 0.15 (``model.LIFTOFF_THRESHOLD``) and L23's
+        touchdown read in the frame the command is computed from (option L30), with ``"learned-liftoff-eval"`` as
         ``"learned"`` in the learning trials and as L30 in the evaluations (option L31). The tracker
         itself follows the measured forces."""
         how = self.config.predict_switch
@@ -310,16 +310,16 @@ class WalkingAgent:
             ahead = self.acting_frame(frame) if how == "learned-frame" else None
             return model.predicted_phase(self.tracker.state, frame, previous, self.robot, self.gait, ahead)
         state = self.tracker.state
-        if how == "learned-liftoff":  # Deviation: L30 (option) -- a late lift-off costs more than an early one
+        if how == "learned-liftoff" and state.phase == DS:  # Deviation: L30 (option) -- a late lift-off costs more
             model = self.models.get("SWITCH")
-            if state.phase == DS:
-                return state if model is None else model.predicted_phase(
-                    state, frame, previous, self.robot, self.gait, liftoff_threshold=model.LIFTOFF_THRESHOLD)
-            return predicted_phase(state, frame, previous, self.lead, self.robot, self.gait, ahead=self.acting_frame(frame))
+            return state if model is None else model.predicted_phase(
+                state, frame, previous, self.robot, self.gait, liftoff_threshold=model.LIFTOFF_THRESHOLD)
         if how == "ds-duration" and state.phase == DS:  # Deviation: L25 (option) -- DS lasts 1-3 steps
             return GaitPhase(SS, state.swing) if self.tracker.steps_in_phase >= 1 else state
-        # Deviation: L23 (option) -- the phase switch predicted to the moment the command acts
-        return predicted_phase(state, frame, previous, self.lead, self.robot, self.gait)
+        # Deviation: L23 (option) -- the phase switch predicted to the moment the command acts (L30: the
+        # touchdown read in the frame the command is computed from)
+        ahead = self.acting_frame(frame) if how == "learned-liftoff" else None
+        return predicted_phase(state, frame, previous, self.lead, self.robot, self.gait, ahead=ahead)
 
     def _plan_ahead(self, s: ControlStep, u, in_flight=None) -> None:
         """Sec. III-D: plan the next step from ``p(f(s.x, u))``, ``u`` the control acting from ``s.x``

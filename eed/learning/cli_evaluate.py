@@ -27,25 +27,30 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
-def run(args) -> int:
-    from eed.learning.mbrl import evaluate_models, load_models, make_env
+def load_run(path, latency: float | None = None, predict: str | None = None, predict_switch: str | None = None):
+    """``(run directory, config, control source, final models)`` of a saved run, its config with the
+    fields given here replaced (``None``: the run's own). Raises ``ValueError``, ``FileNotFoundError``
+    or ``KeyError`` for a run that cannot be evaluated so."""
+    from eed.learning.mbrl import load_models
     from eed.learning.rundir import RunDir
     from eed.options import controls
+
+    rd = RunDir(path)
+    config = rd.config()
+    changes = {"command_latency": latency, "predict": predict, "predict_switch": predict_switch}
+    config = dataclasses.replace(config, **{k: v for k, v in changes.items() if v is not None})
+    source = controls(config)
+    return rd, config, source, load_models(rd, source)
+
+
+def run(args) -> int:
+    from eed.learning.mbrl import evaluate_models, make_env
 
     if args.trials < 1:
         print("eed evaluate: --trials must be >= 1", file=sys.stderr)
         return 2
-    rd = RunDir(args.dir)
     try:
-        config = rd.config()
-        if args.latency is not None:
-            config = dataclasses.replace(config, command_latency=args.latency)
-        if args.predict is not None:
-            config = dataclasses.replace(config, predict=args.predict)
-        if args.predict_switch is not None:
-            config = dataclasses.replace(config, predict_switch=args.predict_switch)
-        source = controls(config)
-        models = load_models(rd, source)
+        rd, config, source, models = load_run(args.dir, args.latency, args.predict, args.predict_switch)
     except (ValueError, FileNotFoundError, KeyError) as exc:
         print(f"eed evaluate: {exc}", file=sys.stderr)
         return 2

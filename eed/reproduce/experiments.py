@@ -203,7 +203,8 @@ one seed walk from the same starts."""
 # L31's learning trials are those runs' (seeds 0-9 repeat them). Expected, u* + L26 + L31 at 25 ms:
 # after 480 s seeds 0-9 5/10 (as measured), seeds 10-19 5-9/10; after 120 s 3-9/20.
 # Measured at 25 ms: 15/20 after 480 s (14/20 after 120 s); its runs' models walk 141 of 200 starts
-# (scripts/many_starts.py, 10 each). Registered before its sweep at 20 ms (where L25 alone walks
+# (scripts/many_starts.py, 10 each). Its seeds 0-9 did not repeat those runs bit for bit (they part
+# at trial 3-4 by 1e-14; those runs predate 93635b0 and 25c80aa). Registered before its sweep at 20 ms (where L25 alone walks
 # 13/20, L26 + L25 14/20, L26 + L24 0/10 after 120 s, its touchdowns read by the classifier; L30's
 # threshold was derived at 25 ms): u* + L26 + L31 at 20 ms 10-17/20 after 480 s.
 # Measured at 20 ms: 13/20 after 480 s (14/20 after 120 s), as L25 alone.

@@ -13,7 +13,6 @@ over every walk (walks of one run are not independent: read the per-run counts t
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 from multiprocessing import Pool
 
@@ -22,16 +21,11 @@ from eed.learning.config import SWITCH_PREDICTORS
 
 def walk_run(job) -> dict:
     path, trials, predict_switch = job
-    from eed.learning.mbrl import evaluate_models, load_models, make_env
-    from eed.learning.rundir import RunDir
-    from eed.options import controls
+    from eed.learning.cli_evaluate import load_run
+    from eed.learning.mbrl import evaluate_models, make_env
 
-    rd = RunDir(path)
-    config = rd.config()
-    if predict_switch is not None:
-        config = dataclasses.replace(config, predict_switch=predict_switch)
-    source = controls(config)
-    result = evaluate_models(config, load_models(rd, source), make_env(config), n=trials, controls=source)
+    _, config, source, models = load_run(path, predict_switch=predict_switch)  # as eed evaluate loads it
+    result = evaluate_models(config, models, make_env(config), n=trials, controls=source)
     distances = result.get("distances_m", [result["distance_m"]])
     return {"run": path, "predict_switch": config.predict_switch, "walks": sum(d >= config.target_distance for d in distances),
             "of": trials, "first_walks": bool(result["success"]), "distances_m": distances}

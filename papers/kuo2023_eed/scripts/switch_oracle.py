@@ -149,19 +149,20 @@ def walk(job) -> dict:
             previous = self.acted.measured if self.acted is not None else None
             from eed.options.switch import FEATURES
 
+            threshold = 0.5 if liftoff_threshold is None else liftoff_threshold  # L24's, or L30's reading
             on_frame = (switch_model is not None and state.phase in switch_model.params  # fitted with L29's inputs
                         and len(switch_model.params[state.phase][0]) > len(FEATURES[state.phase]))
             if source == "model-liftoff-frame":  # L24's (L30's) lift-off, the touchdown read in the agent's frame at t + d
                 if state.phase == DS:
                     return switch_model.predicted_phase(state, frame, previous, self.robot, self.gait,
                                                         self.acting_frame(frame) if on_frame else None,
-                                                        0.5 if liftoff_threshold is None else liftoff_threshold)
+                                                        threshold)
                 return predicted_phase(state, frame, previous, self.lead, self.robot, self.gait,
                                        ahead=self.acting_frame(frame))
             if source.startswith("model"):  # a run's learned switch (L24, or L29 on the frame at t + d)
                 guess = switch_model.predicted_phase(state, frame, previous, self.robot, self.gait,
                                                      self.acting_frame(frame) if on_frame else None,
-                                                     0.5 if liftoff_threshold is None else liftoff_threshold)
+                                                     threshold)
                 keep = {"model": (DS, SS), "model-liftoff": (DS,), "model-touchdown": (SS,)}[source]
                 return guess if state.phase in keep else state
             guess = predicted_phase(state, frame, previous, self.lead, self.robot, self.gait)
