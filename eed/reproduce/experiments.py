@@ -214,6 +214,15 @@ one seed walk from the same starts."""
 # Measured: 5/10 after 120 s (u* + L26 + L31's models after 120 s on the same seeds: 9/10).
 # Registered before its 480 s sweep: 3-7/10 at 25 ms after 480 s (seeds 0-9).
 # Measured: 4/10 after 480 s (its models after 120 s 7/10; u* + L26 + L31 on the same seeds 7/10).
+# The figure's empty cells (issue item 4: every latency for the baselines, ours and the best option
+# set), registered before their sweeps, seeds 0-9 unless said. The best option set at 20-25 ms is
+# u* + L26 + L31; at d = 0 L26 and L31 do nothing (the agent reads the latest frame and phase), so
+# its row there is No pMPC's by construction. Expected: u* + L26 + L31 after 480 s (and its models
+# after 120 s) 10/10 at 0 ms, 8-10/10 at 5 and 10 ms, 16-20/20 at 15 ms (seeds 0-19; L26 + L25
+# walks 19/20). Ours (paper-faithful), 480 s runs: 3-8/10 at 5 ms, 0-4/10 at 10 ms (No pMPC 7/10,
+# 2/10; ours 16/20 at 0 ms, 0/10 at 15 ms). Ours, 120 s runs only (a 480 s run that keeps falling
+# costs ~375 s of wall time): 0-1/10 at 20 and 25 ms. Standard pMPC, 120 s runs: 0-2/10 at 0, 5 and
+# 10 ms, 0-1/10 at 20 and 25 ms (Fig. 7: 3-17 % at 0 ms; 0/10 at 15 ms).
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _LFRAME = {"control_space": "none", "predict": "learned"}
