@@ -91,7 +91,8 @@ class WalkingAgent:
                                  "pass controls=eed.options.controls(config)")
             controls = paper_controls(config.control_space)
         self.controls = controls
-        self.options = pmpc_options or PMPCOptions(H=planner.H)
+        # Deviation: L32 (option) -- the horizon (config.horizon; the paper's H = 3 by default)
+        self.options = dataclasses.replace(pmpc_options or PMPCOptions(), H=config.horizon)
         self.ahead: InlineAhead | ThreadedAhead = InlineAhead()
         self.models: dict = {}
         self.set_models(models or {})

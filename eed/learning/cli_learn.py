@@ -33,6 +33,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--ds-lookahead", type=int, default=0, metavar="H",
                         help="option L14: choose each DS kick with a learned model of the Eq. (21) loss "
                              "over the next H steps (default 0: the paper's DS pMPC)")
+    parser.add_argument("--horizon", type=int, default=3, metavar="H",
+                        help="option L32: the pMPC horizon in steps (default 3, Sec. III-D)")
     parser.add_argument("--explore-noise", type=float, default=0.0, metavar="SIGMA",
                         help="option L11: add U(-SIGMA*delta, SIGMA*delta) to every learning trial's "
                              "controls (default 0: the paper)")
@@ -111,7 +113,7 @@ def config_from_args(args) -> LearnConfig:
                        ds_lookahead=args.ds_lookahead, ustar_kick_offset=args.ustar_kick_offset,
                        command_latency=args.latency, predict=args.predict,
                        explore_width=args.explore_width, transitions=args.transitions,
-                       servo_lag=args.servo_lag, predict_switch=args.predict_switch)
+                       servo_lag=args.servo_lag, predict_switch=args.predict_switch, horizon=args.horizon)
 
 
 def run(args) -> int:

@@ -57,6 +57,10 @@ class LearnConfig:
         0, "H_L", "steps",
         "0 = the paper (the DS kick planned with the DS model); > 0: the kick from a learned model of "
         "the Eq. (21) loss over the next H_L steps (option L14)")
+    horizon: int = param(
+        3, "H", "steps",
+        "Sec. III-D: the pMPC horizon H = 3 (75 ms); > 3: a longer horizon (option L32: with a command "
+        "latency, a planner with the replica as its model falls with H = 3 and walks with H = 8)")
     ustar_kick_offset: float = param(
         0.0, "c_k", "delta",
         "0 = 'No pMPC' applies u*; != 0 with control space 'none': the DS kick is u* + c_k delta, no "
@@ -132,6 +136,8 @@ class LearnConfig:
             raise ValueError(f"ds_lookahead must be an integer number of steps in [0, 80], got {self.ds_lookahead}")
         if self.ds_lookahead and self.plan_phases == "ss":
             raise ValueError("ds_lookahead plans the DS kick: it needs plan_phases 'both' or 'ds', not 'ss'")
+        if not 1 <= int(self.horizon) <= 40 or int(self.horizon) != self.horizon:
+            raise ValueError(f"horizon must be an integer number of steps in [1, 40], got {self.horizon!r}")
         if not -5.0 <= self.ustar_kick_offset <= 5.0:
             raise ValueError(f"ustar_kick_offset must lie in [-5, 5] (a multiple of delta), got {self.ustar_kick_offset}")
         if self.ustar_kick_offset and self.control_space != "none":
@@ -185,13 +191,14 @@ _DEFAULTS = {f.name: f.default for f in dataclasses.fields(LearnConfig)}
 OPTIONS = (("L8", "plan_phases"), ("L11", "explore_noise"), ("L14", "ds_lookahead"),
            ("L16", "ustar_kick_offset"), ("L19", "predict"), ("L20", "explore_width"),
            ("L21", "transitions"), ("L22", "servo_lag"),
-           ("L23", "predict_switch"))
+           ("L23", "predict_switch"), ("L32", "horizon"))
 """The options beyond the paper (deviation row, field): each is a control source in ``eed/options``,
 but those the agent reads itself: L19 / L26 / L27, the frame a step is measured from
 (``WalkingAgent.acting_frame``; L26's model is fitted by :class:`eed.options.frame.LearnedFrame`),
 L23-L25 / L28-L31, the phase a command is computed for (``WalkingAgent.acting_phase``; the classifiers
 of L24 and L29-L31 are fitted by :class:`eed.options.switch.LearnedSwitch`), and L21 / L22, the
-samples its models learn from (``WalkingAgent.observe``). ``VALUE_ROWS`` names the values with a
+samples its models learn from (``WalkingAgent.observe``), and L32, the pMPC's horizon
+(``WalkingAgent.options``). ``VALUE_ROWS`` names the values with a
 row of their own."""
 
 VALUE_ROWS = {("predict_switch", "learned"): "L24", ("predict_switch", "ds-duration"): "L25",

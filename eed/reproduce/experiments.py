@@ -223,6 +223,17 @@ one seed walk from the same starts."""
 # 2/10; ours 16/20 at 0 ms, 0/10 at 15 ms). Ours, 120 s runs only (a 480 s run that keeps falling
 # costs ~375 s of wall time): 0-1/10 at 20 and 25 ms. Standard pMPC, 120 s runs: 0-2/10 at 0, 5 and
 # 10 ms, 0-1/10 at 20 and 25 ms (Fig. 7: 3-17 % at 0 ms; 0/10 at 15 ms).
+# The horizon (L32), registered before its sweeps. Measured first, with the replica as the model
+# (python -m eed.studies.oracle --terrain flat --latency 15 --predict constant-rate --phases ss
+# --candidates 5 --follow-support, closing-evaluation starts of seeds 0-4): the swing planned by Eq.
+# (23) over H = 3 falls on 4 of 4 starts where u* + predictor walks; over H = 8 it walks those 4 (and
+# reaches 12.6 m on seed 4, where u* + predictor falls at 3.3 m). So under a latency a 75 ms horizon,
+# not the loss, is what made planning fall. Expected, seeds 0-9, 120 s of samples: ours with the SS
+# planned over H = 8 and u* in DS + L19 + L20 (ours-ss8-pred) 2-7/10 at 15 ms (ours + L19 + L20
+# 2/10, u* + predictor 8/10 on these seeds; the learned SS model's response to the swing controls has
+# the right sign in 50-84 % of states, model_quality.md); u* + L26 + L31 with the SS planned over H =
+# 8 (lframe-lswe-ss8) 3-8/10 at 25 ms (u* + L26 + L31's models after 120 s 9/10 on these seeds; the
+# DS planner on top 5/10) and 6-10/10 at 15 ms.
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _LFRAME = {"control_space": "none", "predict": "learned"}
@@ -278,6 +289,11 @@ LATENCY_METHODS = (
      {**_BEST_PRED, "predict": "learned", "predict_switch": "ds-duration"}),
     ("best-lframe-lswe", "Ours with the 0 ms best option set + L20, L26, L31 (learned frame, learned lift-off read early)",
      {**_BEST_PRED, "predict": "learned", "predict_switch": "learned-liftoff-eval"}),
+    ("ours-ss8-pred", "Ours, the swing planned over H = 8, u* in DS + L19, L20 (L8 ss, L32)",
+     {"plan_phases": "ss", "horizon": 8, "predict": "constant-rate", "explore_width": 0.25}),
+    ("lframe-lswe-ss8", "u* + L26 + L31, the swing planned over H = 8 (L8 ss, L32, L20)",
+     {**_LFRAME, "control_space": "state-aware", "plan_phases": "ss", "horizon": 8,
+      "predict_switch": "learned-liftoff-eval", "explore_width": 0.25}),
 )
 """(name, label, LearnConfig fields) of each method of the latency figure."""
 LATENCIES_MS = (0.0, 5.0, 10.0, 15.0, 20.0, 25.0)

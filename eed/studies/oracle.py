@@ -22,9 +22,11 @@ prints the paired success counts (JSON with ``--json``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import copy
 import dataclasses
 import json
+import multiprocessing
 import sys
 
 import numpy as np
@@ -165,9 +167,21 @@ def walk(config: LearnConfig, env, trial: int, oracle: bool, candidates: int = 7
     return out
 
 
-def main(argv=None) -> int:
+def _walk_pair(job) -> dict:
+    """One start walked by u* and by the oracle (a worker's job)."""
     from eed.learning.mbrl import make_env
 
+    args, target, seed, trial = job
+    cfg = LearnConfig(terrain=args.terrain, spring_damping=args.spring_damping, speed=args.speed,
+                      seed=seed, target_distance=target, command_latency=args.latency,
+                      predict=args.predict, predict_switch=args.predict_switch)
+    env = make_env(cfg)
+    phases = {"ds": (DS,), "ss": (SS,), "both": (DS, SS)}[args.phases]
+    return {"seed": seed, "trial": trial, "u_star": walk(cfg, env, trial, False),
+            "oracle": walk(cfg, env, trial, True, args.candidates, phases, args.horizon, args.follow_support)}
+
+
+def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m eed.studies.oracle", description=__doc__.split("\n")[0])
     p.add_argument("--terrain", choices=TERRAINS, default="rough15")
     p.add_argument("--spring-damping", type=float, default=None)
@@ -188,28 +202,28 @@ def main(argv=None) -> int:
                    help="command latency d in ms (ReplicaParams.command_latency; the agent is timing-aware)")
     p.add_argument("--predict", choices=("none", "constant-rate"), default="none",
                    help="u*, the holds and the box from the frame extrapolated by the latency (L19)")
+    p.add_argument("--predict-switch", choices=("none", "constant-rate", "ds-duration"), default="none",
+                   help="the phase each command is computed for, by a hand rule: at constant rates (L23) or "
+                        "lift-off from the second DS step on (L25)")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--first-seed", type=int, default=0, help="walk seeds FIRST_SEED..SEEDS-1 (to split a batch)")
+    p.add_argument("--workers", type=int, default=1, help="walks in parallel (processes)")
     args = p.parse_args(argv)
+    if not 0 <= args.first_seed < args.seeds or args.workers < 1:
+        p.error("need 0 <= --first-seed < --seeds and --workers >= 1")
     target = args.target_distance or (20.0 if args.terrain == "flat" else 10.0)
-    phases = {"ds": (DS,), "ss": (SS,), "both": (DS, SS)}[args.phases]
+    jobs = [(args, target, seed, 10_000 + i) for seed in range(args.first_seed, args.seeds) for i in range(args.starts)]
     rows = []
-    for seed in range(args.seeds):
-        cfg = LearnConfig(terrain=args.terrain, spring_damping=args.spring_damping, speed=args.speed,
-                          seed=seed, target_distance=target, command_latency=args.latency,
-                          predict=args.predict)
-        env = make_env(cfg)
-        for i in range(args.starts):
-            trial = 10_000 + i
-            row = {"seed": seed, "trial": trial, "u_star": walk(cfg, env, trial, False),
-                   "oracle": walk(cfg, env, trial, True, args.candidates, phases, args.horizon,
-                                         args.follow_support)}
+    with multiprocessing.Pool(args.workers) if args.workers > 1 else contextlib.nullcontext() as pool:
+        for row in (pool.imap(_walk_pair, jobs) if pool else map(_walk_pair, jobs)):
             rows.append(row)
             print(json.dumps(row), file=sys.stderr, flush=True)  # progress (stdout holds the result)
     summary = {"walks": len(rows), "u_star_success": sum(r["u_star"]["success"] for r in rows),
                "oracle_success": sum(r["oracle"]["success"] for r in rows),
                "terrain": args.terrain, "spring_damping": args.spring_damping, "speed": args.speed,
                "candidates": args.candidates, "phases": args.phases, "horizon": args.horizon, "follow_support": args.follow_support,
-               "target_distance_m": target, "latency_ms": args.latency, "predict": args.predict}
+               "target_distance_m": target, "latency_ms": args.latency, "predict": args.predict,
+               "predict_switch": args.predict_switch, "seeds": [args.first_seed, args.seeds]}
     print(json.dumps({"summary": summary, "walks": rows} if args.json else summary))
     return 0
 

@@ -253,3 +253,38 @@ def test_planned_phases_plans_one_phase_and_applies_u_star_in_the_other(explored
         if env.termination(frame) is not None:
             break
     assert sources[SS] == {"u*"} and "plan" in sources[DS]
+
+
+def test_the_horizon_option_plans_over_h_steps_and_is_validated(explored):
+    """Option L32: ``horizon`` sets the pMPC's H (the paper's 3 by default); the plan predicts H + 1
+    states; ``--horizon`` reaches the config; a horizon that is not a whole number in [1, 40] is refused."""
+    import argparse
+
+    from eed.learning.agent import WalkingAgent
+    from eed.learning.cli_learn import add_arguments, config_from_args
+    from eed.learning.starts import reset_kwargs, trial_seed
+
+    cfg, env, models = explored
+    assert cfg.horizon == 3 and WalkingAgent(cfg).options.H == 3
+    for bad in (0, 41, 2.5):
+        with pytest.raises(ValueError, match="horizon"):
+            LearnConfig(horizon=bad)
+    long = dataclasses.replace(cfg, horizon=8)
+    assert long.options_in_use() == ["L32"]
+    seed = trial_seed(cfg, 4)
+    frame = env.reset(seed=seed, **reset_kwargs(cfg, seed))
+    agent = WalkingAgent(long, models, explore=False, controls=controls(long))
+    agent.begin_trial(frame, 4)
+    planned = []
+    for _ in range(30):
+        command = agent.act(frame)
+        frame = env.step(command)
+        rec = agent.observe(frame)
+        if rec["plan_evals"] > 0:
+            planned.append(rec["plan_means"])
+    assert agent.options.H == 8 and planned  # the step record carries x_hat_{t+1} and the H steps after it
+    assert all(m.shape == (9, agent.layout.dim()) and np.isfinite(m).all() for m in planned)
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    assert config_from_args(parser.parse_args(["--horizon", "8"])).horizon == 8
+    assert config_from_args(parser.parse_args([])).horizon == 3

@@ -36,3 +36,28 @@ def test_rollouts_restore_the_replica_and_the_choice_stays_in_the_box():
         frame = env.step(command)
         agent.observe(frame)
     assert ds_steps > 0 and len(agent.chosen_offsets) == ds_steps
+
+
+def test_main_walks_the_same_in_parallel_and_refuses_an_empty_batch(capsys):
+    """``--workers 2`` walks the same starts as one process, in the same order; ``--first-seed``
+    splits a batch; ``--predict-switch`` reaches the agent's config."""
+    import json
+
+    import pytest
+
+    from eed.studies import oracle
+
+    argv = ["--terrain", "flat", "--seeds", "2", "--starts", "1", "--candidates", "2", "--horizon", "1",
+            "--target-distance", "0.3", "--latency", "20", "--predict", "constant-rate",
+            "--predict-switch", "ds-duration", "--json"]
+    outs = []
+    for extra in ([], ["--workers", "2"]):
+        assert oracle.main(argv + extra) == 0
+        outs.append(json.loads(capsys.readouterr().out))
+    assert outs[0]["walks"] == outs[1]["walks"] and [w["seed"] for w in outs[0]["walks"]] == [0, 1]
+    assert outs[0]["summary"]["predict_switch"] == "ds-duration" and outs[0]["summary"]["seeds"] == [0, 2]
+    assert oracle.main(argv + ["--first-seed", "1"]) == 0
+    tail = json.loads(capsys.readouterr().out)
+    assert tail["walks"] == outs[0]["walks"][1:]
+    with pytest.raises(SystemExit):
+        oracle.main(argv + ["--first-seed", "2"])
