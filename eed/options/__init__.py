@@ -22,6 +22,7 @@ what it measured). :func:`controls` builds the control source of a config, in th
 | L29 | L24's classifier also given the leg's state at t + d in the learned frame (L26) | :mod:`eed.options.switch` | ``predict_switch = "learned-frame"`` |
 | L30 | L24's lift-off at P > 0.15 (a late lift-off costs more than an early one), L23's touchdown in the agent's frame at t + d | :mod:`eed.options.switch` | ``predict_switch = "learned-liftoff"`` |
 | L31 | the learning trials as L24, the evaluations as L30 | :mod:`eed.options.switch` | ``predict_switch = "learned-liftoff-eval"`` |
+| L32 | the pMPC's horizon H instead of 3 | :mod:`eed.learning.agent` (the agent's ``options.H``) | ``horizon`` |
 
 The paper path (``eed/learning``, ``eed/gait``, ``eed/planner``, ``eed/model``) imports none of
 these (``tests/test_architecture.py``).

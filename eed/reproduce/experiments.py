@@ -223,6 +223,9 @@ one seed walk from the same starts."""
 # 2/10; ours 16/20 at 0 ms, 0/10 at 15 ms). Ours, 120 s runs only (a 480 s run that keeps falling
 # costs ~375 s of wall time): 0-1/10 at 20 and 25 ms. Standard pMPC, 120 s runs: 0-2/10 at 0, 5 and
 # 10 ms, 0-1/10 at 20 and 25 ms (Fig. 7: 3-17 % at 0 ms; 0/10 at 15 ms).
+# Measured: u* + L26 + L31 after 480 s 10/10, 10/10, 10/10, 18/20 (after 120 s 10/10, 10/10, 9/10,
+# 18/20); ours 3/10 at 5 ms, 0/10 at 10 ms (480 s), 0/10 at 20 and 25 ms (120 s); standard pMPC 0/5 at
+# 5 ms and 0/4 at 10 ms (stopped for time), 0, 20 and 25 ms not run.
 # The horizon (L32), registered before its sweeps. Measured first, with the replica as the model
 # (python -m eed.studies.oracle --terrain flat --latency 15 --predict constant-rate --phases ss
 # --candidates 5 --follow-support, closing-evaluation starts of seeds 0-4): the swing planned by Eq.
@@ -234,6 +237,8 @@ one seed walk from the same starts."""
 # the right sign in 50-84 % of states, model_quality.md); u* + L26 + L31 with the SS planned over H =
 # 8 (lframe-lswe-ss8) 3-8/10 at 25 ms (u* + L26 + L31's models after 120 s 9/10 on these seeds; the
 # DS planner on top 5/10) and 6-10/10 at 15 ms.
+# Measured (120 s, seeds 0-9): ours-ss8-pred 2/10 at 15 ms, lframe-lswe-ss8 3/10 at 25 ms (15 ms not
+# run). The replica-as-model oracle over all 10 starts: H = 8 7/10, H = 3 0/10, u* + predictor 8/10.
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _LFRAME = {"control_space": "none", "predict": "learned"}
