@@ -224,8 +224,8 @@ one seed walk from the same starts."""
 # costs ~375 s of wall time): 0-1/10 at 20 and 25 ms. Standard pMPC, 120 s runs: 0-2/10 at 0, 5 and
 # 10 ms, 0-1/10 at 20 and 25 ms (Fig. 7: 3-17 % at 0 ms; 0/10 at 15 ms).
 # Measured: u* + L26 + L31 after 480 s 10/10, 10/10, 10/10, 18/20 (after 120 s 10/10, 10/10, 9/10,
-# 18/20); ours 3/10 at 5 ms, 0/10 at 10 ms (480 s), 0/10 at 20 and 25 ms (120 s); standard pMPC 0/5 at
-# 5 ms and 0/4 at 10 ms (stopped for time), 0, 20 and 25 ms not run.
+# 18/20); ours 3/10 at 5 ms, 0/10 at 10 ms (480 s), 0/10 at 20 and 25 ms (120 s); standard pMPC 0/10 at
+# 5 and 10 ms, 0, 20 and 25 ms not run.
 # The horizon (L32), registered before its sweeps. Measured first, with the replica as the model
 # (python -m eed.studies.oracle --terrain flat --latency 15 --predict constant-rate --phases ss
 # --candidates 5 --follow-support, closing-evaluation starts of seeds 0-4): the swing planned by Eq.
