@@ -30,6 +30,8 @@ def _csv(path: Path, rows: list[dict]) -> Path:
 
 def test_cells_count_each_seed_once_and_only_what_learns_nothing_stands_in(tmp_path):
     focus = _script()
+    # derived from each method's config: only No pMPC and u* + predictor fit no model
+    assert [focus.learns(m) for m, _ in focus.FOCUS] == [False, False, True, True, True]
     short = _csv(tmp_path / "latency-120" / "latency.csv", [
         {"variant": "nopmpc-d15", "seed": 0, "success_at_120s": "False", "command_latency_ms": 15},
         {"variant": "nopmpc-d15", "seed": 1, "success_at_120s": "True", "command_latency_ms": 15},

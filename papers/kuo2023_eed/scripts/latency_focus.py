@@ -14,7 +14,8 @@ Each cell is one value per seed. A seed measured in several CSVs (a 120 s run, a
 models after 120 s) counts once, from the first CSV named: the 120 s panel prefers runs made for
 that budget. Methods that learn nothing (No pMPC, u* + predictor) walk the same at every budget:
 their commands do not read the models, and each evaluation start is drawn from the seed alone. So
-their 120 s runs stand in the 480 s panel, marked as such in the table.
+their 120 s runs stand in the 480 s panel, marked as such in the table (which methods learn
+nothing is derived from their configs: :func:`learns`).
 """
 
 from __future__ import annotations
@@ -23,12 +24,25 @@ import argparse
 import csv
 from pathlib import Path
 
-FOCUS = (("nopmpc", "No pMPC (u* from the latest frame)", False),
-         ("predictor", "u* + predictor (nothing learned)", False),
-         ("standard-pmpc", "Standard pMPC", True),
-         ("ours", "Ours (paper-faithful)", True),
-         ("lframe-lswe", "Best option set: u* on the learned frame + learned lift-off (L26, L31)", True))
-"""(method, label, learns): the rows of the figure, in the order of LATENCY_METHODS."""
+FOCUS = (("nopmpc", "No pMPC (u* from the latest frame)"),
+         ("predictor", "u* + predictor (nothing learned)"),
+         ("standard-pmpc", "Standard pMPC"),
+         ("ours", "Ours (paper-faithful)"),
+         ("lframe-lswe", "Best option set: u* on the learned frame + learned lift-off (L26, L31)"))
+"""(method of ``LATENCY_METHODS``, label): the rows of the figure, in that order."""
+
+
+def learns(method: str) -> bool:
+    """Does a method fit any model? Its phase models unless it plans nothing (``fit_models``), and its
+    control source's own models (``model_kinds``), as its ``LATENCY_METHODS`` config builds them."""
+    from eed.learning.config import LearnConfig
+    from eed.options import controls
+    from eed.reproduce.experiments import LATENCY_METHODS
+
+    config = LearnConfig(**next(o for m, _, o in LATENCY_METHODS if m == method))
+    return config.control_space != "none" or bool(controls(config).model_kinds)
+
+
 CHECKPOINTS = (120.0, 480.0)
 MIN_SEEDS = 10
 """Seeds a cell needs to be drawn (the issue's batch); smaller cells are in the table only."""
@@ -48,8 +62,8 @@ def read_cells(paths: list[Path]) -> dict:
     """``{(method, d_ms, checkpoint): {seed: (success, source)}}`` over the CSVs, the first CSV that
     has a seed's value winning; ``source`` is ``"csv-name"`` or ``"csv-name, 120 s"`` where a method
     that learns nothing stands in at another budget."""
-    names = {m for m, _, _ in FOCUS}
-    learns = {m: l for m, _, l in FOCUS}
+    names = {m for m, _ in FOCUS}
+    learning = {m: learns(m) for m in names}
     cells: dict = {}
     for path in paths:
         with open(path, newline="") as f:
@@ -64,7 +78,7 @@ def read_cells(paths: list[Path]) -> dict:
                     if s is not None:
                         cells.setdefault((method, d, c), {}).setdefault(int(row["seed"]), (s, path.parent.name))
     for (method, d, c), seeds in list(cells.items()):
-        if learns[method]:
+        if learning[method]:
             continue
         for other in CHECKPOINTS:  # nothing learned: the same walk at every budget
             into = cells.setdefault((method, d, other), {})
@@ -78,7 +92,7 @@ def table(cells: dict) -> list[dict]:
     from eed.reproduce.latency import wilson
 
     rows = []
-    for method, label, _ in FOCUS:
+    for method, label in FOCUS:
         for d in LATENCIES_MS:
             for c in CHECKPOINTS:
                 seeds = cells.get((method, d, c), {})
@@ -98,7 +112,7 @@ def plot(path: Path, rows: list[dict]) -> None:
     styles = [("tab:gray", "o", ":"), ("tab:olive", "s", ":"), ("tab:purple", "v", "--"), ("tab:blue", "^", "-"),
               ("tab:red", "D", "-")]
     for ax, c in zip(axes, CHECKPOINTS):
-        for i, ((method, label, _), (colour, marker, line)) in enumerate(zip(FOCUS, styles)):
+        for i, ((method, label), (colour, marker, line)) in enumerate(zip(FOCUS, styles)):
             pts = [r for r in rows if r["method"] == method and r["samples_s"] == c and r["seeds"] >= MIN_SEEDS]
             if not pts:
                 continue
@@ -114,7 +128,7 @@ def plot(path: Path, rows: list[dict]) -> None:
     handles = {}
     for ax in axes:  # a method may be drawn in one panel only
         handles.update(zip(*reversed(ax.get_legend_handles_labels())))
-    order = [label for _, label, _ in FOCUS if label in handles]
+    order = [label for _, label in FOCUS if label in handles]
     axes[-1].legend([handles[label] for label in order], order, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
     figures._save(fig, path, "Success against command latency (flat, 20 m; Wilson 95 %, cells of >= "
                   f"{MIN_SEEDS} seeds): the baselines, ours and the best option set")
@@ -127,7 +141,7 @@ def markdown(rows: list[dict]) -> str:
     text = ""
     for c in CHECKPOINTS:
         body, stood_in = [], False
-        for method, label, _ in FOCUS:
+        for method, label in FOCUS:
             cells = []
             for d in LATENCIES_MS:
                 r = next(r for r in rows if r["method"] == method and r["latency_ms"] == d and r["samples_s"] == c)
