@@ -229,7 +229,6 @@ class ControlPanel:
         if a step came since it was last sent."""
         version = self.history.version
         if plots and version != self._drawn_version:
-            self._drawn_version = version
             for c in CONTROLS:
                 data = relative_window(self.history.control_data(c), self.window_s)
                 values = np.stack(data[1:]) if len(data[0]) else np.zeros((0, 0))
@@ -238,6 +237,7 @@ class ControlPanel:
                         self.plots[c.key].scales = self._scales(c)
                     self.plots[c.key].data = data
                     self.plots[c.key].visible = True
+            self._drawn_version = version  # only once every plot of it is sent (readers wait on it)
             self.refreshes += 1
         if notes and version != self._noted_version:
             self._noted_version = version

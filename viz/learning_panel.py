@@ -216,9 +216,9 @@ class LearningPanel:
     def refresh(self) -> None:
         """Send the outcomes if they changed since the last refresh (>= 1 point: uPlot is given
         the target line's two ends around a single trial)."""
-        if self.history.version == self._drawn_version:
+        version = self.history.version
+        if version == self._drawn_version:
             return
-        self._drawn_version = self.history.version
         data = self.history.plot_data()
         if len(data[0]) == 1:  # one trial: uPlot needs >= 2 x values; repeat it at x = 0
             data = tuple(np.r_[np.nan if i not in (0, 5) else (0.0 if i == 0 else col[0]), col]
@@ -231,5 +231,6 @@ class LearningPanel:
         note = self.history.summary_markdown()
         if self.note.content != note:
             self.note.content = note
+        self._drawn_version = version  # only once it is sent (readers wait on it)
         self.refreshes += 1
 
