@@ -239,6 +239,18 @@ one seed walk from the same starts."""
 # DS planner on top 5/10) and 6-10/10 at 15 ms.
 # Measured (120 s, seeds 0-9): ours-ss8-pred 2/10 at 15 ms, lframe-lswe-ss8 3/10 at 25 ms (15 ms not
 # run). The replica-as-model oracle over all 10 starts: H = 8 7/10, H = 3 0/10, u* + predictor 8/10.
+# Model or search? (the two differences between the oracle and L32), registered before its sweep.
+# Measured first (eed diagnose RUN --sensitivity, its truth now taken over L18's window; seed 0 of
+# ours-ss8-pred at 15 ms): the 9-D model's answer of the swing leg to its own controls has the right
+# sign in 99-100 % of SS states (rel. err 0.31 / 0.54, as at 0 ms), but the couplings do not: the
+# torso theta_T 35 %, E_T 12-36 % (30-50x too large), phi_swg to psi_swg_dot 38 %. Over H = 8 the
+# couplings compound. The standard state (Eq. 31, with rates) got the cross answer psi^w_swg / phi_dot_swg
+# right in 95-99 % of states at 0 ms, TDE2 (Eq. 32) in 50-80 %, the 9-D state in 1-91 %
+# (model_quality.md). Same planner, same search, another model: expected, seeds 0-9, 120 s, 15 ms,
+# ours-ss8-pred with the standard state (ours-ss8-pred-std) 2-7/10, with TDE2 (ours-ss8-pred-tde2)
+# 2-6/10 (ours-ss8-pred 2/10, the oracle 7/10, u* + predictor 8/10). Read: >= 6/10 says the energy
+# state's model is what costs the walks; <= 3/10 says the model of the state alone is not (the
+# search, or what Eq. (23) asks over 200 ms).
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _LFRAME = {"control_space": "none", "predict": "learned"}
@@ -296,6 +308,10 @@ LATENCY_METHODS = (
      {**_BEST_PRED, "predict": "learned", "predict_switch": "learned-liftoff-eval"}),
     ("ours-ss8-pred", "Ours, the swing planned over H = 8, u* in DS + L19, L20 (L8 ss, L32)",
      {"plan_phases": "ss", "horizon": 8, "predict": "constant-rate", "explore_width": 0.25}),
+    ("ours-ss8-pred-std", "Ours with the standard state (Eq. 31), the swing over H = 8, u* in DS + L19, L20",
+     {"plan_phases": "ss", "horizon": 8, "predict": "constant-rate", "explore_width": 0.25, "state": "standard"}),
+    ("ours-ss8-pred-tde2", "Ours with the TDE2 state (Eq. 32), the swing over H = 8, u* in DS + L19, L20",
+     {"plan_phases": "ss", "horizon": 8, "predict": "constant-rate", "explore_width": 0.25, "state": "tde2"}),
     ("lframe-lswe-ss8", "u* + L26 + L31, the swing planned over H = 8 (L8 ss, L32, L20)",
      {**_LFRAME, "control_space": "state-aware", "plan_phases": "ss", "horizon": 8,
       "predict_switch": "learned-liftoff-eval", "explore_width": 0.25}),

@@ -13,6 +13,14 @@ planner follows, so it is measured here directly:
 * model: the central difference of the model's predicted mean (``TransitionModel.predict``) at the
   same ``(x, u)``.
 
+With a command latency d the truth is taken over the sample the model was fitted on:
+
+* the frames (d = 0, and the command in flight as an input, deviation L21): ``x_{t+1}`` from the frame
+  ``x_t``; an L21 model is differentiated in its new command's slot, the command in flight held;
+* L18's window (the default with d > 0): ``x(t + 1 + d)`` from ``x(t + d)``, both read as the agent
+  reads them (linear between frames, :func:`eed.learning.timing.interpolate`), the step after the
+  probed one holding the probed step's command (it starts acting only at ``t + 1 + d``).
+
 The states come from a trial driven by the theoretical controls u* (Eq. 26-28, "No pMPC") in the run's
 own condition, so they lie on a walking gait. Per state dimension and control, the report gives the
 median of each, the median absolute error relative to the median absolute truth, and how often the
@@ -29,6 +37,7 @@ import numpy as np
 
 from eed.gait import controller
 from eed.gait.phases import DS, SS
+from eed.learning.timing import interpolate
 from eed.states import measure
 
 EVAL_TRIAL = 20_000
@@ -65,9 +74,12 @@ def restore_state(env, snap) -> None:
     env.latency = copy.deepcopy(latency)  # the commands in flight
 
 
-def simulator_jacobian(env, agent, frame, u, eps: float) -> np.ndarray:
+def simulator_jacobian(env, agent, frame, u, eps: float, window: float = 0.0) -> np.ndarray:
     """``d x_{t+1} / d u`` (D, U) of the replica at its current state by central differences: each
-    perturbed step starts from the same copy of the MuJoCo state, which is restored afterwards."""
+    perturbed step starts from the same copy of the MuJoCo state, which is restored afterwards. With
+    ``window`` = f > 0 (L18's samples, f = the window's start as a fraction of the period) the state
+    differentiated is the one f of the way from frame t+1 to frame t+2, the step between them holding
+    the probed command."""
     step = agent.acted.step
     gp = step.gait_phase
     snap = snapshot_state(env)
@@ -80,6 +92,8 @@ def simulator_jacobian(env, agent, frame, u, eps: float) -> np.ndarray:
                 up[j] += sign * eps
                 command = controller.control(frame, gp, up, robot=agent.robot, gait=agent.gait)
                 nxt = env.step(command)
+                if window:
+                    nxt = interpolate(nxt, env.step(command), window)
                 out.append(agent.state_vector(measure(nxt, step.support, agent.robot)))
                 restore_state(env, snap)
             J[:, j] = (out[0] - out[1]) / (2.0 * eps)
@@ -88,16 +102,30 @@ def simulator_jacobian(env, agent, frame, u, eps: float) -> np.ndarray:
     return J
 
 
-def model_jacobian(model, x, u, eps: float) -> np.ndarray:
-    """``d mu_{t+1} / d u`` (D, U) of the model's predicted mean by central differences."""
+def model_jacobian(model, x, u, eps: float, in_flight=None) -> np.ndarray:
+    """``d mu_{t+1} / d u`` (D, U) of the model's predicted mean by central differences; with
+    ``in_flight`` (L21) the model's input is ``[in_flight, u]`` and only ``u`` is moved."""
+    head = np.zeros(0) if in_flight is None else np.asarray(in_flight, dtype=float).ravel()
     J = np.zeros((x.size, u.size))
     for j in range(u.size):
         du = np.zeros(u.size)
         du[j] = eps
-        a, _ = model.predict(x[None], (u + du)[None])
-        b, _ = model.predict(x[None], (u - du)[None])
+        a, _ = model.predict(x[None], np.concatenate([head, u + du])[None])
+        b, _ = model.predict(x[None], np.concatenate([head, u - du])[None])
         J[:, j] = (a - b)[0] / (2.0 * eps)
     return J
+
+
+def window_start(env, agent, frame, command) -> np.ndarray:
+    """The state at L18's window start ``x(t + d)``, read between frame t and the frame the
+    unperturbed ``command`` leads to (as :meth:`WalkingAgent._observe_late` reads it); the replica is
+    restored."""
+    snap = snapshot_state(env)
+    try:
+        at = interpolate(frame, env.step(command), agent.window / agent.robot.dt)
+    finally:
+        restore_state(env, snap)
+    return agent.state_vector(measure(at, agent.acted.step.support, agent.robot))
 
 
 def probe(config, models: dict, options: SensitivityOptions = SensitivityOptions()) -> dict:
@@ -120,8 +148,15 @@ def probe(config, models: dict, options: SensitivityOptions = SensitivityOptions
         step, u = agent.acted.step, agent.acted.command.u
         ph = step.phase
         if ph in models and count[ph] % options.every == 0:
-            Jt = simulator_jacobian(env, agent, frame, u.copy(), options.eps)
-            Jm = model_jacobian(models[ph], step.x, u, options.model_eps)
+            if agent.in_flight:  # L21: the frames, the command in flight as an input
+                x, c = agent.acted.sample_start
+                in_flight, f = c[:c.size - u.size], 0.0
+            elif agent.window:   # L18: the window from x(t + d)
+                x, in_flight, f = window_start(env, agent, frame, command), None, agent.window / agent.robot.dt
+            else:
+                x, in_flight, f = step.x, None, 0.0
+            Jt = simulator_jacobian(env, agent, step.frame, u.copy(), options.eps, window=f)
+            Jm = model_jacobian(models[ph], x, u, options.model_eps, in_flight)
             pairs[ph].append((Jt, Jm))
         count[ph] += 1
         frame = env.step(command)

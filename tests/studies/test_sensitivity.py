@@ -80,3 +80,38 @@ def test_control_sensitivity_needs_saved_models(tmp_path, capsys):
         sn.control_sensitivity(tmp_path / "run")
     assert main(["diagnose", str(tmp_path / "run"), "--sensitivity"]) == 2
     assert "no saved models" in capsys.readouterr().err
+
+
+def test_model_jacobian_with_the_command_in_flight_moves_only_the_new_command():
+    B = np.array([[0.5, -1.0, 2.0, 0.25], [0.0, 3.0, -1.5, 1.0]])  # columns: in flight (2), new (2)
+
+    class Linear:
+        def predict(self, X, C):
+            assert C.shape == (1, 4)
+            return X + C @ B.T, np.zeros_like(X)
+
+    J = sn.model_jacobian(Linear(), np.array([0.1, -0.2]), np.array([0.4, -0.5]), eps=1e-3,
+                          in_flight=np.array([7.0, -3.0]))
+    np.testing.assert_allclose(J, B[:, 2:], atol=1e-10)
+
+
+def test_under_a_latency_the_window_sees_the_whole_answer_to_a_command_and_the_frames_a_part():
+    # at d = 15 ms the command acts over the last 10 ms of its period: the next frame moves less with
+    # it than L18's window, which ends d after the next frame; both probes leave the replica as it was
+    cfg = LearnConfig(control_space="none", samples_s=1.0, command_latency=15.0)
+    env, agent, frame, command = _walk_to_ss(cfg)
+    before = (env.data.qpos.copy(), env.data.qvel.copy(), env.data.time)
+    u = agent.acted.command.u.copy()
+    J_frames = sn.simulator_jacobian(env, agent, agent.acted.step.frame, u, eps=0.05)
+    f = agent.window / agent.robot.dt
+    assert f == pytest.approx(0.6)
+    J_window = sn.simulator_jacobian(env, agent, agent.acted.step.frame, u, eps=0.05, window=f)
+    x_start = sn.window_start(env, agent, frame, command)
+    for b, a in zip(before, (env.data.qpos, env.data.qvel, env.data.time)):
+        np.testing.assert_array_equal(b, a)
+    names = agent.layout.names()
+    for row, col in (("phi_swg", 0), ("psi_swg", 1)):
+        i = names.index(row)
+        assert 0.0 < J_frames[i, col] < 0.5 * J_window[i, col]
+    # the window starts between frame t and t+1: not the frame's own state
+    assert not np.allclose(x_start, agent.acted.step.x)
