@@ -244,13 +244,19 @@ one seed walk from the same starts."""
 # ours-ss8-pred at 15 ms): the 9-D model's answer of the swing leg to its own controls has the right
 # sign in 99-100 % of SS states (rel. err 0.31 / 0.54, as at 0 ms), but the couplings do not: the
 # torso theta_T 35 %, E_T 12-36 % (30-50x too large), phi_swg to psi_swg_dot 38 %. Over H = 8 the
-# couplings compound. The standard state (Eq. 31, with rates) got the cross answer psi^w_swg / phi_dot_swg
+# couplings compound. (Measured again after the sweep had started, once the probe's step after the
+# window held the unperturbed control: rel. err 0.41 / 0.60, theta_T 35-36 %, E_T 13-36 % and
+# 60-90x, phi_swg to psi_swg_dot 38 %.) The standard state (Eq. 31, with rates) got the cross answer psi^w_swg / phi_dot_swg
 # right in 95-99 % of states at 0 ms, TDE2 (Eq. 32) in 50-80 %, the 9-D state in 1-91 %
 # (model_quality.md). Same planner, same search, another model: expected, seeds 0-9, 120 s, 15 ms,
 # ours-ss8-pred with the standard state (ours-ss8-pred-std) 2-7/10, with TDE2 (ours-ss8-pred-tde2)
 # 2-6/10 (ours-ss8-pred 2/10, the oracle 7/10, u* + predictor 8/10). Read: >= 6/10 says the energy
 # state's model is what costs the walks; <= 3/10 says the model of the state alone is not (the
 # search, or what Eq. (23) asks over 200 ms).
+# The figure's remaining baseline cells, registered before their sweeps (seeds 0-9, 120 s): standard
+# pMPC at 0, 20 and 25 ms as registered above (0-2/10, 0-1/10, 0-1/10); u* + predictor at 0 ms 10/10
+# (its lead is 0: it is No pMPC by construction). And ours (paper-faithful) at 15 ms after 480 s:
+# 0-1/10 (0/10 after 120 s; 3/10 at 5 ms and 0/10 at 10 ms after 480 s).
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _LFRAME = {"control_space": "none", "predict": "learned"}

@@ -23,7 +23,8 @@ def add_arguments(parser) -> None:
                         help="shares of the training trials' samples to fit on (default 0.25,0.5,1.0)")
     parser.add_argument("--test-fraction", type=float, default=0.25,
                         help="hold out the last trials holding this share of the samples (default 0.25)")
-    parser.add_argument("--horizon", type=int, default=3, help="H of the multi-step error (default 3)")
+    parser.add_argument("--horizon", type=int, default=None,
+                        help="H of the multi-step error (default 3) or of --plan-gradient (default 8)")
     parser.add_argument("--frequencies", type=int, default=None, help="LGM-FF M (default: the run's)")
     parser.add_argument("--target", choices=TARGETS, default="delta", help="model targets (default delta)")
     parser.add_argument("--exclude-crossed", action="store_true",
@@ -40,6 +41,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--sensitivity", action="store_true",
                         help="instead: the final models' control sensitivity d x_{t+1}/d u against the "
                              "simulator's (central differences of the replica along a u*-driven trial)")
+    parser.add_argument("--plan-gradient", action="store_true",
+                        help="instead: does the final SS model's H-step gradient dL/du_1 of Eq. (23) point "
+                             "where the replica's does? (--horizon H, here default 8)")
     parser.add_argument("--falls", action="store_true",
                         help="instead: how the run's failed trials fail (torso pitch-over vs hip drop)")
     parser.add_argument("--lookahead", action="store_true",
@@ -54,13 +58,22 @@ def run(args) -> int:
         return _sensitivity(args)
     if args.falls:
         return _falls(args)
+    if args.plan_gradient:
+        from eed.studies import plan_gradient as pg
+
+        try:
+            options = pg.PlanGradientOptions(H=8 if args.horizon is None else args.horizon)
+        except ValueError as exc:
+            print(f"eed diagnose: {exc}", file=sys.stderr)
+            return 2
+        return _report(args, lambda d: pg.plan_gradient(d, options), lambda r: r, pg.format_report)
     if args.lookahead:
         from eed.studies import lookahead_check as lc
 
         return _report(args, lc.check, lambda r: r, lc.format_check)
     try:
         options = dg.DiagnoseOptions(fractions=_fractions(args.fractions), test_fraction=args.test_fraction,
-                                     horizon=args.horizon, n_frequencies=args.frequencies,
+                                     horizon=3 if args.horizon is None else args.horizon, n_frequencies=args.frequencies,
                                      target=args.target, include_crossed=not args.exclude_crossed,
                                      seed=args.seed, max_search_iterations=args.search_iterations,
                                      n_search=args.search_samples, lengthscale_min=args.lengthscale_min)

@@ -19,7 +19,8 @@ With a command latency d the truth is taken over the sample the model was fitted
   ``x_t``; an L21 model is differentiated in its new command's slot, the command in flight held;
 * L18's window (the default with d > 0): ``x(t + 1 + d)`` from ``x(t + d)``, both read as the agent
   reads them (linear between frames, :func:`eed.learning.timing.interpolate`), the step after the
-  probed one holding the probed step's command (it starts acting only at ``t + 1 + d``).
+  probed one holding the unperturbed control (it starts acting only at ``t + 1 + d``, but frame
+  t+2, which the interpolation reads, already feels it).
 
 The states come from a trial driven by the theoretical controls u* (Eq. 26-28, "No pMPC") in the run's
 own condition, so they lie on a walking gait. Per state dimension and control, the report gives the
@@ -79,7 +80,8 @@ def simulator_jacobian(env, agent, frame, u, eps: float, window: float = 0.0) ->
     perturbed step starts from the same copy of the MuJoCo state, which is restored afterwards. With
     ``window`` = f > 0 (L18's samples, f = the window's start as a fraction of the period) the state
     differentiated is the one f of the way from frame t+1 to frame t+2, the step between them holding
-    the probed command."""
+    the unperturbed task-space control ``u`` (the partial derivative the planner follows, which holds
+    its later controls)."""
     step = agent.acted.step
     gp = step.gait_phase
     snap = snapshot_state(env)
@@ -92,8 +94,9 @@ def simulator_jacobian(env, agent, frame, u, eps: float, window: float = 0.0) ->
                 up[j] += sign * eps
                 command = controller.control(frame, gp, up, robot=agent.robot, gait=agent.gait)
                 nxt = env.step(command)
-                if window:
-                    nxt = interpolate(nxt, env.step(command), window)
+                if window:  # the next step holds the unperturbed control (it starts acting at t + 1 + d)
+                    after = env.step(controller.control(nxt, gp, u, robot=agent.robot, gait=agent.gait))
+                    nxt = interpolate(nxt, after, window)
                 out.append(agent.state_vector(measure(nxt, step.support, agent.robot)))
                 restore_state(env, snap)
             J[:, j] = (out[0] - out[1]) / (2.0 * eps)
