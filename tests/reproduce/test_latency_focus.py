@@ -1,21 +1,18 @@
 """papers/kuo2023_eed/scripts/latency_focus.py: the five-method latency figure read from the sweeps' CSVs."""
 
 import csv
-import importlib.util
 from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[2] / "papers" / "kuo2023_eed" / "scripts" / "latency_focus.py"
+from tests.reproduce.paper_scripts import load_script
+
 FIELDS = ["variant", "seed", "success_at_120s", "source_at_120s", "success_at_480s", "source_at_480s",
           "command_latency_ms"]
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("latency_focus", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("latency_focus")
 
 
 def _csv(path: Path, rows: list[dict]) -> Path:

@@ -1,19 +1,14 @@
 """papers/kuo2023_eed/scripts/many_starts.py: a run's final models walked from many starts."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 from eed.learning.config import LearnConfig
-
-SCRIPT = Path(__file__).resolve().parents[2] / "papers" / "kuo2023_eed" / "scripts" / "many_starts.py"
+from tests.reproduce.paper_scripts import load_script
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("many_starts", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("many_starts")
 
 
 def test_walks_are_those_of_eed_evaluate_and_the_phase_rule_can_be_replaced(tmp_path):

@@ -1,18 +1,14 @@
 """papers/kuo2023_eed/scripts/plan_gradient_table.py: one probe per (run, H), resumed from its file,
 and a table per method that leaves out runs with too few probed states."""
 
-import importlib.util
 import json
 from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[2] / "papers" / "kuo2023_eed" / "scripts" / "plan_gradient_table.py"
+from tests.reproduce.paper_scripts import load_script
 
 
 def _script():
-    spec = importlib.util.spec_from_file_location("plan_gradient_table", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("plan_gradient_table")
 
 
 def test_resumes_and_tabulates(tmp_path, monkeypatch, capsys):
