@@ -28,7 +28,8 @@
 #    the energy state against $E^*$ with the model's one-step predictions (Fig. 6), and the planning time
 #    against the 25 ms control period;
 # 4. how options beyond the paper plug in, without touching the method;
-# 5. what a command latency does to u*, and how a prediction answers it;
+# 5. what a command latency does to u*, how a prediction answers it, and how well the ahead scheme's
+#    own model predicts;
 # 6. how to watch a run live in the browser (viser).
 #
 # This is a short run (seconds of samples, not the paper's 480 s): it shows the machinery and the
@@ -334,6 +335,35 @@ assert rms_learned < rms_constant
 # foot, the classifier learns those lift-offs, and the evaluations walk 8/20. With the learning
 # trials at one half and the evaluations at 0.15 (L31, `--predict-switch learned-liftoff-eval`) it
 # walks 15/20 at 25 ms after 480 s, and 14/20 after 120 s (results.md#latency).
+
+# %% [markdown]
+# And the paper's own answer, its *ahead* scheme (Sec. III-D)? It plans each control from the
+# model's prediction of the state that control will act in. With a latency and L18's samples that is
+# $\hat x(t + d) = f(x(t - 1 + d), u_{t-1})$, and the learner logs it at every planned step.
+# `eed.studies.ahead_error` scores it against $x(t + d)$ as it came, beside the two predictions that
+# learn nothing: the frame extrapolated at its measured rates (what u* + predictor uses) and the
+# latest frame. Here a short paper-faithful run at 15 ms, its later half of trials:
+
+# %%
+from eed.studies import ahead_error
+
+d15 = LearnConfig(command_latency=15.0, samples_s=60.0, target_distance=walk, seed=0)
+with tempfile.TemporaryDirectory() as tmp:
+    Learner(d15, RunDir(tmp), progress=False, controls=controls(d15)).run()
+    names, errors = ahead_error.run_errors(tmp)
+for row in ahead_error.summary(names, errors):
+    print(f"{row['phase']} ({row['steps']} steps), RMS at t + 15 ms of phi_swg / psi_swg / theta_T (rad):",
+          "; ".join(f"{p} " + " / ".join(f"{row[p][n]:.3f}" for n in ("phi_swg", "psi_swg", "theta_T"))
+                    for p in ahead_error.PREDICTORS))
+    assert row["latest_frame"]["phi_swg"] > row["constant_rates"]["phi_swg"]  # the delay is there to predict
+# One 60 s run's models have little data: in SS they may predict worse than no prediction at all. On
+# 10 seeds of 120 s runs (results.md#latency), in SS: the model 0.027 / 0.026 / 0.030 rad, the
+# constant rates 0.016 / 0.012 / 0.008, the latest frame 0.045 / 0.034 / 0.028. The learned
+# energy-state model predicts the state better than no prediction, but worse than the extrapolation
+# that walks u* 8/10 here; the 9-D state holds no rates. At 20-25 ms its swing angles beat the constant
+# rates by 10-27 % and its torso is 2.7-3.4x worse. That, and a swing plan whose gradient over the
+# 200 ms a delay needs points the replica's way in about half the states, is why the paper's
+# learner walks 0/10 at 15 ms, where u* from L26's learned frame walks 18/20.
 
 # %% [markdown]
 # ## 6. Watching it live

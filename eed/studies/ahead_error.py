@@ -9,10 +9,11 @@ support leg. Beside it are two predictions that learn nothing, scored on the sam
 - the frame extrapolated by d at its measured rates (L19's, what u* + predictor uses);
 - the latest frame, no prediction at all.
 
-It prints the RMS error per state entry and phase, as one JSON object per phase. Only the later
-half of each run's trials counts (``--from-half``, the default), where the models have data::
+``python -m eed.studies.ahead_error RUN...`` prints the RMS error per state entry and phase, as one
+JSON object per phase. Only the later half of each run's trials counts (unless ``--all-trials``),
+where the models have data::
 
-    python papers/kuo2023_eed/scripts/ahead_error.py papers/kuo2023_eed/figures/latency-120/runs/ours-pred-d15/seed_{0,1,2,3,4}
+    python -m eed.studies.ahead_error papers/kuo2023_eed/figures/latency-120/runs/ours-pred-d15/seed_{0,1,2,3,4}
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -89,7 +91,11 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     names, acc = None, {}
     for run in args.runs:
-        n, e = run_errors(run, from_half=not args.all_trials)
+        try:
+            n, e = run_errors(run, from_half=not args.all_trials)
+        except (ValueError, FileNotFoundError) as exc:
+            print(f"ahead_error: {exc}", file=sys.stderr)
+            return 2
         if names is not None and n != names:
             raise SystemExit(f"{run}: another state formulation than the runs before it")
         names = n

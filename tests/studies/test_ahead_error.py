@@ -1,4 +1,4 @@
-"""papers/kuo2023_eed/scripts/ahead_error.py: the logged ahead prediction scored against the state at
+"""eed.studies.ahead_error: the logged ahead prediction scored against the state at
 t + d, read between frames as the agent reads it; a perfect prediction scores 0, the latest frame
 does not; runs whose model predicts another moment are refused."""
 
@@ -15,11 +15,8 @@ from eed.learning.rundir import RunDir
 from eed.learning.timing import interpolate
 from eed.observation import frame_vector
 from eed.states import measure
-from tests.reproduce.paper_scripts import load_script
+from eed.studies import ahead_error as ae
 
-
-def _script():
-    return load_script("ahead_error")
 
 
 def _fake_run(tmp_path, cfg, steps=60):
@@ -48,7 +45,7 @@ def _fake_run(tmp_path, cfg, steps=60):
 
 
 def test_a_perfect_prediction_scores_zero_and_the_latest_frame_does_not(tmp_path):
-    mod = _script()
+    mod = ae
     run = _fake_run(tmp_path, LearnConfig(command_latency=15.0))
     names, errors = mod.run_errors(run, from_half=False)
     assert errors["model"].shape == (30, len(names))  # the planned (logged) steps only
@@ -59,9 +56,15 @@ def test_a_perfect_prediction_scores_zero_and_the_latest_frame_does_not(tmp_path
 
 
 def test_runs_whose_model_predicts_another_moment_are_refused(tmp_path):
-    mod = _script()
+    mod = ae
     for cfg, match in ((LearnConfig(), "without a command latency"),
                        (LearnConfig(command_latency=15.0, transitions="in-flight"), "another moment")):
         RunDir(tmp_path / cfg.transitions).create(cfg)
         with pytest.raises(ValueError, match=match):
             mod.run_errors(str(tmp_path / cfg.transitions))
+
+
+def test_the_command_line_says_why_it_refuses(tmp_path, capsys):
+    RunDir(tmp_path / "run").create(LearnConfig())
+    assert ae.main([str(tmp_path / "run")]) == 2
+    assert "without a command latency" in capsys.readouterr().err
