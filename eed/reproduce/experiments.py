@@ -237,8 +237,8 @@ one seed walk from the same starts."""
 # the right sign in 50-84 % of states, model_quality.md); u* + L26 + L31 with the SS planned over H =
 # 8 (lframe-lswe-ss8) 3-8/10 at 25 ms (u* + L26 + L31's models after 120 s 9/10 on these seeds; the
 # DS planner on top 5/10) and 6-10/10 at 15 ms.
-# Measured (120 s, seeds 0-9): ours-ss8-pred 2/10 at 15 ms, lframe-lswe-ss8 3/10 at 25 ms (15 ms not
-# run). The replica-as-model oracle over all 10 starts: H = 8 7/10, H = 3 0/10, u* + predictor 8/10.
+# Measured (120 s, seeds 0-9): ours-ss8-pred 2/10 at 15 ms, lframe-lswe-ss8 3/10 at 25 ms and 2/10
+# at 15 ms (u* + L26 + L31's models after 120 s 10/10 on these seeds). The replica-as-model oracle over all 10 starts: H = 8 7/10, H = 3 0/10, u* + predictor 8/10.
 # Model or search? (the two differences between the oracle and L32), registered before its sweep.
 # Measured first (eed diagnose RUN --sensitivity, its truth now taken over L18's window; seed 0 of
 # ours-ss8-pred at 15 ms): the 9-D model's answer of the swing leg to its own controls has the right
@@ -253,10 +253,15 @@ one seed walk from the same starts."""
 # 2-6/10 (ours-ss8-pred 2/10, the oracle 7/10, u* + predictor 8/10). Read: >= 6/10 says the energy
 # state's model is what costs the walks; <= 3/10 says the model of the state alone is not (the
 # search, or what Eq. (23) asks over 200 ms).
+# Measured: 2/10 and 2/10. Over 8 steps the SS models' gradient of Eq. (23) points the replica's way
+# in a median 35 % (standard) and 68 % (TDE2) of states, over 3 steps 99 % and 94 %
+# (eed diagnose RUN --plan-gradient).
 # The figure's remaining baseline cells, registered before their sweeps (seeds 0-9, 120 s): standard
 # pMPC at 0, 20 and 25 ms as registered above (0-2/10, 0-1/10, 0-1/10); u* + predictor at 0 ms 10/10
 # (its lead is 0: it is No pMPC by construction). And ours (paper-faithful) at 15 ms after 480 s:
 # 0-1/10 (0/10 after 120 s; 3/10 at 5 ms and 0/10 at 10 ms after 480 s).
+# Measured: standard pMPC 0/10, 0/10, 0/10; u* + predictor at 0 ms 10/10 (No pMPC's runs to the
+# last digit); ours at 15 ms after 480 s 0/10.
 _PREDICTOR = {"control_space": "none", "predict": "constant-rate"}
 """u* + predictor: u* from the frame extrapolated by the latency (L19), nothing learned."""
 _LFRAME = {"control_space": "none", "predict": "learned"}
