@@ -44,8 +44,7 @@ def run_errors(run: str, from_half: bool = True) -> tuple[list[str], dict]:
         raise ValueError(f"{run}: its model predicts another moment than t + d (L21, L22)")
     # an agent only to turn frames into the run's state formulation (nothing it learns is used)
     agent = WalkingAgent(paper_config(cfg), {}, explore=False)
-    robot, lead = agent.robot, cfg.command_latency * 1e-3
-    f = min(lead, robot.dt) / robot.dt
+    robot, lead, f = agent.robot, agent.lead, agent.window / agent.robot.dt  # as the agent reads them
     out: dict[str, list] = {"phase": [], **{p: [] for p in PREDICTORS}}
     files = sorted(Path(run, "trials").glob("trial_*.npz"))
     for path in files[len(files) // 2:] if from_half else files:

@@ -38,7 +38,7 @@ from eed.gait.problem import step_problem
 from eed.learning.timing import interpolate
 from eed.planner.pmpc import PMPC, PMPCOptions
 from eed.states import measure
-from eed.studies.sensitivity import EVAL_TRIAL, CONTROL_NAMES, restore_state, snapshot_state, summarise, window_start
+from eed.studies.sensitivity import EVAL_TRIAL, CONTROL_NAMES, restore_state, snapshot_state, summarise, model_start
 
 WATCHED = ("phi_swg", "psi_swg", "theta_T")
 """The state entries Eq. (23) reads (psi^w_swg = psi_swg + theta_T), whose answers are reported."""
@@ -83,7 +83,9 @@ def replica_rollout(env, agent, gp, U_seq, f: float) -> np.ndarray:
 
 
 def trajectory(config, options: PlanGradientOptions):
-    """The u*-driven trial: (env, agent) factory and, per step, (phase, support, u)."""
+    """The u*-driven trial: (env, agent) factory and, per step, (phase, support, u). :func:`probe`
+    walks the same trial again (it is deterministic and every probe restores the replica), knowing
+    from this record which steps stay in SS for H + 1 steps and the controls that follow them."""
     from eed.learning.agent import WalkingAgent
     from eed.learning.controls import TheoreticalControls
     from eed.learning.mbrl import make_env
@@ -123,7 +125,6 @@ def probe(config, model, options: PlanGradientOptions = PlanGradientOptions()) -
     H = options.H
     env, agent, frame = start()
     planner = PMPC(model, PMPCOptions(H=H)).prepare()
-    f = 0.0 if agent.in_flight or not agent.window else agent.window / agent.robot.dt
     out = {"dL": ([], []), "dx": ([], [])}
     ss_count = 0
     for t in range(len(record) - H - 1):
@@ -133,13 +134,7 @@ def probe(config, model, options: PlanGradientOptions = PlanGradientOptions()) -
         ss_count += stays
         if stays and ss_count % options.every == 1 % options.every:
             U_seq = np.array([r[2] for r in record[t:t + H]])
-            if agent.in_flight:
-                x0, c = agent.acted.sample_start
-                in_flight = c[:c.size - U_seq.shape[1]]
-            elif f:
-                x0, in_flight = window_start(env, agent, frame, command), None
-            else:
-                x0, in_flight = s.x, None
+            x0, in_flight, f = model_start(env, agent, frame, command, U_seq.shape[1])
             # the loss as the agent poses it: its references forecast from the plan's start state
             loss = step_problem(SS, x0, agent.layout, s.rate, H=H, mode="state-aware", delta=agent.delta,
                                 robot=agent.robot, gait=s.gait, planner=agent.planner_params).loss

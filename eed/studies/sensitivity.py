@@ -131,6 +131,18 @@ def window_start(env, agent, frame, command) -> np.ndarray:
     return agent.state_vector(measure(at, agent.acted.step.support, agent.robot))
 
 
+def model_start(env, agent, frame, command, U: int):
+    """``(x, in_flight, f)``: where the run's model starts the sample of the step just acted, the
+    command in flight it also takes (L21; else None), and the window's start f as a fraction of the
+    period (L18; 0 for samples at the frames)."""
+    if agent.in_flight:  # L21: the frames, the command in flight as an input
+        x, c = agent.acted.sample_start
+        return x, c[:c.size - U], 0.0
+    if agent.window:     # L18: the window from x(t + d)
+        return window_start(env, agent, frame, command), None, agent.window / agent.robot.dt
+    return agent.acted.step.x, None, 0.0
+
+
 def probe(config, models: dict, options: SensitivityOptions = SensitivityOptions()) -> dict:
     """Pairs ``{phase: (J_true (n, D, U), J_model (n, D, U))}`` along one u*-driven trial."""
     from eed.learning.agent import WalkingAgent
@@ -151,13 +163,7 @@ def probe(config, models: dict, options: SensitivityOptions = SensitivityOptions
         step, u = agent.acted.step, agent.acted.command.u
         ph = step.phase
         if ph in models and count[ph] % options.every == 0:
-            if agent.in_flight:  # L21: the frames, the command in flight as an input
-                x, c = agent.acted.sample_start
-                in_flight, f = c[:c.size - u.size], 0.0
-            elif agent.window:   # L18: the window from x(t + d)
-                x, in_flight, f = window_start(env, agent, frame, command), None, agent.window / agent.robot.dt
-            else:
-                x, in_flight, f = step.x, None, 0.0
+            x, in_flight, f = model_start(env, agent, frame, command, u.size)
             Jt = simulator_jacobian(env, agent, step.frame, u.copy(), options.eps, window=f)
             Jm = model_jacobian(models[ph], x, u, options.model_eps, in_flight)
             pairs[ph].append((Jt, Jm))
